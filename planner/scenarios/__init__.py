@@ -1,0 +1,1 @@
+"""Scenario files that ship with ssvplan (``ssvplan scenarios`` lists them)."""

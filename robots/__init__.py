@@ -1,0 +1,24 @@
+"""Robot arms: URDF loading, kinematics, IK and SSV (capsule) link models."""
+
+from .capsules import LinkCapsule
+from .chain import BatchIK, Chain
+from .errors import FrameNotFound, RobotError, UnknownRobot, UnsupportedJoint, URDFError
+from .registry import builtin_names, known_names
+from .robot import IKResult, Robot, load_robot, pose_from_xyz_rpy
+
+__all__ = [
+    "BatchIK",
+    "Chain",
+    "FrameNotFound",
+    "IKResult",
+    "LinkCapsule",
+    "Robot",
+    "RobotError",
+    "URDFError",
+    "UnknownRobot",
+    "UnsupportedJoint",
+    "builtin_names",
+    "known_names",
+    "load_robot",
+    "pose_from_xyz_rpy",
+]

@@ -1,0 +1,275 @@
+"""Vectorised kinematics of a Pinocchio model: many configurations at once.
+
+Pinocchio computes one configuration per call; the Cspace construction needs
+forward kinematics, Jacobians and IK at tens of thousands of grid nodes, where
+the Python call overhead per configuration would dominate. :class:`Chain`
+copies a model's joint placements and axes into numpy arrays once and then
+evaluates ``N`` configurations per call with batched matrix products. It is
+cross-checked against Pinocchio in ``tests/test_kinematics.py``.
+
+Only revolute (axis-aligned or unaligned) and prismatic joints are supported;
+fixed joints are already folded into the joint placements by Pinocchio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import UnsupportedJoint
+
+__all__ = ["BatchIK", "Chain"]
+
+_REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
+_PRISMATIC = {"JointModelPX": (1, 0, 0), "JointModelPY": (0, 1, 0), "JointModelPZ": (0, 0, 1)}
+
+
+@dataclass(frozen=True)
+class BatchIK:
+    """Result of :meth:`Chain.ik`.
+
+    Attributes:
+        q: Joint configurations, shape (N, nq) [rad or m].
+        success: Converged inside the joint limits, shape (N,).
+        position_error: Remaining position error, shape (N,) [m].
+        rotation_error: Remaining rotation error (0 if position only), shape (N,) [rad].
+        iterations: Iterations used (max over the batch).
+    """
+
+    q: np.ndarray
+    success: np.ndarray
+    position_error: np.ndarray
+    rotation_error: np.ndarray
+    iterations: int
+
+
+def _log3_batch(r: np.ndarray) -> np.ndarray:
+    """Rotation vectors of rotation matrices, shape (N, 3, 3) -> (N, 3) [rad]."""
+    cos = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    vee = np.stack(
+        [r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1
+    )
+    sin = np.sin(angle)
+    small = sin < 1e-7
+    scale = np.where(small, 0.5, angle / (2.0 * np.where(small, 1.0, sin)))
+    out = vee * scale[:, None]
+    near_pi = small & (cos < 0)
+    if np.any(near_pi):  # angle ~ pi: axis from the diagonal
+        for i in np.flatnonzero(near_pi):
+            out[i] = pin.log3(r[i])
+    return out
+
+
+class Chain:
+    """Batched forward kinematics and Jacobians of a Pinocchio model.
+
+    Args:
+        model: A Pinocchio model with revolute/prismatic joints only.
+        base: World pose of the model's root, 4 x 4 homogeneous matrix.
+        name: Robot name used in error messages.
+    """
+
+    def __init__(self, model: pin.Model, base: np.ndarray, name: str = "") -> None:
+        """Copy placements and axes of ``model``."""
+        self.nq = model.nq
+        njoints = model.njoints
+        self.parents = np.array([model.parents[j] for j in range(njoints)], dtype=int)
+        self.idx_q = np.array([model.joints[j].idx_q for j in range(njoints)], dtype=int)
+        self.place_r = np.stack([model.jointPlacements[j].rotation for j in range(njoints)])
+        self.place_p = np.stack([model.jointPlacements[j].translation for j in range(njoints)])
+        self.axes = np.zeros((njoints, 3))
+        self.revolute = np.zeros(njoints, dtype=bool)
+        for j in range(1, njoints):
+            kind = model.joints[j].shortname()
+            if kind in _REVOLUTE:
+                self.axes[j] = _REVOLUTE[kind]
+                self.revolute[j] = True
+            elif kind == "JointModelRevoluteUnaligned":
+                self.axes[j] = np.asarray(model.joints[j].extract().axis).reshape(3)
+                self.revolute[j] = True
+            elif kind in _PRISMATIC:
+                self.axes[j] = _PRISMATIC[kind]
+            elif kind == "JointModelPrismaticUnaligned":
+                self.axes[j] = np.asarray(model.joints[j].extract().axis).reshape(3)
+            else:
+                raise UnsupportedJoint(model.names[j], kind, name)
+        self.base_r = np.asarray(base, dtype=float)[:3, :3].copy()
+        self.base_p = np.asarray(base, dtype=float)[:3, 3].copy()
+        self.lower = model.lowerPositionLimit.copy()
+        self.upper = model.upperPositionLimit.copy()
+
+    def joint_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World poses of every joint frame.
+
+        Args:
+            q: Configurations, shape (N, nq).
+
+        Returns:
+            Rotations (N, njoints, 3, 3) and positions (N, njoints, 3) [m];
+            index 0 is the model root (the base).
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = q.shape[0]
+        nj = len(self.parents)
+        rot = np.empty((n, nj, 3, 3))
+        pos = np.empty((n, nj, 3))
+        rot[:, 0] = self.base_r
+        pos[:, 0] = self.base_p
+        for j in range(1, nj):
+            par = self.parents[j]
+            theta = q[:, self.idx_q[j]]
+            r_par = rot[:, par]
+            r_place = r_par @ self.place_r[j]
+            pos_j = pos[:, par] + r_par @ self.place_p[j]
+            ax = self.axes[j]
+            if self.revolute[j]:
+                c, s = np.cos(theta), np.sin(theta)
+                if ax[2] == 1.0:
+                    rq = np.zeros((n, 3, 3))
+                    rq[:, 0, 0] = c
+                    rq[:, 0, 1] = -s
+                    rq[:, 1, 0] = s
+                    rq[:, 1, 1] = c
+                    rq[:, 2, 2] = 1.0
+                else:
+                    k = np.array(
+                        [[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]
+                    )
+                    rq = (
+                        np.eye(3)[None]
+                        + s[:, None, None] * k[None]
+                        + (1 - c)[:, None, None] * (k @ k)[None]
+                    )
+                rot[:, j] = r_place @ rq
+            else:
+                rot[:, j] = r_place
+                pos_j = pos_j + (r_place @ ax) * theta[:, None]
+            pos[:, j] = pos_j
+        return rot, pos
+
+    def frame_poses(
+        self, q: np.ndarray, joint: int, placement: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World poses of a frame fixed to ``joint`` at ``placement`` (4 x 4).
+
+        Returns:
+            Rotations (N, 3, 3) and positions (N, 3) [m].
+        """
+        rot, pos = self.joint_poses(q)
+        return self._frame_from(rot, pos, joint, placement)
+
+    @staticmethod
+    def _frame_from(
+        rot: np.ndarray, pos: np.ndarray, joint: int, placement: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r_j = rot[:, joint]
+        return r_j @ placement[:3, :3], pos[:, joint] + r_j @ placement[:3, 3]
+
+    def frame_jacobians(
+        self, q: np.ndarray, joint: int, placement: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Frame poses and 6 x nq Jacobians (world-aligned, linear rows first).
+
+        Returns:
+            Rotations (N, 3, 3), positions (N, 3) [m] and Jacobians (N, 6, nq).
+        """
+        rot, pos = self.joint_poses(q)
+        r_f, p_f = self._frame_from(rot, pos, joint, placement)
+        n = rot.shape[0]
+        jac = np.zeros((n, 6, self.nq))
+        j = joint
+        while j > 0:
+            axis_w = rot[:, j] @ self.axes[j]
+            col = self.idx_q[j]
+            if self.revolute[j]:
+                jac[:, :3, col] = np.cross(axis_w, p_f - pos[:, j])
+                jac[:, 3:, col] = axis_w
+            else:
+                jac[:, :3, col] = axis_w
+            j = self.parents[j]
+        return r_f, p_f, jac
+
+    def ik(
+        self,
+        joint: int,
+        placement: np.ndarray,
+        target_position: np.ndarray,
+        seed: np.ndarray,
+        *,
+        target_rotation: np.ndarray | None = None,
+        tolerance: float = 1e-9,
+        max_iterations: int = 100,
+        damping: float = 1e-6,
+        max_step: float = 0.3,
+    ) -> BatchIK:
+        """Damped-least-squares IK for N targets at once, inside the joint limits.
+
+        Each iteration solves ``(J J^T + damping^2 I) y = e`` and steps ``J^T y``
+        (at most ``max_step`` [rad] per joint), then clamps to the limits. A
+        target whose error stays above ``tolerance`` is reported, not hidden.
+
+        Args:
+            joint: Joint carrying the end-effector frame.
+            placement: End-effector frame in that joint frame (4 x 4).
+            target_position: Targets, shape (N, 3) [m], world frame.
+            seed: Initial configurations, shape (N, nq).
+            target_rotation: Fixed orientations (N, 3, 3) or (3, 3); None for
+                position only.
+            tolerance: Convergence threshold on position [m] and rotation [rad].
+            max_iterations: Iteration cap.
+            damping: Damping factor (dimensionless on these units).
+            max_step: Largest joint change per iteration [rad or m].
+
+        Returns:
+            The configurations and their residuals.
+        """
+        tp = np.atleast_2d(np.asarray(target_position, dtype=float))
+        q = np.array(np.broadcast_to(seed, (tp.shape[0], self.nq)), dtype=float)
+        q = np.clip(q, self.lower, self.upper)
+        full = target_rotation is not None
+        if full:
+            tr = np.broadcast_to(target_rotation, (tp.shape[0], 3, 3))
+        m = 6 if full else 3
+        eye = np.eye(m) * damping**2
+        active = np.ones(tp.shape[0], dtype=bool)
+        pos_err = np.full(tp.shape[0], np.inf)
+        rot_err = np.zeros(tp.shape[0])
+        it = 0
+        for it in range(1, max_iterations + 1):  # noqa: B007
+            idx = np.flatnonzero(active)
+            if idx.size == 0:
+                break
+            r_f, p_f, jac = self.frame_jacobians(q[idx], joint, placement)
+            e_p = tp[idx] - p_f
+            if full:
+                e_r = _log3_batch(tr[idx] @ np.transpose(r_f, (0, 2, 1)))
+                err = np.concatenate([e_p, e_r], axis=1)
+                rot_err[idx] = np.linalg.norm(e_r, axis=1)
+                jm = jac
+            else:
+                err = e_p
+                jm = jac[:, :3]
+            pos_err[idx] = np.linalg.norm(e_p, axis=1)
+            done = (pos_err[idx] <= tolerance) & (rot_err[idx] <= tolerance)
+            active[idx[done]] = False
+            keep = ~done
+            if not np.any(keep):
+                break
+            idx, jm, err = idx[keep], jm[keep], err[keep]
+            a = jm @ np.transpose(jm, (0, 2, 1)) + eye
+            y = np.linalg.solve(a, err[..., None])[..., 0]
+            dq = np.einsum("nmk,nm->nk", jm, y)
+            biggest = np.max(np.abs(dq), axis=1, keepdims=True)
+            dq *= np.minimum(1.0, max_step / np.maximum(biggest, 1e-300))
+            q[idx] = np.clip(q[idx] + dq, self.lower, self.upper)
+        r_f, p_f = self.frame_poses(q, joint, placement)
+        pos_err = np.linalg.norm(tp - p_f, axis=1)
+        if full:
+            rot_err = np.linalg.norm(
+                _log3_batch(tr @ np.transpose(r_f, (0, 2, 1))), axis=1
+            )
+        success = (pos_err <= tolerance) & (rot_err <= tolerance)
+        return BatchIK(q, success, pos_err, rot_err, it)

@@ -1,0 +1,91 @@
+"""Errors of the :mod:`robots` package: one root, leaves that carry their data."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+__all__ = [
+    "FrameNotFound",
+    "RobotError",
+    "UnknownRobot",
+    "UnsupportedJoint",
+    "URDFError",
+]
+
+
+class RobotError(Exception):
+    """Root of every error raised by :mod:`robots`."""
+
+
+class UnknownRobot(RobotError, KeyError):
+    """A robot name is neither built in, nor in example-robot-data, nor a file.
+
+    Attributes:
+        name: The name that was asked for.
+        known: The valid names.
+    """
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        """Store the name and the valid choices."""
+        self.name = name
+        self.known = tuple(sorted(known))
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        """Say what is valid."""
+        return (
+            f"unknown robot {self.name!r}: not a URDF file and not a known name; "
+            f"known names: {', '.join(self.known)}"
+        )
+
+
+class URDFError(RobotError):
+    """A URDF file is missing, unreadable or malformed.
+
+    Attributes:
+        path: The file.
+    """
+
+    def __init__(self, path: object, reason: str) -> None:
+        """Store the file and the reason."""
+        self.path = str(path)
+        super().__init__(f"{path}: {reason}")
+
+
+class FrameNotFound(RobotError, KeyError):
+    """A frame name does not exist in the robot model.
+
+    Attributes:
+        frame: The requested frame.
+        frames: The frames that exist.
+    """
+
+    def __init__(self, frame: str, frames: Iterable[str], robot: str = "") -> None:
+        """Store the frame and the valid choices."""
+        self.frame = frame
+        self.frames = tuple(frames)
+        self.robot = robot
+        super().__init__(frame)
+
+    def __str__(self) -> str:
+        """List the frames that exist."""
+        where = f" in robot {self.robot!r}" if self.robot else ""
+        return f"no frame {self.frame!r}{where}; frames: {', '.join(self.frames)}"
+
+
+class UnsupportedJoint(RobotError):
+    """The arm has a joint type the planner cannot handle.
+
+    Attributes:
+        joint: Joint name.
+        kind: Pinocchio joint model short name.
+    """
+
+    def __init__(self, joint: str, kind: str, robot: str = "") -> None:
+        """Store the joint and its kind."""
+        self.joint = joint
+        self.kind = kind
+        super().__init__(
+            f"robot {robot!r}: joint {joint!r} is of type {kind}; the planner handles "
+            "revolute (bounded), prismatic and fixed joints only"
+        )

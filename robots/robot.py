@@ -1,0 +1,463 @@
+"""A robot arm loaded from a URDF: kinematics with Pinocchio, capsule links."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .capsules import LinkCapsule
+from .chain import Chain
+from .errors import FrameNotFound, RobotError, UnsupportedJoint, URDFError
+from .registry import RobotSource, resolve
+
+__all__ = ["IKResult", "Robot", "load_robot", "pose_from_xyz_rpy"]
+
+_SUPPORTED = {
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelPrismaticUnaligned",
+}
+
+
+def pose_from_xyz_rpy(xyz: object = (0.0, 0.0, 0.0), rpy: object = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """Homogeneous 4 x 4 pose from a translation [m] and roll-pitch-yaw [rad].
+
+    The rotation is ``Rz(yaw) Ry(pitch) Rx(roll)``, as in URDF.
+    """
+    out = np.eye(4)
+    out[:3, :3] = pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float).reshape(3))
+    out[:3, 3] = np.asarray(xyz, dtype=float).reshape(3)
+    return out
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Result of :meth:`Robot.ik`.
+
+    Attributes:
+        q: Configuration found (the best one, even on failure) [rad].
+        success: True when both residuals are under the tolerance and q is
+            inside the joint limits.
+        position_error: Remaining end-effector position error [m].
+        rotation_error: Remaining orientation error [rad] (0 for position only).
+        iterations: Iterations used.
+    """
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    rotation_error: float
+    iterations: int
+
+
+class _Description:
+    """What is shared by every instance of one URDF: models, capsules, pairs."""
+
+    def __init__(self, source: RobotSource, ee_frame: str | None) -> None:
+        if not source.urdf.is_file():
+            raise URDFError(source.urdf, "no such file")
+        try:
+            model, geom, _ = pin.buildModelsFromUrdf(
+                str(source.urdf), list(source.package_dirs)
+            )
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise URDFError(source.urdf, f"cannot be read by Pinocchio: {exc}") from exc
+        self.source = source
+        frames = [f.name for f in model.frames]
+        ee = ee_frame or source.ee_frame or model.frames[len(model.frames) - 1].name
+        if not model.existFrame(ee):
+            raise FrameNotFound(ee, frames, source.name)
+        fid = model.getFrameId(ee)
+        support = set(model.supports[model.frames[fid].parentJoint])
+        lock = [j for j in range(1, model.njoints) if j not in support]
+        if lock:
+            model, geom = pin.buildReducedModel(model, geom, lock, pin.neutral(model))
+            fid = model.getFrameId(ee)
+        for j in range(1, model.njoints):
+            kind = model.joints[j].shortname()
+            if kind not in _SUPPORTED:
+                raise UnsupportedJoint(model.names[j], kind, source.name)
+        if model.njoints <= 1:
+            raise RobotError(f"robot {source.name!r}: no movable joint before frame {ee!r}")
+        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+            raise RobotError(f"robot {source.name!r}: every joint needs finite limits")
+        self.model = model
+        self.geom = geom
+        self.ee_frame = ee
+        self.ee_fid = fid
+        self.ee_joint = model.frames[fid].parentJoint
+        self.ee_placement = model.frames[fid].placement.homogeneous
+        self.urdf_capsules = self._urdf_capsules()
+
+    def _urdf_capsules(self) -> tuple[LinkCapsule, ...] | None:
+        """Capsules read from the URDF, or None if any collision object is not one."""
+        out = []
+        for g in self.geom.geometryObjects:
+            shape = g.geometry
+            link = self.model.frames[g.parentFrame].name
+            m = g.placement.homogeneous
+            if isinstance(shape, coal.Capsule):
+                h = shape.halfLength
+            elif isinstance(shape, coal.Sphere):
+                h = 0.0
+            else:
+                return None
+            a = m[:3, :3] @ np.array([0.0, 0.0, -h]) + m[:3, 3]
+            b = m[:3, :3] @ np.array([0.0, 0.0, h]) + m[:3, 3]
+            out.append(LinkCapsule(g.name, link, g.parentJoint, a, b, shape.radius, "urdf"))
+        return tuple(out) if out else None
+
+
+_CACHE: dict[tuple[str, str | None], _Description] = {}
+
+
+def load_robot(
+    name_or_path: str | os.PathLike,
+    *,
+    base: np.ndarray | None = None,
+    ee_frame: str | None = None,
+    relative_to: Path | None = None,
+) -> Robot:
+    """Load an arm by name or URDF path.
+
+    Args:
+        name_or_path: ``"six_axis_arm"`` (Table I, ours), an example-robot-data
+            loader name (``"ur5"``, ``"ur10"``, ``"panda"``, ...), or a URDF path.
+        base: World pose of the arm's base, 4 x 4 (default identity).
+        ee_frame: End-effector frame (default: the arm's usual tool frame).
+        relative_to: Folder for relative URDF paths.
+
+    Returns:
+        The arm. One description loads once; every call with another ``base``
+        returns a new instance sharing the model.
+
+    Raises:
+        UnknownRobot: Unknown name (the message lists the known ones).
+        URDFError: Missing or malformed URDF.
+        FrameNotFound: No such end-effector frame (the message lists them).
+        UnsupportedJoint: A joint type the planner cannot handle.
+    """
+    source = resolve(name_or_path, relative_to=relative_to)
+    key = (str(source.urdf), ee_frame)
+    desc = _CACHE.get(key)
+    if desc is None:
+        desc = _Description(source, ee_frame)
+        _CACHE[key] = desc
+    return Robot(desc, np.eye(4) if base is None else base)
+
+
+class Robot:
+    """One arm standing at one base pose in the world.
+
+    Build it with :func:`load_robot`. Joint values are in [rad] (revolute) or
+    [m] (prismatic); poses are 4 x 4 homogeneous matrices in the world frame.
+    """
+
+    def __init__(self, description: _Description, base: np.ndarray) -> None:
+        """Wrap a loaded description at ``base`` (use :func:`load_robot`)."""
+        base = np.array(base, dtype=float)
+        if base.shape != (4, 4) or not np.all(np.isfinite(base)):
+            raise RobotError(f"base must be a finite 4 x 4 pose, got shape {base.shape}")
+        r = base[:3, :3]
+        if not np.allclose(r.T @ r, np.eye(3), atol=1e-9) or np.linalg.det(r) < 0:
+            raise RobotError("base rotation is not a rotation matrix")
+        base.setflags(write=False)
+        self._d = description
+        self.base = base
+        self.model = description.model
+        self.data = self.model.createData()
+        self.chain = Chain(self.model, base, description.source.name)
+
+    # -- description ------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        """Short name of the description."""
+        return self._d.source.name
+
+    @property
+    def urdf_path(self) -> Path:
+        """Absolute path of the URDF loaded."""
+        return self._d.source.urdf
+
+    @property
+    def package_dirs(self) -> tuple[str, ...]:
+        """Folders ``package://`` URIs resolve against."""
+        return self._d.source.package_dirs
+
+    @property
+    def ee_frame(self) -> str:
+        """Name of the end-effector frame."""
+        return self._d.ee_frame
+
+    @property
+    def nq(self) -> int:
+        """Number of joints."""
+        return self.model.nq
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the joints in configuration order."""
+        return tuple(self.model.names[1:])
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits [rad or m]."""
+        return self.model.lowerPositionLimit.copy()
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits [rad or m]."""
+        return self.model.upperPositionLimit.copy()
+
+    @property
+    def geometry_model(self) -> pin.GeometryModel:
+        """The URDF's own collision objects (Pinocchio geometry model)."""
+        return self._d.geom
+
+    def with_base(self, base: np.ndarray) -> Robot:
+        """The same arm at another base pose."""
+        return Robot(self._d, base)
+
+    # -- kinematics (Pinocchio) -------------------------------------------------------
+    def _check_q(self, q: object) -> np.ndarray:
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (self.nq,):
+            raise RobotError(f"robot {self.name!r}: q needs {self.nq} values, got {q.size}")
+        return q
+
+    def frame_pose(self, q: object, frame: str | None = None) -> np.ndarray:
+        """World pose of a frame (default: the end effector), 4 x 4."""
+        q = self._check_q(q)
+        name = frame or self.ee_frame
+        if not self.model.existFrame(name):
+            raise FrameNotFound(name, [f.name for f in self.model.frames], self.name)
+        fid = self.model.getFrameId(name)
+        pin.forwardKinematics(self.model, self.data, q)
+        return self.base @ pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+
+    def ee_pose(self, q: object) -> np.ndarray:
+        """World pose of the end effector, 4 x 4."""
+        return self.frame_pose(q)
+
+    def ee_position(self, q: object) -> np.ndarray:
+        """World position of the end effector [m]."""
+        return self.frame_pose(q)[:3, 3]
+
+    def jacobian(self, q: object) -> np.ndarray:
+        """6 x n end-effector Jacobian in world axes (linear rows first).
+
+        Rows 0-2 map joint rates to the linear velocity of the frame origin
+        [m/s], rows 3-5 to its angular velocity [rad/s].
+        """
+        q = self._check_q(q)
+        j = pin.computeFrameJacobian(
+            self.model, self.data, q, self._d.ee_fid, pin.LOCAL_WORLD_ALIGNED
+        )
+        r = self.base[:3, :3]
+        return np.vstack([r @ j[:3], r @ j[3:]])
+
+    def jacobian_det(self, q: object) -> float:
+        """|det J| for six joints, manipulability sqrt(det(J J^T)) otherwise.
+
+        For a 6R arm the value has units [m^3] (three linear rows); a base
+        rotation does not change it.
+        """
+        j = self.jacobian(q)
+        if self.nq == 6:
+            return float(np.linalg.det(j))
+        return float(np.sqrt(max(np.linalg.det(j @ j.T), 0.0)))
+
+    def neutral(self) -> np.ndarray:
+        """The middle of the joint limits [rad], clipped at zero where it is inside."""
+        mid = 0.5 * (self.model.lowerPositionLimit + self.model.upperPositionLimit)
+        zero_ok = (self.model.lowerPositionLimit <= 0) & (self.model.upperPositionLimit >= 0)
+        return np.where(zero_ok, 0.0, mid)
+
+    def ik(
+        self,
+        position: object,
+        *,
+        rotation: np.ndarray | None = None,
+        seed: object | None = None,
+        tolerance: float = 1e-9,
+        max_iterations: int = 200,
+    ) -> IKResult:
+        """Numerical IK (damped least squares, seeded, inside the joint limits).
+
+        Args:
+            position: Target end-effector position in the world [m].
+            rotation: Optional fixed end-effector orientation (3 x 3, world).
+            seed: Start configuration (default :meth:`neutral`).
+            tolerance: Position [m] and rotation [rad] tolerance.
+            max_iterations: Iteration cap.
+
+        Returns:
+            The configuration and residuals; ``success`` is False instead of a
+            wrong answer when the target is out of reach or outside the limits.
+        """
+        p = np.asarray(position, dtype=float).reshape(1, 3)
+        s = self.neutral() if seed is None else self._check_q(seed)
+        res = self.chain.ik(
+            self._d.ee_joint,
+            self._d.ee_placement,
+            p,
+            s[None],
+            target_rotation=None if rotation is None else np.asarray(rotation, dtype=float),
+            tolerance=tolerance,
+            max_iterations=max_iterations,
+        )
+        return IKResult(
+            res.q[0].copy(),
+            bool(res.success[0]),
+            float(res.position_error[0]),
+            float(res.rotation_error[0]),
+            res.iterations,
+        )
+
+    @property
+    def ee_joint(self) -> int:
+        """Index of the joint carrying the end-effector frame."""
+        return self._d.ee_joint
+
+    @property
+    def ee_placement(self) -> np.ndarray:
+        """End-effector frame in its joint frame, 4 x 4."""
+        return self._d.ee_placement
+
+    # -- collision geometry -----------------------------------------------------------
+    @property
+    def capsules(self) -> tuple[LinkCapsule, ...]:
+        """Capsule model of the links: the URDF's capsules, or fitted to its meshes."""
+        caps = self._d.urdf_capsules
+        if caps is None:
+            caps = getattr(self._d, "fitted", None)
+            if caps is None:
+                from .capsule_fit import fit_capsules
+
+                caps = fit_capsules(self.model, self.geometry_model)
+                self._d.fitted = caps
+        return caps
+
+    @cached_property
+    def _capsule_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        caps = self.capsules
+        joints = np.array([c.joint for c in caps], dtype=int)
+        a = np.stack([c.a for c in caps])
+        b = np.stack([c.b for c in caps])
+        r = np.array([c.radius for c in caps])
+        return joints, a, b, r
+
+    @property
+    def capsule_radii(self) -> np.ndarray:
+        """Radii of :attr:`capsules` [m]."""
+        return self._capsule_arrays[3]
+
+    def capsules_in_world(self, q: object) -> tuple[np.ndarray, np.ndarray]:
+        """Capsule segments in the world for one or N configurations.
+
+        Args:
+            q: One configuration (nq,) or N configurations (N, nq).
+
+        Returns:
+            End points, shape (K, 2, 3) or (N, K, 2, 3) [m], and radii (K,) [m].
+        """
+        q = np.asarray(q, dtype=float)
+        single = q.ndim == 1
+        joints, a, b, r = self._capsule_arrays
+        rot, pos = self.chain.joint_poses(np.atleast_2d(q))
+        rj, pj = rot[:, joints], pos[:, joints]
+        pa = np.einsum("nkij,kj->nki", rj, a) + pj
+        pb = np.einsum("nkij,kj->nki", rj, b) + pj
+        seg = np.stack([pa, pb], axis=2)
+        return (seg[0] if single else seg), r
+
+    def collision_objects(self, q: object) -> list[tuple[str, coal.CollisionGeometry, np.ndarray]]:
+        """The URDF's own collision objects at ``q``: (name, coal geometry, world pose)."""
+        q = self._check_q(q)
+        gdata = self.geometry_model.createData()
+        pin.updateGeometryPlacements(self.model, self.data, self.geometry_model, gdata, q)
+        return [
+            (g.name, g.geometry, self.base @ gdata.oMg[i].homogeneous)
+            for i, g in enumerate(self.geometry_model.geometryObjects)
+        ]
+
+    @cached_property
+    def self_collision_pairs(self) -> np.ndarray:
+        """Capsule index pairs (i, j), i < j, checked for self-collision.
+
+        Excluded like an SRDF would: capsules on the same or on adjacent joints,
+        and pairs in contact in at least 95 % of 400 random configurations
+        (touching by construction, e.g. the links meeting at a wrist centre).
+        """
+        return _self_pairs(self)
+
+    def __repr__(self) -> str:
+        """Name, joints and base position."""
+        return f"Robot({self.name!r}, nq={self.nq}, base_xyz={self.base[:3, 3].tolist()})"
+
+
+def _self_pairs(robot: Robot) -> np.ndarray:
+    caps = robot.capsules
+    parents = robot.model.parents
+    k = len(caps)
+    cand = []
+    for i in range(k):
+        for j in range(i + 1, k):
+            ji, jj = caps[i].joint, caps[j].joint
+            if ji == jj or parents[ji] == jj or parents[jj] == ji:
+                continue
+            cand.append((i, j))
+    if not cand:
+        return np.zeros((0, 2), dtype=int)
+    rng = np.random.default_rng(12345)
+    qs = rng.uniform(robot.lower, robot.upper, size=(400, robot.nq))
+    seg, r = robot.capsules_in_world(qs)
+    keep = []
+    req = coal.DistanceRequest()
+    for i, j in cand:
+        hits = 0
+        for n in range(qs.shape[0]):
+            d = _capsule_capsule_coal(seg[n, i], r[i], seg[n, j], r[j], req)
+            hits += d <= 0.0
+        if hits < 0.95 * qs.shape[0]:
+            keep.append((i, j))
+    return np.array(keep, dtype=int).reshape(-1, 2)
+
+
+def _capsule_capsule_coal(
+    s0: np.ndarray, r0: float, s1: np.ndarray, r1: float, req: coal.DistanceRequest
+) -> float:
+    """Capsule-capsule distance through coal (used once per robot description)."""
+    objs = []
+    for seg, rad in ((s0, r0), (s1, r1)):
+        axis = seg[1] - seg[0]
+        length = float(np.linalg.norm(axis))
+        tf = coal.Transform3s()
+        if length > 1e-12:
+            z = axis / length
+            tf.setRotation(_rotation_z_to(z))
+        tf.setTranslation(0.5 * (seg[0] + seg[1]))
+        objs.append((coal.Capsule(rad, length), tf))
+    res = coal.DistanceResult()
+    return float(coal.distance(objs[0][0], objs[0][1], objs[1][0], objs[1][1], req, res))
+
+
+def _rotation_z_to(z: np.ndarray) -> np.ndarray:
+    """A rotation matrix whose third column is the unit vector ``z``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.column_stack([x, y, z])

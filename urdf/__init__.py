@@ -1,0 +1,1 @@
+"""The URDF files that ship with ssvplan (installed as ``robots.urdf``)."""
