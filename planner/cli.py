@@ -51,6 +51,73 @@ def _cmd_crossval(args: argparse.Namespace, rest: list[str]) -> int:
     return crossval_main(rest)
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from .scenario import builtin_scenarios, load_scenario
+
+    for name, path in builtin_scenarios().items():
+        scn = load_scenario(path)
+        print(f"{name:<16}{len(scn.robots)} arms, {len(scn.obstacles)} obstacles  "
+              f"{scn.description.splitlines()[0] if scn.description else ''}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .cache import CspaceCache
+    from .coordination import plan, prepare_cell
+    from .progress import Progress
+    from .report import table_ii, write_json_atomic, write_text_atomic
+    from .scenario import load_scenario
+
+    scn = load_scenario(args.scenario)
+    progress = Progress(enabled=not args.quiet)
+    log = (lambda line: print(line, file=sys.stderr)) if args.verbose else None
+    cache = None if args.no_cache else CspaceCache(Path(args.cache) if args.cache else None)
+    algos = ["lpa", "astar"] if args.algorithm == "both" else [args.algorithm]
+    try:
+        cell = prepare_cell(scn, progress=progress, cache=cache)
+        results = [plan(scn, a, cell=cell, progress=progress, log=log) for a in algos]
+    finally:
+        progress.close()
+    out = Path(args.out) if args.out else None
+    text = table_ii(results)
+    print(text)
+    if out is not None:
+        written = []
+        for a, res in zip(algos, results, strict=True):
+            written.append(write_json_atomic(out / f"result-{a}.json", res.to_json()))
+        written.append(write_text_atomic(out / "table2.txt", text + "\n"))
+        if not args.no_figures:
+            written += _figures(results, out)
+        print("wrote " + ", ".join(str(p) for p in written))
+    bad = [r for r in results if not r.ok]
+    for r in bad:
+        print(f"ssvplan: {r.algorithm}: coordination failed: {r.failure.message}", file=sys.stderr)
+    return 1 if bad else 0
+
+
+def _figures(results: list, out: object) -> list:
+    try:
+        from .figures import write_figures
+        from .viewer import write_html
+    except ImportError:  # pragma: no cover - optional parts missing
+        return []
+    written = []
+    res = results[0]
+    data = res.to_json()
+    sub = out / "figures"
+    written += write_figures(data, sub)
+    written.append(write_html(data, out / "view.html"))
+    return written
+
+
+def _cmd_view(args: argparse.Namespace, rest: list[str]) -> int:
+    from .viewer import view_main
+
+    return view_main(rest)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ssvplan``."""
     parser = argparse.ArgumentParser(
@@ -65,6 +132,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ee-frame", default=None, help="end-effector frame (default: the arm's)")
     p.add_argument("--ssv", action="store_true", help="show the capsule (SSV) model only")
     p.set_defaults(func=_cmd_robot)
+    p = sub.add_parser("scenarios", help="list the scenarios that ship with ssvplan")
+    p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser("run", help="plan a scenario (a shipped name or a TOML file)")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--algorithm", choices=["lpa", "astar", "both"], default="lpa",
+                   help="phase-2 replanning: LPA* (incremental), A* from scratch, or both")
+    p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
+                   "figures and view.html here")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and HTML view")
+    p.add_argument("--cache", metavar="DIR", help="Cspace cache folder (default ~/.cache/ssvplan"
+                   " or $SSVPLAN_CACHE)")
+    p.add_argument("--no-cache", action="store_true", help="always rebuild the Cspaces")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--verbose", action="store_true", help="log each replanning episode")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("view", help="export (and open) the animated 3-D view of a result file",
+                       add_help=False)
+    p.set_defaults(func=_cmd_view, passthrough=True)
     p = sub.add_parser(
         "crossval",
         help="cross-validate the hand-written SSV distances against coal",

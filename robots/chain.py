@@ -63,6 +63,15 @@ def _log3_batch(r: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (faster than np.cross for 3-vectors)."""
+    out = np.empty_like(u)
+    out[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    out[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    out[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return out
+
+
 class Chain:
     """Batched forward kinematics and Jacobians of a Pinocchio model.
 
@@ -126,24 +135,23 @@ class Chain:
             pos_j = pos[:, par] + r_par @ self.place_p[j]
             ax = self.axes[j]
             if self.revolute[j]:
-                c, s = np.cos(theta), np.sin(theta)
-                if ax[2] == 1.0:
-                    rq = np.zeros((n, 3, 3))
-                    rq[:, 0, 0] = c
-                    rq[:, 0, 1] = -s
-                    rq[:, 1, 0] = s
-                    rq[:, 1, 1] = c
-                    rq[:, 2, 2] = 1.0
+                c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+                if ax[2] == 1.0:  # about z: mix the first two columns
+                    out = rot[:, j]
+                    c0, c1 = r_place[:, :, 0], r_place[:, :, 1]
+                    out[:, :, 0] = c * c0 + s * c1
+                    out[:, :, 1] = c * c1 - s * c0
+                    out[:, :, 2] = r_place[:, :, 2]
                 else:
                     k = np.array(
                         [[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]
                     )
                     rq = (
                         np.eye(3)[None]
-                        + s[:, None, None] * k[None]
-                        + (1 - c)[:, None, None] * (k @ k)[None]
+                        + s[:, :, None] * k[None]
+                        + (1 - c)[:, :, None] * (k @ k)[None]
                     )
-                rot[:, j] = r_place @ rq
+                    rot[:, j] = r_place @ rq
             else:
                 rot[:, j] = r_place
                 pos_j = pos_j + (r_place @ ax) * theta[:, None]
@@ -185,7 +193,7 @@ class Chain:
             axis_w = rot[:, j] @ self.axes[j]
             col = self.idx_q[j]
             if self.revolute[j]:
-                jac[:, :3, col] = np.cross(axis_w, p_f - pos[:, j])
+                jac[:, :3, col] = _cross(axis_w, p_f - pos[:, j])
                 jac[:, 3:, col] = axis_w
             else:
                 jac[:, :3, col] = axis_w
@@ -204,6 +212,7 @@ class Chain:
         max_iterations: int = 100,
         damping: float = 1e-6,
         max_step: float = 0.3,
+        stall_window: int = 8,
     ) -> BatchIK:
         """Damped-least-squares IK for N targets at once, inside the joint limits.
 
@@ -222,6 +231,8 @@ class Chain:
             max_iterations: Iteration cap.
             damping: Damping factor (dimensionless on these units).
             max_step: Largest joint change per iteration [rad or m].
+            stall_window: A target whose error has not halved over this many
+                iterations is given up (reported as failed).
 
         Returns:
             The configurations and their residuals.
@@ -237,6 +248,7 @@ class Chain:
         active = np.ones(tp.shape[0], dtype=bool)
         pos_err = np.full(tp.shape[0], np.inf)
         rot_err = np.zeros(tp.shape[0])
+        history: list[np.ndarray] = []  # total error per iteration, to detect stagnation
         it = 0
         for it in range(1, max_iterations + 1):  # noqa: B007
             idx = np.flatnonzero(active)
@@ -254,6 +266,12 @@ class Chain:
                 jm = jac[:, :3]
             pos_err[idx] = np.linalg.norm(e_p, axis=1)
             done = (pos_err[idx] <= tolerance) & (rot_err[idx] <= tolerance)
+            total = pos_err + rot_err
+            history.append(total.copy())
+            if len(history) > stall_window:
+                # no halving of the error over the window: DLS has stalled (out of reach)
+                stalled = total[idx] > 0.5 * history[-1 - stall_window][idx]
+                done |= stalled
             active[idx[done]] = False
             keep = ~done
             if not np.any(keep):

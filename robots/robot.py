@@ -293,6 +293,7 @@ class Robot:
         seed: object | None = None,
         tolerance: float = 1e-9,
         max_iterations: int = 200,
+        restarts: int = 16,
     ) -> IKResult:
         """Numerical IK (damped least squares, seeded, inside the joint limits).
 
@@ -302,6 +303,9 @@ class Robot:
             seed: Start configuration (default :meth:`neutral`).
             tolerance: Position [m] and rotation [rad] tolerance.
             max_iterations: Iteration cap.
+            restarts: If the seeded attempt fails, this many more attempts from
+                deterministic pseudo-random seeds inside the limits (all in one
+                batch); the best one is returned.
 
         Returns:
             The configuration and residuals; ``success`` is False instead of a
@@ -309,20 +313,27 @@ class Robot:
         """
         p = np.asarray(position, dtype=float).reshape(1, 3)
         s = self.neutral() if seed is None else self._check_q(seed)
-        res = self.chain.ik(
-            self._d.ee_joint,
-            self._d.ee_placement,
-            p,
-            s[None],
-            target_rotation=None if rotation is None else np.asarray(rotation, dtype=float),
-            tolerance=tolerance,
-            max_iterations=max_iterations,
-        )
+        rot = None if rotation is None else np.asarray(rotation, dtype=float)
+        seeds = s[None]
+        res = self.chain.ik(self._d.ee_joint, self._d.ee_placement, p, seeds,
+                            target_rotation=rot, tolerance=tolerance,
+                            max_iterations=max_iterations)
+        if not res.success[0] and restarts > 0:
+            rng = np.random.default_rng(0)
+            seeds = np.vstack([s[None], rng.uniform(self.lower, self.upper, (restarts, self.nq))])
+            res = self.chain.ik(self._d.ee_joint, self._d.ee_placement,
+                                np.repeat(p, len(seeds), axis=0), seeds, target_rotation=rot,
+                                tolerance=tolerance, max_iterations=max_iterations)
+        ok = np.flatnonzero(res.success)
+        if ok.size:  # the successful answer nearest the seed
+            best = ok[np.argmin(np.abs(res.q[ok] - s).sum(axis=1))]
+        else:
+            best = int(np.argmin(res.position_error + res.rotation_error))
         return IKResult(
-            res.q[0].copy(),
-            bool(res.success[0]),
-            float(res.position_error[0]),
-            float(res.rotation_error[0]),
+            res.q[best].copy(),
+            bool(res.success[best]),
+            float(res.position_error[best]),
+            float(res.rotation_error[best]),
             res.iterations,
         )
 
@@ -394,70 +405,64 @@ class Robot:
         ]
 
     @cached_property
-    def self_collision_pairs(self) -> np.ndarray:
-        """Capsule index pairs (i, j), i < j, checked for self-collision.
+    def lever_arms(self) -> np.ndarray:
+        """Bounds on how fast each capsule moves per unit joint motion, (nq, K).
 
-        Excluded like an SRDF would: capsules on the same or on adjacent joints,
-        and pairs in contact in at least 95 % of 400 random configurations
-        (touching by construction, e.g. the links meeting at a wrist centre).
+        ``lever_arms[j, k]`` bounds the distance from joint j's axis to any
+        point of capsule k's core segment, in every configuration: the sum of
+        the joint-to-joint offsets along the chain from j to the capsule's
+        joint (prismatic travel included at its largest), plus the farther end
+        point. It is 0 where joint j does not move capsule k, and 1 for a
+        prismatic joint j. So while q moves linearly by ``dq``, no point of
+        capsule k moves farther than ``|dq| @ lever_arms[:, k]`` [m]: the
+        certificate behind every interpolated motion check (``planner.motion``).
         """
-        return _self_pairs(self)
+        model = self.model
+        caps = self.capsules
+        out = np.zeros((self.nq, len(caps)))
+        offset = [float(np.linalg.norm(model.jointPlacements[j].translation))
+                  for j in range(model.njoints)]
+        travel = [0.0] * model.njoints
+        for j in range(1, model.njoints):
+            if not self.chain.revolute[j]:
+                iq = model.joints[j].idx_q
+                travel[j] = float(max(abs(self.model.lowerPositionLimit[iq]),
+                                      abs(self.model.upperPositionLimit[iq])))
+        for k, cap in enumerate(caps):
+            tip = float(max(np.linalg.norm(cap.a), np.linalg.norm(cap.b)))
+            reach = tip + travel[cap.joint]
+            j = cap.joint
+            while j > 0:
+                iq = model.joints[j].idx_q
+                out[iq, k] = reach if self.chain.revolute[j] else 1.0
+                reach += offset[j] + travel[model.parents[j]]
+                j = model.parents[j]
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def self_pair_candidates(self) -> np.ndarray:
+        """Capsule index pairs (i, j), i < j, that may self-collide by topology.
+
+        Excludes capsules on the same joint and on adjacent joints (parent and
+        child), like an SRDF's ``Adjacent`` entries. Pairs that touch in every
+        configuration are removed on top of this by the planner
+        (:func:`planner.collision.self_collision_pairs`), which owns distances.
+        """
+        caps = self.capsules
+        parents = self.model.parents
+        out = [
+            (i, j)
+            for i in range(len(caps))
+            for j in range(i + 1, len(caps))
+            if caps[i].joint != caps[j].joint
+            and parents[caps[i].joint] != caps[j].joint
+            and parents[caps[j].joint] != caps[i].joint
+        ]
+        arr = np.array(out, dtype=int).reshape(-1, 2)
+        arr.setflags(write=False)
+        return arr
 
     def __repr__(self) -> str:
         """Name, joints and base position."""
         return f"Robot({self.name!r}, nq={self.nq}, base_xyz={self.base[:3, 3].tolist()})"
-
-
-def _self_pairs(robot: Robot) -> np.ndarray:
-    caps = robot.capsules
-    parents = robot.model.parents
-    k = len(caps)
-    cand = []
-    for i in range(k):
-        for j in range(i + 1, k):
-            ji, jj = caps[i].joint, caps[j].joint
-            if ji == jj or parents[ji] == jj or parents[jj] == ji:
-                continue
-            cand.append((i, j))
-    if not cand:
-        return np.zeros((0, 2), dtype=int)
-    rng = np.random.default_rng(12345)
-    qs = rng.uniform(robot.lower, robot.upper, size=(400, robot.nq))
-    seg, r = robot.capsules_in_world(qs)
-    keep = []
-    req = coal.DistanceRequest()
-    for i, j in cand:
-        hits = 0
-        for n in range(qs.shape[0]):
-            d = _capsule_capsule_coal(seg[n, i], r[i], seg[n, j], r[j], req)
-            hits += d <= 0.0
-        if hits < 0.95 * qs.shape[0]:
-            keep.append((i, j))
-    return np.array(keep, dtype=int).reshape(-1, 2)
-
-
-def _capsule_capsule_coal(
-    s0: np.ndarray, r0: float, s1: np.ndarray, r1: float, req: coal.DistanceRequest
-) -> float:
-    """Capsule-capsule distance through coal (used once per robot description)."""
-    objs = []
-    for seg, rad in ((s0, r0), (s1, r1)):
-        axis = seg[1] - seg[0]
-        length = float(np.linalg.norm(axis))
-        tf = coal.Transform3s()
-        if length > 1e-12:
-            z = axis / length
-            tf.setRotation(_rotation_z_to(z))
-        tf.setTranslation(0.5 * (seg[0] + seg[1]))
-        objs.append((coal.Capsule(rad, length), tf))
-    res = coal.DistanceResult()
-    return float(coal.distance(objs[0][0], objs[0][1], objs[1][0], objs[1][1], req, res))
-
-
-def _rotation_z_to(z: np.ndarray) -> np.ndarray:
-    """A rotation matrix whose third column is the unit vector ``z``."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.column_stack([x, y, z])

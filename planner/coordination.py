@@ -1,0 +1,678 @@
+"""Decoupled coordinated planning: the two phases of Section 3.3 (Fig. 5).
+
+Phase 1 plans each arm alone with A* over its Cspace (static obstacles only):
+the uncoordinated path R_nP_1.
+
+Phase 2 replays all arms at once, in lockstep: at step t every arm is at step
+``min(t, len - 1)`` of its path (an arm that has arrived waits at its goal),
+and between steps the joints of every arm move linearly; arm-arm distances are
+checked at every step and *certified* in between (:mod:`planner.motion`), so
+nothing passes through anything between two checks. At the first step where
+two arms come closer than the clearance, the two configurations (grid nodes)
+are removed from the arms' Cspaces — a start or goal node, or an off-grid
+start/goal configuration, is never removed; then only the other arm's node
+goes — and the arms that lost a node replan. Replanning uses one
+:class:`planner.search.LPAStar` per arm kept across episodes (``"lpa"``) or
+A* from scratch on the Cspace minus every removed node (``"astar"``). This
+repeats until no collision remains, an arm has no path left, or
+``max_episodes`` episodes have run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots import Robot, RobotError, load_robot, pose_from_xyz_rpy
+
+from .collision import Obstacles, pair_distances, self_collision_pairs
+from .cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
+from .errors import NoPathFound, PlannerError, ScenarioError
+from .motion import certify_motions
+from .scenario import RobotSpec, Scenario
+from .search import LPAStar, SearchResult, astar
+
+__all__ = [
+    "ALGORITHMS",
+    "ArmPath",
+    "ArmPlan",
+    "Cell",
+    "CoordinationFailure",
+    "PlanResult",
+    "plan",
+    "prepare_cell",
+]
+
+#: Accepted ``algorithm`` values and their names in result files.
+ALGORITHMS = {"lpa": "lpa*", "astar": "a*"}
+
+Node = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class ArmPath:
+    """A joint path of one arm.
+
+    Attributes:
+        q: Configurations per step, shape (T, nq) [rad]; ``q[0]`` is the start
+            configuration and ``q[-1]`` reaches the goal.
+        nodes: Grid node per step, or None for an off-grid start/goal.
+        length: End-effector path length [m] (sum of straight segments
+            between the steps' end-effector positions).
+    """
+
+    q: np.ndarray
+    nodes: tuple[Node | None, ...]
+    length: float
+
+    def to_json(self) -> dict:
+        """The ``path`` object of a result file."""
+        return {
+            "q": [[float(v) for v in row] for row in self.q],
+            "nodes": [None if n is None else list(n) for n in self.nodes],
+            "length": float(self.length),
+        }
+
+
+@dataclass(frozen=True)
+class ArmPlan:
+    """Everything one arm contributes to a result (one row group of Table II).
+
+    Attributes:
+        name: Arm name in the scenario.
+        spec: Its scenario entry.
+        robot: The arm at its base.
+        start: Start end-effector position [m].
+        goal: Goal end-effector position [m].
+        path: Coordinated path (the last one planned if coordination failed).
+        uncoordinated: Phase-1 path.
+        metrics: Table II metrics (see :func:`planner.report.metrics_keys`).
+    """
+
+    name: str
+    spec: RobotSpec
+    robot: Robot
+    start: np.ndarray
+    goal: np.ndarray
+    path: ArmPath
+    uncoordinated: ArmPath
+    metrics: dict
+
+
+@dataclass(frozen=True)
+class CoordinationFailure:
+    """Why phase 2 stopped without coordinated paths.
+
+    Attributes:
+        reason: ``"no_path"``, ``"max_episodes"`` or ``"deadlock"``.
+        robots: Arms involved.
+        step: Lockstep step of the last collision (None if not applicable).
+        links: Colliding capsules as ``(robot, capsule)`` names.
+        message: Human-readable explanation.
+    """
+
+    reason: str
+    robots: tuple[str, ...]
+    step: int | None
+    links: tuple[tuple[str, str], ...]
+    message: str
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Outcome of :func:`plan` for one algorithm.
+
+    Attributes:
+        scenario: The scenario planned.
+        algorithm: ``"lpa*"`` or ``"a*"``.
+        status: ``"coordinated"`` or ``"failed"``.
+        arms: Per-arm plans in scenario order.
+        episodes: Replanning episodes run in phase 2.
+        failure: Why it failed, or None.
+        timing: Wall time per phase [s].
+        clearance: The clearance used [m].
+    """
+
+    scenario: Scenario
+    algorithm: str
+    status: str
+    arms: tuple[ArmPlan, ...]
+    episodes: int
+    failure: CoordinationFailure | None
+    timing: dict[str, float]
+    clearance: float
+    obstacles_json: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when the paths are coordinated."""
+        return self.status == "coordinated"
+
+    def to_json(self) -> dict:
+        """The ``planner.result/1`` document."""
+        from .report import result_json
+
+        return result_json(self)
+
+
+@dataclass
+class Cell:
+    """The prepared cell: arms at their bases, Cspaces and end configurations."""
+
+    scenario: Scenario
+    robots: list[Robot]
+    obstacles: Obstacles
+    cspaces: list[ArmCspace]
+    start_q: list[np.ndarray]
+    goal_q: list[np.ndarray]
+    start_node: list[Node]
+    goal_node: list[Node]
+    timing: dict[str, float]
+
+
+ProgressFn = Callable[[str, int, int], None]
+
+
+def _err(scn: Scenario, fld: str, msg: str) -> ScenarioError:
+    return ScenarioError(scn.source, fld, msg)
+
+
+def _removal_reason(cs: ArmCspace, node: Node) -> str:
+    """Why a grid node is not in a Cspace (best effort, for error messages)."""
+    if not cs.grid.contains(np.array(node))[0]:
+        return "it is outside the grid"
+    return "it was removed (unreachable, joint limits, obstacle, self-collision or singular)"
+
+
+def prepare_cell(
+    scenario: Scenario,
+    *,
+    progress: ProgressFn | None = None,
+    cache: object | None = None,
+) -> Cell:
+    """Load the arms, check the tasks and build every arm's Cspace.
+
+    Raises:
+        ScenarioError: Naming the file and field of whatever is invalid:
+            unknown arm, start or goal unreachable or in collision, goal
+            outside the grid, an obstacle overlapping a base, arms
+            overlapping at the start or goal.
+    """
+    scn = scenario
+    popts = scn.planner
+    clearance = popts.clearance
+    t0 = time.perf_counter()
+    obstacles = Obstacles([o.shape for o in scn.obstacles])
+    robots: list[Robot] = []
+    for i, spec in enumerate(scn.robots):
+        fld = f"robot[{i}]"
+        try:
+            robots.append(
+                load_robot(spec.arm, base=pose_from_xyz_rpy(spec.base_xyz, spec.base_rpy),
+                           ee_frame=spec.ee_frame, relative_to=scn.base_dir)
+            )
+        except RobotError as exc:
+            field_name = f"{fld}.ee_frame" if "frame" in type(exc).__name__.lower() else f"{fld}.arm"
+            raise _err(scn, field_name, str(exc)) from exc
+        robot = robots[-1]
+        for name, q in (("start_q_deg", spec.start_q), ("goal_q_deg", spec.goal_q),
+                        ("seed_q_deg", spec.seed_q)):
+            if q is None:
+                continue
+            if len(q) != robot.nq:
+                raise _err(scn, f"{fld}.{name}", f"needs {robot.nq} joint values, got {len(q)}")
+            qa = np.asarray(q)
+            bad = np.flatnonzero((qa < robot.lower - 1e-12) | (qa > robot.upper + 1e-12))
+            if bad.size:
+                j = bad[0]
+                raise _err(
+                    scn, f"{fld}.{name}",
+                    f"{robot.joint_names[j]} = {math.degrees(qa[j]):.3f} deg is outside its "
+                    f"limits [{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}]"
+                    " deg",
+                )
+    # obstacles overlapping a base (capsules on the root, which never move)
+    for i, robot in enumerate(robots):
+        seg, radii = robot.capsules_in_world(robot.neutral())
+        fixed = np.array([c.joint == 0 for c in robot.capsules])
+        if fixed.any() and len(obstacles):
+            d = obstacles.per_obstacle(seg[fixed], radii[fixed])
+            if d.min() < clearance:
+                j = int(np.argmin(d.min(axis=0)))
+                raise _err(scn, f"obstacle[{j}]",
+                           f"{scn.obstacles[j].name!r} overlaps the base of {scn.robots[i].name!r}")
+    # start configurations
+    start_q: list[np.ndarray] = []
+    rotations: list[np.ndarray | None] = []
+    for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
+        fld = f"robot[{i}]"
+        rot = None
+        if spec.orientation_rpy is not None:
+            rot = pose_from_xyz_rpy((0, 0, 0), spec.orientation_rpy)[:3, :3]
+        if spec.start_q is not None:
+            q0 = np.asarray(spec.start_q, dtype=float)
+        else:
+            assert spec.start is not None
+            if not scn.grid.inside(spec.start):
+                raise _err(scn, f"{fld}.start", f"{list(spec.start)} is outside the grid "
+                           f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
+            seed = robot.neutral() if spec.seed_q is None else np.asarray(spec.seed_q)
+            res = robot.ik(spec.start, rotation=rot, seed=seed)
+            if not res.success:
+                res2 = robot.ik(spec.start, rotation=None, seed=seed) if rot is None else res
+                raise _err(scn, f"{fld}.start",
+                           f"{list(spec.start)} is unreachable for {spec.arm!r} at this base"
+                           f" (IK residual {res2.position_error * 1e3:.1f} mm"
+                           + (", with the given orientation_rpy" if rot is not None else "")
+                           + ")")
+            q0 = res.q
+        if spec.orientation == "fixed" and rot is None:
+            rot = robot.ee_pose(q0)[:3, :3]
+        start_q.append(q0)
+        rotations.append(rot if spec.orientation == "fixed" else None)
+        m = node_margins(robot, q0, obstacles, clearance)[0]
+        if m.min() < 0:
+            raise _err(scn, f"{fld}.start", _collision_text(robot, m, scn))
+    _check_arms_apart(scn, robots, start_q, clearance, "start")
+    t1 = time.perf_counter()
+    # Cspaces
+    cspaces: list[ArmCspace] = []
+    for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
+        opts = CspaceOptions(
+            clearance=clearance,
+            singularity_threshold=popts.singularity_threshold,
+            max_joint_step=math.radians(popts.max_joint_step_deg),
+            orientation=spec.orientation,
+            max_depth=popts.max_depth,
+        )
+
+        def layer_progress(done: int, total: int, _name: str = spec.name) -> None:
+            if progress is not None:
+                progress(f"Cspace {_name}", done, total)
+
+        if cache is not None:
+            cs = cache.get_or_build(robot, scn.grid, obstacles, start_q[i], opts,
+                                    rotations[i], layer_progress)
+        else:
+            cs = build_cspace(robot, scn.grid, obstacles, start_q[i], options=opts,
+                              rotation=rotations[i], progress=layer_progress)
+        cspaces.append(cs)
+    t2 = time.perf_counter()
+    # start / goal nodes and connectors
+    goal_q: list[np.ndarray] = []
+    start_node: list[Node] = []
+    goal_node: list[Node] = []
+    for i, (spec, robot, cs) in enumerate(zip(scn.robots, robots, cspaces, strict=True)):
+        fld = f"robot[{i}]"
+        sn = scn.grid.nearest(robot.ee_position(start_q[i]))
+        if sn not in cs:
+            raise _err(scn, f"{fld}.start", f"the grid node nearest the start {list(sn)} is not "
+                       f"in the arm's Cspace: {_removal_reason(cs, sn)}")
+        if spec.goal_q is not None:
+            qg = np.asarray(spec.goal_q, dtype=float)
+            gpos = robot.ee_position(qg)
+        else:
+            assert spec.goal is not None
+            gpos = np.asarray(spec.goal, dtype=float)
+        if not scn.grid.inside(gpos):
+            raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
+                       f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
+        gn = scn.grid.nearest(gpos)
+        if gn not in cs:
+            raise _err(scn, f"{fld}.goal", f"unreachable: the grid node nearest the goal "
+                       f"{list(gn)} is not in the arm's Cspace ({_removal_reason(cs, gn)})")
+        if spec.goal_q is None:
+            res = robot.ik(gpos, rotation=cs.rotation, seed=cs.config(gn))
+            if not res.success:
+                raise _err(scn, f"{fld}.goal", f"{list(spec.goal)} is unreachable with the fixed "
+                           f"end-effector orientation (IK residual {res.position_error * 1e3:.2f} mm)")
+            qg = res.q
+        m = node_margins(robot, qg, obstacles, clearance)[0]
+        if m.min() < 0:
+            raise _err(scn, f"{fld}.goal", _collision_text(robot, m, scn))
+        for end, qa, qb in (("start", start_q[i], cs.config(sn)), ("goal", cs.config(gn), qg)):
+            if np.max(np.abs(qb - qa)) > cs.options.max_joint_step or not check_motions(
+                robot, qa, qb, obstacles, clearance, max_depth=popts.max_depth
+            )[0]:
+                raise _err(scn, f"{fld}.{end}",
+                           f"the {end} cannot be joined to its nearest grid node {list(sn if end == 'start' else gn)}"
+                           " (joint change too large or the short connecting motion collides); "
+                           "move it or refine grid.resolution")
+        goal_q.append(qg)
+        start_node.append(sn)
+        goal_node.append(gn)
+    _check_arms_apart(scn, robots, goal_q, clearance, "goal")
+    t3 = time.perf_counter()
+    return Cell(scn, robots, obstacles, cspaces, start_q, goal_q, start_node, goal_node,
+                {"setup_s": (t1 - t0) + (t3 - t2), "cspace_s": t2 - t1})
+
+
+def _collision_text(robot: Robot, margins: np.ndarray, scn: Scenario) -> str:
+    k = len(robot.capsules)
+    j = int(np.argmin(margins))
+    if j < k:
+        return (f"in collision: capsule {robot.capsules[j].name!r} is within the clearance of an "
+                f"obstacle (margin {margins[j] * 1e3:.1f} mm)")
+    a, b = self_collision_pairs(robot)[j - k]
+    return (f"in self-collision: capsules {robot.capsules[a].name!r} and "
+            f"{robot.capsules[b].name!r} (margin {margins[j] * 1e3:.1f} mm)")
+
+
+def _check_arms_apart(scn: Scenario, robots: list[Robot], qs: list[np.ndarray],
+                      clearance: float, end: str) -> None:
+    for a in range(len(robots)):
+        for b in range(a + 1, len(robots)):
+            sa, ra = robots[a].capsules_in_world(qs[a][None])
+            sb, rb = robots[b].capsules_in_world(qs[b][None])
+            d = pair_distances(sa, ra, sb, rb)
+            if d.min() < clearance:
+                raise _err(scn, f"robot[{b}].{end}",
+                           f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at their "
+                           f"{end} configurations (distance {d.min() * 1e3:.1f} mm < clearance "
+                           f"{clearance * 1e3:.1f} mm)")
+
+
+# -- paths -------------------------------------------------------------------------------
+def _arm_path(cell: Cell, i: int, nodes: tuple[Node, ...]) -> ArmPath:
+    cs = cell.cspaces[i]
+    robot = cell.robots[i]
+    qs = [cell.start_q[i]]
+    steps: list[Node | None] = [None]
+    for n in nodes:
+        qs.append(cs.config(n))
+        steps.append(n)
+    qs.append(cell.goal_q[i])
+    steps.append(None)
+    q = np.array(qs)
+    # drop connectors of zero length (start/goal exactly on a node)
+    keep = np.ones(len(q), dtype=bool)
+    if np.max(np.abs(q[1] - q[0])) < 1e-12:
+        keep[1] = False  # the start node coincides with the start: keep step 0 only
+        steps[0] = steps[1]
+    if np.max(np.abs(q[-1] - q[-2])) < 1e-12:
+        keep[-2] = False
+        steps[-1] = steps[-2]
+    q = q[keep]
+    steps = [s for s, k in zip(steps, keep, strict=True) if k]
+    _, pos = robot.chain.frame_poses(q, robot.ee_joint, robot.ee_placement)
+    length = float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1)))
+    q.setflags(write=False)
+    return ArmPath(q, tuple(steps), length)
+
+
+@dataclass(frozen=True)
+class _Collision:
+    step: int
+    pairs: tuple[tuple[int, int], ...]  # arm pairs colliding at that step
+    links: tuple[tuple[int, int, int, int], ...]  # (arm a, capsule a, arm b, capsule b)
+
+
+def _lockstep(paths: list[ArmPath]) -> tuple[int, list[np.ndarray]]:
+    t_max = max(len(p.q) for p in paths)
+    qs = []
+    for p in paths:
+        idx = np.minimum(np.arange(t_max), len(p.q) - 1)
+        qs.append(p.q[idx])
+    return t_max, qs
+
+
+def first_collision(
+    robots: list[Robot], paths: list[ArmPath], clearance: float, *, max_depth: int = 10
+) -> _Collision | None:
+    """The first lockstep step at which two arms come closer than the clearance.
+
+    A collision strictly between steps t-1 and t is reported at step t.
+    """
+    t_max, qs = _lockstep(paths)
+    segs = [r.capsules_in_world(q) for r, q in zip(robots, qs, strict=True)]
+    best: int | None = None
+    found: dict[tuple[int, int], np.ndarray] = {}
+    for a in range(len(robots)):
+        for b in range(a + 1, len(robots)):
+            sa, ra = segs[a]
+            sb, rb = segs[b]
+            m = pair_distances(sa, ra, sb, rb) - clearance  # (T, Ka*Kb)
+            bad_step = np.flatnonzero(m.min(axis=1) < 0)
+            first = int(bad_step[0]) if bad_step.size else t_max
+            # transitions t-1 -> t, t < first (a collision at a step ends the search there)
+            if first > 1:
+                t_idx = np.arange(1, first)
+                dqa = qs[a][t_idx] - qs[a][t_idx - 1]
+                dqb = qs[b][t_idx] - qs[b][t_idx - 1]
+                la = np.abs(dqa) @ robots[a].lever_arms  # (E, Ka)
+                lb = np.abs(dqb) @ robots[b].lever_arms
+                rate = (la[:, :, None] + lb[:, None, :]).reshape(len(t_idx), -1)
+                q0a, q0b = qs[a][t_idx - 1], qs[b][t_idx - 1]
+
+                def margins(idx: np.ndarray, s: np.ndarray, q0a=q0a, q0b=q0b, dqa=dqa,
+                            dqb=dqb, a=a, b=b) -> np.ndarray:
+                    ca = robots[a].capsules_in_world(q0a[idx] + s[:, None] * dqa[idx])
+                    cb = robots[b].capsules_in_world(q0b[idx] + s[:, None] * dqb[idx])
+                    return pair_distances(ca[0], ca[1], cb[0], cb[1]) - clearance
+
+                chk = certify_motions(m[t_idx - 1], m[t_idx], rate, margins, max_depth=max_depth)
+                bad_move = np.flatnonzero(~chk.free)
+                if bad_move.size:
+                    first = min(first, int(t_idx[bad_move[0]]))
+            if first < t_max:
+                found[(a, b)] = m[first]
+                best = first if best is None else min(best, first)
+    if best is None:
+        return None
+    pairs = []
+    links = []
+    for (a, b), _m in sorted(found.items()):
+        # recompute at the chosen step (a pair found later than `best` is not part of it)
+        sa, ra = robots[a].capsules_in_world(qs[a][best][None])
+        sb, rb = robots[b].capsules_in_world(qs[b][best][None])
+        m = (pair_distances(sa, ra, sb, rb) - clearance)[0]
+        moving = best > 0 and (
+            _pair_collides_moving(robots, qs, a, b, best, clearance, max_depth)
+        )
+        if m.min() < 0 or moving:
+            pairs.append((a, b))
+            kb = len(robots[b].capsules)
+            k = int(np.argmin(m))
+            links.append((a, k // kb, b, k % kb))
+    return _Collision(best, tuple(pairs), tuple(links))
+
+
+def _pair_collides_moving(robots: list[Robot], qs: list[np.ndarray], a: int, b: int, t: int,
+                          clearance: float, max_depth: int) -> bool:
+    q0a, q1a, q0b, q1b = qs[a][t - 1], qs[a][t], qs[b][t - 1], qs[b][t]
+    sa0, ra = robots[a].capsules_in_world(np.stack([q0a, q1a]))
+    sb0, rb = robots[b].capsules_in_world(np.stack([q0b, q1b]))
+    m = pair_distances(sa0, ra, sb0, rb) - clearance
+    la = np.abs(q1a - q0a) @ robots[a].lever_arms
+    lb = np.abs(q1b - q0b) @ robots[b].lever_arms
+    rate = (la[:, None] + lb[None, :]).reshape(1, -1)
+
+    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+        ca = robots[a].capsules_in_world(q0a[None] + s[:, None] * (q1a - q0a)[None])
+        cb = robots[b].capsules_in_world(q0b[None] + s[:, None] * (q1b - q0b)[None])
+        return pair_distances(ca[0], ca[1], cb[0], cb[1]) - clearance
+
+    return not certify_motions(m[:1], m[1:], rate, margins, max_depth=max_depth).free[0]
+
+
+# -- planning ------------------------------------------------------------------------------
+class _Replanner:
+    """Per-arm search state across episodes (LPA* kept, or A* from scratch)."""
+
+    def __init__(self, cs: ArmCspace, start: Node, goal: Node, algorithm: str) -> None:
+        self.cs, self.start, self.goal, self.algorithm = cs, start, goal, algorithm
+        self.blocked: set[Node] = set()
+        self.lpa = LPAStar(cs, start, goal) if algorithm == "lpa" else None
+        self.expanded_total = 0
+        self.expanded_last = 0
+        self.episodes = 0  # replanning episodes (phase-2 searches)
+
+    def search(self) -> SearchResult:
+        if self.lpa is not None:
+            res = self.lpa.plan()
+        else:
+            res = astar(self.cs, self.start, self.goal, blocked=self.blocked)
+        self.expanded_last = res.expanded
+        self.expanded_total += res.expanded
+        return res
+
+    def block(self, node: Node) -> None:
+        self.blocked.add(node)
+        if self.lpa is not None:
+            self.lpa.block([node])
+
+
+def plan(
+    scenario: Scenario,
+    algorithm: str = "lpa",
+    *,
+    cell: Cell | None = None,
+    progress: ProgressFn | None = None,
+    log: Callable[[str], None] | None = None,
+    cache: object | None = None,
+) -> PlanResult:
+    """Plan coordinated paths for every arm of a scenario.
+
+    Args:
+        scenario: The cell and tasks.
+        algorithm: ``"lpa"`` (LPA*, incremental) or ``"astar"`` (A* from
+            scratch) for phase-2 replanning.
+        cell: A prepared cell to reuse (from :func:`prepare_cell`), so both
+            algorithms can run on the same Cspaces.
+        progress: ``progress(label, done, total)`` for progress bars.
+        log: Called with one line per episode (``--verbose``).
+        cache: A :class:`planner.cache.CspaceCache`, or None.
+
+    Returns:
+        The result; ``status`` is ``"failed"`` (with ``failure``) when phase 2
+        could not coordinate the arms. Whatever was found is kept.
+
+    Raises:
+        ScenarioError: Invalid input (see :func:`prepare_cell`), or an arm
+            with no collision-free path even alone (phase 1).
+    """
+    if algorithm not in ALGORITHMS:
+        raise PlannerError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+    if cell is None:
+        cell = prepare_cell(scenario, progress=progress, cache=cache)
+    scn = cell.scenario
+    n = len(cell.robots)
+    clearance = scn.planner.clearance
+    t0 = time.perf_counter()
+    # phase 1
+    phase1: list[ArmPath] = []
+    phase1_expanded: list[int] = []
+    planners = []
+    for i in range(n):
+        rp = _Replanner(cell.cspaces[i], cell.start_node[i], cell.goal_node[i], algorithm)
+        try:
+            res = rp.search()
+        except NoPathFound as exc:
+            raise _err(scn, f"robot[{i}].goal",
+                       f"no collision-free path for {scn.robots[i].name!r} from its start to its "
+                       "goal even without the other arms") from exc
+        phase1.append(_arm_path(cell, i, res.path))
+        phase1_expanded.append(res.expanded)
+        rp.expanded_total = 0
+        planners.append(rp)
+    t1 = time.perf_counter()
+    # phase 2
+    paths = list(phase1)
+    episodes = 0
+    failure: CoordinationFailure | None = None
+    protected = [
+        {cell.start_node[i], cell.goal_node[i]} for i in range(n)
+    ]
+    while True:
+        col = first_collision(cell.robots, paths, clearance, max_depth=scn.planner.max_depth)
+        if col is None:
+            break
+        names = [scn.robots[i].name for i in range(n)]
+        links = tuple(
+            (names[a], cell.robots[a].capsules[ka].name) for a, ka, _, _ in col.links
+        ) + tuple((names[b], cell.robots[b].capsules[kb].name) for _, _, b, kb in col.links)
+        if episodes >= scn.planner.max_episodes:
+            failure = CoordinationFailure(
+                "max_episodes", tuple(sorted({names[a] for p in col.pairs for a in p})),
+                col.step, links,
+                f"still colliding after {episodes} replanning episodes (max_episodes) at step "
+                f"{col.step}",
+            )
+            break
+        to_block: dict[int, Node] = {}
+        for a, b in col.pairs:
+            for arm in (a, b):
+                node = _step_node(paths[arm], col.step)
+                if node is not None and node not in protected[arm]:
+                    to_block[arm] = node
+        if not to_block:
+            involved = tuple(sorted({names[a] for p in col.pairs for a in p}))
+            failure = CoordinationFailure(
+                "deadlock", involved, col.step, links,
+                f"arms {', '.join(involved)} collide at step {col.step} where every "
+                "configuration involved is a start or goal, which is never removed "
+                f"(links {', '.join(f'{r}:{c}' for r, c in links)})",
+            )
+            break
+        episodes += 1
+        if log is not None:
+            log(f"episode {episodes}: collision at step {col.step} between "
+                + ", ".join(f"{names[a]}-{names[b]}" for a, b in col.pairs)
+                + "; removing " + ", ".join(f"{names[i]}{list(nd)}" for i, nd in to_block.items()))
+        if progress is not None:
+            progress("replanning", episodes, scn.planner.max_episodes)
+        dead = None
+        for arm, node in sorted(to_block.items()):
+            planners[arm].block(node)
+            planners[arm].episodes += 1
+            try:
+                res = planners[arm].search()
+            except NoPathFound:
+                dead = arm
+                break
+            paths[arm] = _arm_path(cell, arm, res.path)
+        if dead is not None:
+            failure = CoordinationFailure(
+                "no_path", (names[dead],), col.step, links,
+                f"{names[dead]} has no path left after removing the configurations where it "
+                f"collides with the other arms (episode {episodes}, step {col.step})",
+            )
+            break
+    t2 = time.perf_counter()
+    arms = []
+    for i in range(n):
+        rp = planners[i]
+        metrics = {
+            "replanning_episodes": rp.episodes,
+            "cspace_nodes": len(cell.cspaces[i]),
+            "cspace_nodes_final": len(cell.cspaces[i]) - len(rp.blocked),
+            "removed_nodes": len(rp.blocked),
+            "nodes_searched_last": rp.expanded_last if rp.episodes else phase1_expanded[i],
+            "nodes_searched_total": rp.expanded_total,
+            "nodes_searched_phase1": phase1_expanded[i],
+            "coordinated_length_mm": paths[i].length * 1e3,
+            "uncoordinated_length_mm": phase1[i].length * 1e3,
+            "deviation_mm": (paths[i].length - phase1[i].length) * 1e3,
+        }
+        robot = cell.robots[i]
+        arms.append(ArmPlan(
+            name=scn.robots[i].name, spec=scn.robots[i], robot=robot,
+            start=robot.ee_position(cell.start_q[i]), goal=robot.ee_position(cell.goal_q[i]),
+            path=paths[i], uncoordinated=phase1[i], metrics=metrics,
+        ))
+    timing = dict(cell.timing)
+    timing.update({"phase1_s": t1 - t0, "phase2_s": t2 - t1})
+    return PlanResult(
+        scenario=scn, algorithm=ALGORITHMS[algorithm],
+        status="coordinated" if failure is None else "failed",
+        arms=tuple(arms), episodes=episodes, failure=failure, timing=timing,
+        clearance=clearance,
+    )
+
+
+def _step_node(path: ArmPath, t: int) -> Node | None:
+    return path.nodes[min(t, len(path.nodes) - 1)]

@@ -1,0 +1,437 @@
+"""The collision-free Cartesian Cspace of one arm (Section 3.2 of the paper).
+
+The Cspace of an arm is the set of grid nodes (:class:`planner.grid.Grid`,
+shared by every arm of the cell) that its end effector reaches with a valid
+configuration, and the edges between them that it can travel.
+
+Construction (deterministic, independent of any search):
+
+1. **IK by layered flood fill.** Starting from the grid node nearest to the
+   start, nodes are solved in breadth-first layers of the 26-neighbourhood.
+   Every node of a layer is solved by damped-least-squares IK (all of the
+   layer in one batch) seeded with the configuration of its *seed parent*:
+   the solved neighbour of the previous layer with the smallest flat index.
+   So each node's configuration depends only on the inputs, never on the
+   order of evaluation or of any later search, and neighbouring nodes stay
+   on the same IK branch. The orientation of the end effector is held fixed
+   (the start's, or the scenario's) unless ``orientation="free"``. A node
+   whose IK fails is not expanded further.
+2. **Node checks.** A solved node is removed, for the first reason in this
+   order: ``unreachable`` (IK does not converge even without joint limits),
+   ``joint_limits`` (it converges only outside the limits), ``obstacle``
+   (a capsule closer than the clearance to a static obstacle),
+   ``self_collision`` (two non-adjacent capsules of the arm closer than the
+   clearance; pairs touching by construction are excluded like an SRDF
+   would), ``singular`` (|det J| below ``singularity_threshold`` for six
+   joints, manipulability sqrt(det(J J^T)) below it otherwise).
+3. **Edges.** Two kept 26-neighbours are joined when no joint changes by
+   more than ``max_joint_step`` between them (no IK branch flip) and the
+   linearly interpolated motion is certified free of obstacles and
+   self-collision by :func:`planner.motion.certify_motions`.
+
+Edge cost is the Euclidean distance between the nodes' positions [m]; the
+heuristic is the Euclidean distance to the goal, which is consistent.
+
+Default singularity threshold: 1e-3 m^3. |det J| of the Table I arm is about
+0.1-0.4 m^3 away from singularities and falls linearly with the distance to
+one (e.g. |det J| ~ 0.25 |sin theta5| m^3 near the wrist singularity), so the
+threshold removes a band of about 0.2 degrees around the wrist singularity and
+a few millimetres around the elbow and shoulder ones. Units are m^3 because J
+has three linear rows [m/rad] and three angular rows [1/rad].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots import Robot
+
+from .collision import Obstacles, pair_distances, self_collision_pairs, self_pair_levers
+from .errors import PlannerError
+from .grid import NEIGHBOR_OFFSETS, Grid
+from .motion import certify_motions
+
+__all__ = ["REMOVAL_REASONS", "ArmCspace", "CspaceOptions", "build_cspace"]
+
+REMOVAL_REASONS = ("unreachable", "joint_limits", "obstacle", "self_collision", "singular")
+
+#: The 13 offsets with a positive first non-zero component: each undirected edge once.
+_HALF = np.array([d for d in NEIGHBOR_OFFSETS if tuple(d) > (0, 0, 0)], dtype=int)
+
+
+@dataclass(frozen=True)
+class CspaceOptions:
+    """Options of the Cspace construction.
+
+    Attributes:
+        clearance: Smallest allowed SSV distance to obstacles and between
+            links [m].
+        singularity_threshold: Nodes with |det J| (or manipulability) below
+            this are removed [m^3].
+        max_joint_step: Largest change of any joint along one edge [rad].
+        orientation: ``"fixed"`` (hold the end-effector orientation) or
+            ``"free"`` (position only).
+        ik_tolerance: IK convergence threshold [m] and [rad].
+        ik_iterations: IK iteration cap per node.
+        max_depth: Bisection depth limit of the motion certificate.
+    """
+
+    clearance: float = 0.005
+    singularity_threshold: float = 1e-3
+    max_joint_step: float = math.radians(20.0)
+    orientation: str = "fixed"
+    ik_tolerance: float = 1e-10
+    ik_iterations: int = 60
+    max_depth: int = 10
+
+    def __post_init__(self) -> None:
+        """Validate."""
+        if self.orientation not in ("fixed", "free"):
+            raise PlannerError(
+                f"orientation must be 'fixed' or 'free', got {self.orientation!r}"
+            )
+        for name in ("clearance", "singularity_threshold", "max_joint_step", "ik_tolerance"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise PlannerError(f"{name} must be a non-negative number, got {v}")
+
+
+@dataclass(frozen=True)
+class ArmCspace:
+    """The Cspace of one arm: kept nodes, their configurations and edges.
+
+    It is the graph searched by :mod:`planner.search` (``neighbors``,
+    ``heuristic``). Arrays are read-only.
+
+    Attributes:
+        robot: The arm.
+        grid: The shared grid.
+        options: Construction options.
+        nodes: Kept nodes, shape (M, 3) integers.
+        q: Their configurations, shape (M, nq) [rad].
+        start_q: Configuration at the exact start position [rad].
+        rotation: Fixed end-effector orientation (3 x 3), or None.
+        evaluated: Number of grid nodes on which IK was run.
+        removed: Removed nodes per reason (:data:`REMOVAL_REASONS`).
+        edges: Number of undirected edges.
+        rejected_edges: Neighbouring kept pairs not joined, by reason
+            (``joint_step`` or ``motion``).
+        edge_rows: The edges as row pairs into :attr:`nodes`, shape (E, 2).
+    """
+
+    robot: Robot
+    grid: Grid
+    options: CspaceOptions
+    nodes: np.ndarray
+    q: np.ndarray
+    start_q: np.ndarray
+    rotation: np.ndarray | None
+    evaluated: int
+    removed: dict[str, int]
+    edges: int
+    rejected_edges: dict[str, int]
+    edge_rows: np.ndarray
+    _index: dict[tuple[int, int, int], int] = field(repr=False)
+    _adjacency: list[tuple[tuple[tuple[int, int, int], float], ...]] = field(repr=False)
+
+    # -- graph contract ---------------------------------------------------------------
+    def neighbors(self, node: tuple[int, int, int]) -> tuple[tuple[tuple[int, int, int], float], ...]:
+        """Joined neighbours of a node with edge costs [m]."""
+        return self._adjacency[self._index[node]]
+
+    def heuristic(self, node: tuple[int, int, int], goal: tuple[int, int, int]) -> float:
+        """Euclidean distance between the nodes' positions [m] (consistent)."""
+        return self.grid.resolution * math.sqrt(
+            (node[0] - goal[0]) ** 2 + (node[1] - goal[1]) ** 2 + (node[2] - goal[2]) ** 2
+        )
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Arrays that rebuild this Cspace (:func:`cspace_from_arrays`)."""
+        counts = [self.evaluated] + [self.removed[r] for r in REMOVAL_REASONS] + [
+            self.rejected_edges["joint_step"], self.rejected_edges["motion"]]
+        return {"nodes": np.asarray(self.nodes), "q": np.asarray(self.q),
+                "edges": np.asarray(self.edge_rows), "counts": np.array(counts, dtype=np.int64)}
+
+    # -- node data --------------------------------------------------------------------
+    def __contains__(self, node: object) -> bool:
+        """Whether a node is kept."""
+        return node in self._index
+
+    def __len__(self) -> int:
+        """Number of kept nodes."""
+        return len(self._index)
+
+    def row(self, node: tuple[int, int, int]) -> int:
+        """Row of a kept node in :attr:`nodes` and :attr:`q`."""
+        return self._index[node]
+
+    def config(self, node: tuple[int, int, int]) -> np.ndarray:
+        """Configuration of a kept node [rad]."""
+        return self.q[self._index[node]]
+
+    def position(self, node: tuple[int, int, int]) -> np.ndarray:
+        """World position of a node [m]."""
+        return self.grid.position(node)
+
+    def counts(self) -> dict[str, int]:
+        """Counts for the report: kept, evaluated, removed by reason, edges."""
+        return {
+            "nodes": len(self),
+            "evaluated": self.evaluated,
+            **{f"removed_{k}": v for k, v in self.removed.items()},
+            "edges": self.edges,
+        }
+
+
+ProgressFn = Callable[[int, int], None]
+
+
+def _classify_ik(
+    robot: Robot, targets: np.ndarray, seeds: np.ndarray, rotation: np.ndarray | None,
+    options: CspaceOptions,
+) -> tuple[np.ndarray, np.ndarray]:
+    """IK for a layer. Returns configurations and status (0 ok, 1 unreachable, 2 limits)."""
+    chain = robot.chain
+    res = chain.ik(
+        robot.ee_joint, robot.ee_placement, targets, seeds,
+        target_rotation=rotation, tolerance=options.ik_tolerance,
+        max_iterations=options.ik_iterations,
+    )
+    status = np.where(res.success, 0, 1)
+    fail = np.flatnonzero(~res.success)
+    if fail.size:
+        lo, hi = chain.lower, chain.upper
+        try:
+            chain.lower = np.full_like(lo, -np.inf)
+            chain.upper = np.full_like(hi, np.inf)
+            free = chain.ik(
+                robot.ee_joint, robot.ee_placement, targets[fail], seeds[fail],
+                target_rotation=rotation, tolerance=options.ik_tolerance,
+                max_iterations=options.ik_iterations,
+            )
+        finally:
+            chain.lower, chain.upper = lo, hi
+        status[fail[free.success]] = 2
+    return res.q, status
+
+
+def node_margins(
+    robot: Robot, q: np.ndarray, obstacles: Obstacles, clearance: float
+) -> np.ndarray:
+    """Margins of N configurations: (N, K + P) [m].
+
+    Columns: each capsule against all obstacles (K), then each self-collision
+    pair (P), minus the clearance.
+    """
+    seg, radii = robot.capsules_in_world(np.atleast_2d(q))
+    d_obs = obstacles.distances(seg, radii)
+    pairs = self_collision_pairs(robot)
+    d_self = pair_distances(seg, radii, seg, radii, pairs)
+    return np.concatenate([d_obs, d_self], axis=1) - clearance
+
+
+def margin_rates(robot: Robot, dq: np.ndarray) -> np.ndarray:
+    """Displacement bounds (E, K + P) [m] of the channels of :func:`node_margins`."""
+    adq = np.abs(dq)
+    pairs = self_collision_pairs(robot)
+    return np.concatenate([adq @ robot.lever_arms, adq @ self_pair_levers(robot, pairs)], axis=1)
+
+
+def check_motions(
+    robot: Robot,
+    q0: np.ndarray,
+    q1: np.ndarray,
+    obstacles: Obstacles,
+    clearance: float,
+    *,
+    margin0: np.ndarray | None = None,
+    margin1: np.ndarray | None = None,
+    max_depth: int = 10,
+) -> np.ndarray:
+    """Which linear joint motions q0[e] -> q1[e] are free of obstacles and self-collision."""
+    q0 = np.atleast_2d(q0)
+    q1 = np.atleast_2d(q1)
+    m0 = node_margins(robot, q0, obstacles, clearance) if margin0 is None else margin0
+    m1 = node_margins(robot, q1, obstacles, clearance) if margin1 is None else margin1
+    dq = q1 - q0
+
+    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return node_margins(robot, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
+
+    return certify_motions(m0, m1, margin_rates(robot, dq), margins, max_depth=max_depth).free
+
+
+def build_cspace(
+    robot: Robot,
+    grid: Grid,
+    obstacles: Obstacles,
+    start_q: np.ndarray,
+    *,
+    options: CspaceOptions | None = None,
+    rotation: np.ndarray | None = None,
+    progress: ProgressFn | None = None,
+    order_seed: int | None = None,
+) -> ArmCspace:
+    """Build the Cspace of one arm by layered flood fill from its start.
+
+    Args:
+        robot: The arm (at its base pose).
+        grid: The shared grid.
+        obstacles: Static obstacles of the cell.
+        start_q: Start configuration [rad]; the flood fill starts at the grid
+            node nearest to its end-effector position, seeded with it.
+        options: Construction options (defaults: :class:`CspaceOptions`).
+        rotation: Fixed end-effector orientation; default the start's (ignored
+            when ``options.orientation == "free"``).
+        progress: Called as ``progress(done, total_estimate)`` after each layer.
+        order_seed: If given, nodes of each layer are evaluated in a random
+            order (tests use it to show the result does not depend on order).
+
+    Returns:
+        The arm's Cspace.
+    """
+    opts = options or CspaceOptions()
+    start_q = np.asarray(start_q, dtype=float)
+    if opts.orientation == "fixed":
+        rot = robot.ee_pose(start_q)[:3, :3] if rotation is None else np.asarray(rotation, float)
+    else:
+        rot = None
+    shape = np.asarray(grid.shape)
+    size = grid.size
+    status = np.full(size, -1, dtype=np.int8)  # -1 unvisited, 0 solved, 1 unreachable, 2 limits
+    qs = np.zeros((size, robot.nq))
+    start_node = np.array(grid.nearest(robot.ee_position(start_q)))
+    layer = grid.flat(start_node[None])
+    seeds = start_q[None].copy()
+    rng = np.random.default_rng(order_seed) if order_seed is not None else None
+    evaluated = 0
+    while layer.size:
+        if rng is not None:
+            perm = rng.permutation(layer.size)
+            layer, seeds = layer[perm], seeds[perm]
+        targets = grid.position(grid.unflat(layer))
+        q_layer, st = _classify_ik(robot, targets, seeds, rot, opts)
+        qs[layer] = q_layer
+        status[layer] = st
+        evaluated += layer.size
+        if progress is not None:
+            progress(evaluated, size)
+        ok = layer[st == 0]
+        if not ok.size:
+            break
+        ok = np.sort(ok)  # seed parent = smallest flat index among solved neighbours
+        nb = grid.unflat(ok)[:, None, :] + NEIGHBOR_OFFSETS[None]  # (n, 26, 3)
+        parent = np.repeat(ok, len(NEIGHBOR_OFFSETS))
+        nb = nb.reshape(-1, 3)
+        inside = np.all((nb >= 0) & (nb < shape), axis=1)
+        nb, parent = nb[inside], parent[inside]
+        flat = grid.flat(nb)
+        fresh = status[flat] == -1
+        flat, parent = flat[fresh], parent[fresh]
+        # the first occurrence in flat order of each child comes from its smallest parent
+        order = np.lexsort((parent, flat))
+        flat, parent = flat[order], parent[order]
+        first = np.ones(flat.size, dtype=bool)
+        first[1:] = flat[1:] != flat[:-1]
+        layer, par = flat[first], parent[first]
+        seeds = qs[par]
+    solved = np.flatnonzero(status == 0)
+    removed = {r: 0 for r in REMOVAL_REASONS}
+    removed["unreachable"] = int(np.sum(status == 1))
+    removed["joint_limits"] = int(np.sum(status == 2))
+    q_solved = qs[solved]
+    # the start node's configuration is the start configuration itself when they coincide
+    margins = node_margins(robot, q_solved, obstacles, opts.clearance)
+    k = len(robot.capsules)
+    bad_obs = margins[:, :k].min(axis=1, initial=np.inf) < 0
+    bad_self = ~bad_obs & (margins[:, k:].min(axis=1, initial=np.inf) < 0)
+    _, _, jac = robot.chain.frame_jacobians(q_solved, robot.ee_joint, robot.ee_placement)
+    if robot.nq == 6:
+        measure = np.abs(np.linalg.det(jac))
+    else:
+        measure = np.sqrt(np.clip(np.linalg.det(jac @ np.transpose(jac, (0, 2, 1))), 0, None))
+    bad_sing = ~bad_obs & ~bad_self & (measure < opts.singularity_threshold)
+    removed["obstacle"] = int(bad_obs.sum())
+    removed["self_collision"] = int(bad_self.sum())
+    removed["singular"] = int(bad_sing.sum())
+    keep = ~(bad_obs | bad_self | bad_sing)
+    kept_flat = solved[keep]
+    kept_q = q_solved[keep]
+    kept_m = margins[keep]
+    nodes = grid.unflat(kept_flat)
+    row_of = np.full(size, -1, dtype=np.int64)
+    row_of[kept_flat] = np.arange(kept_flat.size)
+    # candidate edges: each kept node with its 13 "positive" neighbours
+    cand = nodes[:, None, :] + _HALF[None]
+    src = np.repeat(np.arange(nodes.shape[0]), len(_HALF))
+    cand = cand.reshape(-1, 3)
+    inside = np.all((cand >= 0) & (cand < shape), axis=1)
+    src, cand = src[inside], cand[inside]
+    dst = row_of[grid.flat(cand)]
+    has = dst >= 0
+    src, dst = src[has], dst[has]
+    dq = kept_q[dst] - kept_q[src]
+    small = np.max(np.abs(dq), axis=1) <= opts.max_joint_step
+    rejected = {"joint_step": int((~small).sum()), "motion": 0}
+    src, dst = src[small], dst[small]
+    free = check_motions(
+        robot, kept_q[src], kept_q[dst], obstacles, opts.clearance,
+        margin0=kept_m[src], margin1=kept_m[dst], max_depth=opts.max_depth,
+    )
+    rejected["motion"] = int((~free).sum())
+    src, dst = src[free], dst[free]
+    return _assemble(robot, grid, opts, nodes, kept_q, start_q, rot, evaluated, removed,
+                     rejected, src, dst)
+
+
+def _assemble(
+    robot: Robot, grid: Grid, opts: CspaceOptions, nodes: np.ndarray, q: np.ndarray,
+    start_q: np.ndarray, rot: np.ndarray | None, evaluated: int, removed: dict[str, int],
+    rejected: dict[str, int], src: np.ndarray, dst: np.ndarray,
+) -> ArmCspace:
+    """Build the adjacency lists and freeze everything."""
+    nodes = np.array(nodes, dtype=np.int64).reshape(-1, 3)
+    q = np.array(q, dtype=float).reshape(nodes.shape[0], robot.nq)
+    cost = grid.resolution * np.linalg.norm(nodes[dst] - nodes[src], axis=1)
+    node_t = [tuple(n) for n in nodes.tolist()]
+    adj: list[list[tuple[tuple[int, int, int], float]]] = [[] for _ in node_t]
+    for s, d, c in zip(src.tolist(), dst.tolist(), cost.tolist(), strict=True):
+        adj[s].append((node_t[d], c))
+        adj[d].append((node_t[s], c))
+    nodes.setflags(write=False)
+    q.setflags(write=False)
+    edges = np.stack([src, dst], axis=1).astype(np.int64)
+    edges.setflags(write=False)
+    return ArmCspace(
+        robot=robot,
+        grid=grid,
+        options=opts,
+        nodes=nodes,
+        q=q,
+        start_q=np.asarray(start_q, dtype=float),
+        rotation=rot,
+        evaluated=evaluated,
+        removed=removed,
+        edges=int(src.size),
+        rejected_edges=rejected,
+        edge_rows=edges,
+        _index={n: i for i, n in enumerate(node_t)},
+        _adjacency=[tuple(a) for a in adj],
+    )
+
+
+def cspace_from_arrays(
+    robot: Robot, grid: Grid, opts: CspaceOptions, start_q: np.ndarray,
+    rot: np.ndarray | None, arrays: dict[str, np.ndarray],
+) -> ArmCspace:
+    """Rebuild a Cspace from :meth:`ArmCspace.to_arrays` (the disk cache)."""
+    counts = arrays["counts"]
+    removed = dict(zip(REMOVAL_REASONS, (int(v) for v in counts[1:6]), strict=True))
+    rejected = {"joint_step": int(counts[6]), "motion": int(counts[7])}
+    edges = arrays["edges"]
+    return _assemble(robot, grid, opts, arrays["nodes"], arrays["q"], start_q, rot,
+                     int(counts[0]), removed, rejected, edges[:, 0], edges[:, 1])
