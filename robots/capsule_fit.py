@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 
@@ -487,8 +487,14 @@ def _elements(geo: LinkGeometry) -> _Elements:
         owner = np.repeat(np.arange(k), _CIRCLE_SIDES)
     pts = np.vstack([geo.points, corners])
     return _Elements(
-        pts, len(geo.points), owner, geo.ball_centres, geo.ball_radii,
-        geo.circle_centres, geo.circle_normals, geo.circle_radii,
+        pts,
+        len(geo.points),
+        owner,
+        geo.ball_centres,
+        geo.ball_radii,
+        geo.circle_centres,
+        geo.circle_normals,
+        geo.circle_radii,
     )
 
 
@@ -529,7 +535,7 @@ def _axis_fit(el: _Elements, u: np.ndarray, warm: Sequence[int] = ()) -> _AxisFi
     if len(el.circle_r):
         flat = np.linalg.norm(el.normals - np.outer(el.normals @ u, u), axis=1) <= _PARALLEL
     use = np.ones(len(el.pts), dtype=bool)
-    use[el.n_plain:] = ~flat[el.circle_of]
+    use[el.n_plain :] = ~flat[el.circle_of]
     p = el.pts[use] @ frame
     b = el.balls @ frame
     c = el.circles[flat] @ frame
@@ -537,7 +543,7 @@ def _axis_fit(el: _Elements, u: np.ndarray, warm: Sequence[int] = ()) -> _AxisFi
     t = np.concatenate([p[:, 2], b[:, 2], c[:, 2]])
     rho = np.concatenate([np.zeros(len(p)), el.ball_r, el.circle_r[flat]])
     is_ball = np.zeros(len(t), dtype=bool)
-    is_ball[len(p):len(p) + len(b)] = True
+    is_ball[len(p) : len(p) + len(b)] = True
     o, basis = _enclosing_circle(q, rho, warm)
     d = np.hypot(q[:, 0] - o[0], q[:, 1] - o[1])
     rb = np.where(is_ball, rho, 0.0)  # a ball shrinks the usable radius
@@ -660,9 +666,7 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
 
 
-def fit_capsules(
-    model: pin.Model, geometry_model: pin.GeometryModel
-) -> tuple[LinkCapsule, ...]:
+def fit_capsules(model: pin.Model, geometry_model: pin.GeometryModel) -> tuple[LinkCapsule, ...]:
     """One conservative capsule per link with collision geometry.
 
     Args:
@@ -681,6 +685,7 @@ def fit_capsules(
     out = []
     for geo in link_geometries(model, geometry_model):
         fit = fit_capsule(geo)
-        out.append(LinkCapsule(f"{geo.link}_fit", geo.link, geo.joint, fit.a, fit.b,
-                               fit.radius, "fit"))
+        out.append(
+            LinkCapsule(f"{geo.link}_fit", geo.link, geo.joint, fit.a, fit.b, fit.radius, "fit")
+        )
     return tuple(out)

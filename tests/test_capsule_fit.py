@@ -1,0 +1,398 @@
+"""Tests of the capsule fitting of link collision geometry (robots.capsule_fit)."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+import trimesh
+
+from robots import load_robot
+from robots.capsule_fit import (
+    LinkGeometry,
+    MeshError,
+    capsule_volume,
+    fit_capsule,
+    fit_capsules,
+    link_geometries,
+)
+from robots.capsules import LinkCapsule
+from robots.errors import RobotError
+
+MESH_ROBOTS = ("ur5", "ur10", "panda")
+
+
+def seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points (n, 3) to the segment [a, b] [m], written independently."""
+    ab = b - a
+    den = float(ab @ ab)
+    s = np.zeros(len(p)) if den == 0 else np.clip((p - a) @ ab / den, 0.0, 1.0)
+    return np.linalg.norm(p - a - s[:, None] * ab, axis=1)
+
+
+def rot_z_to(z: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit vector ``z``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def coal_capsule(cap: LinkCapsule) -> tuple[coal.Capsule, coal.Transform3s]:
+    """The capsule as a coal shape and its pose in the joint frame."""
+    axis = cap.b - cap.a
+    length = float(np.linalg.norm(axis))
+    tf = coal.Transform3s()
+    if length > 0:
+        tf.setRotation(rot_z_to(axis / length))
+    tf.setTranslation(0.5 * (cap.a + cap.b))
+    return coal.Capsule(cap.radius, length), tf
+
+
+def link_of(robot, g: pin.GeometryObject) -> str:
+    """Link name of a collision object."""
+    return robot.model.frames[g.parentFrame].name
+
+
+def file_vertices(g: pin.GeometryObject) -> np.ndarray:
+    """Mesh vertices read from the file, scaled and placed in the joint frame [m]."""
+    v = np.asarray(trimesh.load(g.meshPath, force="mesh").vertices, dtype=float)
+    v = v * np.asarray(g.meshScale).reshape(1, 3)
+    m = g.placement.homogeneous
+    return v @ m[:3, :3].T + m[:3, 3]
+
+
+def primitive_samples(g: pin.GeometryObject, n: int = 720) -> np.ndarray:
+    """Points on the extreme features of a primitive, in the joint frame [m]."""
+    s = g.geometry
+    m = g.placement.homogeneous
+    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    if isinstance(s, coal.Box):
+        h = np.asarray(s.halfSide)
+        local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+    elif isinstance(s, coal.Cylinder):
+        ring = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(n)]) * s.radius
+        local = np.vstack([ring + [0, 0, -s.halfLength], ring + [0, 0, s.halfLength]])
+    elif isinstance(s, coal.Sphere):
+        rng = np.random.default_rng(0)
+        d = rng.normal(size=(n, 3))
+        local = s.radius * d / np.linalg.norm(d, axis=1, keepdims=True)
+    else:
+        raise AssertionError(type(s))
+    return local @ m[:3, :3].T + m[:3, 3]
+
+
+@pytest.fixture(scope="module", params=MESH_ROBOTS)
+def mesh_robot(request):
+    """A mesh robot and its fitted capsules (timed)."""
+    robot = load_robot(request.param)
+    t0 = time.perf_counter()
+    caps = robot.capsules
+    return robot, caps, time.perf_counter() - t0
+
+
+def test_one_fit_capsule_per_link(mesh_robot):
+    robot, caps, _ = mesh_robot
+    links = []
+    for g in robot.geometry_model.geometryObjects:
+        if link_of(robot, g) not in links:
+            links.append(link_of(robot, g))
+    assert [c.link for c in caps] == links
+    for c in caps:
+        assert c.source == "fit"
+        assert c.name == f"{c.link}_fit"
+        assert c.radius > 0 and np.all(np.isfinite(c.a)) and np.all(np.isfinite(c.b))
+    joint = {link_of(robot, g): g.parentJoint for g in robot.geometry_model.geometryObjects}
+    assert all(c.joint == joint[c.link] for c in caps)
+
+
+def test_every_mesh_vertex_inside(mesh_robot):
+    robot, caps, _ = mesh_robot
+    by_link = {c.link: c for c in caps}
+    worst = -np.inf
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    rng = np.random.default_rng(7)
+    tiny = coal.Sphere(1e-7)
+    for g in robot.geometry_model.geometryObjects:
+        cap = by_link[link_of(robot, g)]
+        if isinstance(g.geometry, coal.BVHModelBase):
+            pts = file_vertices(g)
+        else:
+            pts = primitive_samples(g)
+        d = seg_dist(pts, cap.a, cap.b)
+        worst = max(worst, float((d - cap.radius).max()))
+        assert np.all(d <= cap.radius), (g.name, float((d - cap.radius).max()))
+        shape, tf = coal_capsule(cap)
+        for p in pts[rng.choice(len(pts), size=min(40, len(pts)), replace=False)]:
+            tp = coal.Transform3s()
+            tp.setTranslation(p)
+            res.clear()
+            assert coal.distance(tiny, tp, shape, tf, req, res) <= 0.0, (g.name, p)
+    print(f"\n{robot.name}: worst vertex distance minus radius {worst:.3e} m")
+    assert worst < 0.0
+
+
+def test_fit_is_fast(mesh_robot):
+    robot, _, elapsed = mesh_robot
+    t0 = time.perf_counter()
+    fit_capsules(robot.model, robot.geometry_model)
+    again = time.perf_counter() - t0
+    print(f"\n{robot.name}: fit {min(elapsed, again):.3f} s")
+    assert min(elapsed, again) < 2.0
+
+
+def test_volume_close_to_convex_hull(mesh_robot):
+    robot, caps, _ = mesh_robot
+    geos = {g.link: g for g in link_geometries(robot.model, robot.geometry_model)}
+    lines = []
+    for c in caps:
+        hull = trimesh.convex.convex_hull(geos[c.link].points).volume
+        ratio = capsule_volume(c.radius, c.length) / hull
+        lines.append(f"{c.link} {ratio:.2f}")
+        # The UR bases are flat plates (UR5: 0.147 x 0.184 x 0.024 m): any
+        # capsule around them has a radius of at least half the plate width.
+        limit = 6.0 if c.link == "base_link" else 4.0
+        assert ratio <= limit, (c.link, ratio)
+    print(f"\n{robot.name} capsule/hull volume: " + ", ".join(lines))
+
+
+def test_robot_capsules_are_the_fit():
+    robot = load_robot("ur5")
+    direct = fit_capsules(robot.model, robot.geometry_model)
+    assert [c.name for c in robot.capsules] == [c.name for c in direct]
+    for c, d in zip(robot.capsules, direct, strict=True):
+        assert c.joint == d.joint and c.radius == d.radius
+        np.testing.assert_array_equal(c.a, d.a)
+        np.testing.assert_array_equal(c.b, d.b)
+
+
+def _cylinder_groups(robot) -> dict[str, list[pin.GeometryObject]]:
+    out: dict[str, list[pin.GeometryObject]] = {}
+    for g in robot.geometry_model.geometryObjects:
+        out.setdefault(link_of(robot, g), []).append(g)
+    return out
+
+
+def test_panda_collision_cylinders_become_their_capsules():
+    robot = load_robot("panda_collision")
+    caps = robot.capsules
+    groups = _cylinder_groups(robot)
+    assert [c.link for c in caps] == list(groups)
+    exact = 0
+    for cap in caps:
+        objs = groups[cap.link]
+        cyl = [g for g in objs if isinstance(g.geometry, coal.Cylinder)]
+        sph = [g for g in objs if isinstance(g.geometry, coal.Sphere)]
+        # Every primitive is inside (rims sampled, spheres exact).
+        for g in objs:
+            d = seg_dist(primitive_samples(g), cap.a, cap.b)
+            assert np.all(d <= cap.radius), g.name
+        for g in sph:
+            d = seg_dist(g.placement.translation[None], cap.a, cap.b)[0]
+            assert d + g.geometry.radius <= cap.radius, g.name
+        if len(cyl) != 1 or len(sph) != 2:
+            continue  # panda_link5 and panda_link7 hold two cylinder+sphere groups
+        g = cyl[0]
+        m = g.placement.homogeneous
+        h, rad = g.geometry.halfLength, g.geometry.radius
+        ends = [m[:3, 3] - h * m[:3, 2], m[:3, 3] + h * m[:3, 2]]
+        centres = [s.placement.translation for s in sph]
+        at_ends = all(
+            min(np.linalg.norm(c - e) for e in ends) < 1e-12 and s.geometry.radius == rad
+            for c, s in zip(centres, sph, strict=True)
+        )
+        if not at_ends:
+            # panda_hand: its cylinder is turned by rpy 1.57, not pi/2, so the
+            # spheres miss the cylinder ends by 6e-5 m; the fit stays close.
+            assert cap.radius <= rad + 1e-4 and abs(cap.length - 2 * h) < 1e-3
+            continue
+        if np.linalg.norm(cap.a - ends[0]) > np.linalg.norm(cap.a - ends[1]):
+            ends.reverse()
+        np.testing.assert_allclose(cap.a, ends[0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cap.b, ends[1], rtol=0, atol=1e-9)
+        assert abs(cap.radius - rad) <= 1e-9 and cap.radius >= rad
+        assert abs(cap.length - 2 * h) <= 1e-9
+        exact += 1
+    assert exact == 8  # link0-4, link6, both fingers
+
+
+def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def _points_in_capsule(
+    rng: np.random.Generator, n: int, radius: float, length: float, surface: bool
+) -> np.ndarray:
+    """Points inside (or on the surface of) a z-capsule centred at the origin [m]."""
+    box = np.array([radius, radius, radius + 0.5 * length])
+    p = rng.uniform(-box, box, size=(20 * n, 3))
+    core = np.zeros_like(p)
+    core[:, 2] = np.clip(p[:, 2], -0.5 * length, 0.5 * length)
+    off = p - core
+    d = np.linalg.norm(off, axis=1)
+    if surface:
+        keep = d > 0.2 * radius
+        p = core[keep] + off[keep] * (radius / d[keep])[:, None]
+    else:
+        p = p[d <= radius]
+    return p[:n]
+
+
+@pytest.mark.parametrize("surface", [False, True])
+@pytest.mark.parametrize(("radius", "length"), [(0.05, 0.4), (0.08, 0.08), (0.1, 0.0)])
+def test_synthetic_capsule_refit(radius, length, surface):
+    rng = np.random.default_rng(int(1000 * radius + 10 * length) + surface)
+    rot, shift = _random_rotation(rng), rng.uniform(-0.5, 0.5, 3)
+    pts = _points_in_capsule(rng, 3000, radius, length, surface) @ rot.T + shift
+    fit = fit_capsule(LinkGeometry("synthetic", 0, points=pts))
+    assert np.all(seg_dist(pts, fit.a, fit.b) <= fit.radius)
+    known = capsule_volume(radius, length)
+    print(
+        f"\ncapsule r={radius} L={length} surface={surface}: fit/known volume "
+        f"{fit.volume / known:.4f}"
+    )
+    assert fit.volume <= 1.1 * known, fit.volume / known
+
+
+def test_random_clouds_are_enclosed():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        pts = rng.normal(size=(200, 3)) * rng.uniform(0.01, 0.5, size=3) @ _random_rotation(rng)
+        fit = fit_capsule(LinkGeometry("cloud", 0, points=pts))
+        assert np.all(seg_dist(pts, fit.a, fit.b) <= fit.radius)
+        sphere = capsule_volume(float(np.linalg.norm(pts - pts.mean(0), axis=1).max()), 0.0)
+        assert fit.volume <= sphere
+
+
+def _geometry(objs: list[tuple[str, coal.CollisionGeometry, np.ndarray]]):
+    """A one-joint model whose link ``l1`` carries the given objects."""
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j1")
+    model.addBodyFrame("l1", j, pin.SE3.Identity(), model.addJointFrame(j))
+    fid = model.getFrameId("l1")
+    gm = pin.GeometryModel()
+    for name, shape, pose in objs:
+        gm.addGeometryObject(pin.GeometryObject(name, j, fid, pin.SE3(pose), shape))
+    return model, gm
+
+
+def test_primitives_enclosed_exactly():
+    rng = np.random.default_rng(11)
+    hull_pts = rng.normal(size=(25, 3)) * 0.05
+    vec = coal.StdVec_Vec3s()
+    for p in hull_pts:
+        vec.append(p)
+    convex = coal.Convex.convexHull(vec, False, "")
+    poses = [np.eye(4) for _ in range(6)]
+    for k, pose in enumerate(poses):
+        pose[:3, :3] = _random_rotation(rng)
+        pose[:3, 3] = 0.1 * k * np.array([1.0, 0.5, -0.2])
+    shapes = [
+        coal.Box(0.1, 0.05, 0.02),
+        coal.Cylinder(0.03, 0.2),
+        coal.Sphere(0.04),
+        coal.Capsule(0.02, 0.1),
+        coal.Cone(0.05, 0.1),
+        convex,
+    ]
+    objs = [(f"o{k}", s, p) for k, (s, p) in enumerate(zip(shapes, poses, strict=True))]
+    model, gm = _geometry(objs)
+    (cap,) = fit_capsules(model, gm)
+    assert cap.link == "l1" and cap.joint == 1 and cap.name == "l1_fit"
+    ang = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    ring = np.column_stack([np.cos(ang), np.sin(ang), 0 * ang])
+    for k, (s, pose) in enumerate(zip(shapes, poses, strict=True)):
+        if isinstance(s, coal.Box):
+            local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+            local = local * np.asarray(s.halfSide)
+        elif isinstance(s, coal.Cylinder):
+            local = np.vstack([s.radius * ring + [0, 0, z] for z in (-s.halfLength, s.halfLength)])
+        elif isinstance(s, coal.Cone):
+            local = np.vstack([s.radius * ring - [0, 0, s.halfLength], [[0, 0, s.halfLength]]])
+        elif isinstance(s, coal.ConvexBase):
+            local = np.asarray(s.points())
+        else:  # sphere, capsule: the end ball centres, checked with the radius
+            h = getattr(s, "halfLength", 0.0)
+            c = np.array([[0, 0, -h], [0, 0, h]]) @ pose[:3, :3].T + pose[:3, 3]
+            assert np.all(seg_dist(c, cap.a, cap.b) + s.radius <= cap.radius), k
+            continue
+        pts = local @ pose[:3, :3].T + pose[:3, 3]
+        assert np.all(seg_dist(pts, cap.a, cap.b) <= cap.radius), k
+
+
+def test_links_without_geometry_get_no_capsule():
+    model, gm = _geometry([("box", coal.Box(0.1, 0.1, 0.1), np.eye(4))])
+    model.addJoint(1, pin.JointModelRZ(), pin.SE3.Identity(), "j2")
+    caps = fit_capsules(model, gm)
+    assert [c.link for c in caps] == ["l1"]
+    assert fit_capsules(model, pin.GeometryModel()) == ()
+
+
+def test_two_objects_on_one_link_are_fitted_together():
+    left, right = np.eye(4), np.eye(4)
+    left[:3, 3], right[:3, 3] = [-0.2, 0, 0], [0.2, 0, 0]
+    model, gm = _geometry([("a", coal.Sphere(0.05), left), ("b", coal.Sphere(0.05), right)])
+    (cap,) = fit_capsules(model, gm)
+    assert cap.radius == pytest.approx(0.05, abs=1e-9)
+    assert cap.length == pytest.approx(0.4, abs=1e-9)
+    assert abs(cap.a[0]) == pytest.approx(0.2, abs=1e-9)
+
+
+def test_missing_mesh_file_is_a_robot_error(tmp_path: Path):
+    missing = tmp_path / "nope.stl"
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j1")
+    model.addBodyFrame("l1", j, pin.SE3.Identity(), model.addJointFrame(j))
+    gm = pin.GeometryModel()
+    gm.addGeometryObject(
+        pin.GeometryObject(
+            "m", j, model.getFrameId("l1"), pin.SE3.Identity(), coal.BVHModelOBBRSS(), str(missing)
+        )
+    )
+    with pytest.raises(MeshError, match="nope.stl") as info:
+        fit_capsules(model, gm)
+    assert isinstance(info.value, RobotError) and info.value.link == "l1"
+
+
+def test_mesh_file_fallback_applies_scale(tmp_path: Path):
+    mesh = trimesh.creation.box(extents=(0.2, 0.1, 0.05))
+    path = tmp_path / "box.stl"
+    mesh.export(path)
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j1")
+    model.addBodyFrame("l1", j, pin.SE3.Identity(), model.addJointFrame(j))
+    gm = pin.GeometryModel()
+    pose = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.1), np.array([0.1, 0.0, 0.3]))
+    gm.addGeometryObject(
+        pin.GeometryObject(
+            "m",
+            j,
+            model.getFrameId("l1"),
+            pose,
+            coal.BVHModelOBBRSS(),
+            str(path),
+            np.array([2.0, 1.0, 3.0]),
+        )
+    )
+    (cap,) = fit_capsules(model, gm)
+    pts = (mesh.vertices * [2.0, 1.0, 3.0]) @ pose.rotation.T + pose.translation
+    assert np.all(seg_dist(pts, cap.a, cap.b) <= cap.radius)
+    assert cap.length > 0.25  # the 0.4 m long side (scaled) sets the axis
+
+
+def test_unbounded_shape_is_refused():
+    model, gm = _geometry([("plane", coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0), np.eye(4))])
+    with pytest.raises(RobotError, match="unbounded"):
+        fit_capsules(model, gm)
+
+
+def test_volume_formula():
+    assert capsule_volume(1.0, 0.0) == pytest.approx(4.0 / 3.0 * math.pi)
+    assert capsule_volume(0.5, 2.0) == pytest.approx(math.pi * 0.25 * 2 + 4 / 3 * math.pi / 8)
