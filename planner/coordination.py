@@ -181,13 +181,6 @@ def _err(scn: Scenario, fld: str, msg: str) -> ScenarioError:
     return ScenarioError(scn.source, fld, msg)
 
 
-def _removal_reason(cs: ArmCspace, node: Node) -> str:
-    """Why a grid node is not in a Cspace (best effort, for error messages)."""
-    if not cs.grid.contains(np.array(node))[0]:
-        return "it is outside the grid"
-    return "it was removed (unreachable, joint limits, obstacle, self-collision or singular)"
-
-
 def prepare_cell(
     scenario: Scenario,
     *,
@@ -308,10 +301,6 @@ def prepare_cell(
     goal_node: list[Node] = []
     for i, (spec, robot, cs) in enumerate(zip(scn.robots, robots, cspaces, strict=True)):
         fld = f"robot[{i}]"
-        sn = scn.grid.nearest(robot.ee_position(start_q[i]))
-        if sn not in cs:
-            raise _err(scn, f"{fld}.start", f"the grid node nearest the start {list(sn)} is not "
-                       f"in the arm's Cspace: {_removal_reason(cs, sn)}")
         if spec.goal_q is not None:
             qg = np.asarray(spec.goal_q, dtype=float)
             gpos = robot.ee_position(qg)
@@ -321,12 +310,15 @@ def prepare_cell(
         if not scn.grid.inside(gpos):
             raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
                        f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
-        gn = scn.grid.nearest(gpos)
-        if gn not in cs:
-            raise _err(scn, f"{fld}.goal", f"unreachable: the grid node nearest the goal "
-                       f"{list(gn)} is not in the arm's Cspace ({_removal_reason(cs, gn)})")
+        sn = _connect(scn, f"{fld}.start", robot, cs, obstacles, start_q[i], None, "start")
         if spec.goal_q is None:
-            res = robot.ik(gpos, rotation=cs.rotation, seed=cs.config(gn))
+            # IK at the goal, seeded by the nearest Cspace node there
+            near = [tuple(int(v) for v in n) for n in scn.grid.near(gpos)]
+            seeds = [cs.config(n) for n in near if n in cs]
+            if not seeds:
+                raise _err(scn, f"{fld}.goal", "unreachable: no grid node near the goal is in "
+                           f"the arm's Cspace ({cs.why_not(near[0]) if near else 'off grid'})")
+            res = robot.ik(gpos, rotation=cs.rotation, seed=seeds[0])
             if not res.success:
                 raise _err(scn, f"{fld}.goal", f"{list(spec.goal)} is unreachable with the fixed "
                            f"end-effector orientation (IK residual {res.position_error * 1e3:.2f} mm)")
@@ -334,14 +326,7 @@ def prepare_cell(
         m = node_margins(robot, qg, obstacles, clearance)[0]
         if m.min() < 0:
             raise _err(scn, f"{fld}.goal", _collision_text(robot, m, scn))
-        for end, qa, qb in (("start", start_q[i], cs.config(sn)), ("goal", cs.config(gn), qg)):
-            if np.max(np.abs(qb - qa)) > cs.options.max_joint_step or not check_motions(
-                robot, qa, qb, obstacles, clearance, max_depth=popts.max_depth
-            )[0]:
-                raise _err(scn, f"{fld}.{end}",
-                           f"the {end} cannot be joined to its nearest grid node {list(sn if end == 'start' else gn)}"
-                           " (joint change too large or the short connecting motion collides); "
-                           "move it or refine grid.resolution")
+        gn = _connect(scn, f"{fld}.goal", robot, cs, obstacles, qg, gpos, "goal")
         goal_q.append(qg)
         start_node.append(sn)
         goal_node.append(gn)
@@ -349,6 +334,31 @@ def prepare_cell(
     t3 = time.perf_counter()
     return Cell(scn, robots, obstacles, cspaces, start_q, goal_q, start_node, goal_node,
                 {"setup_s": (t1 - t0) + (t3 - t2), "cspace_s": t2 - t1})
+
+
+def _connect(scn: Scenario, fld: str, robot: Robot, cs: ArmCspace, obstacles: Obstacles,
+             q: np.ndarray, pos: np.ndarray | None, end: str) -> Node:
+    """The nearest Cspace node that a short certified connector joins to ``q``."""
+    pos = robot.ee_position(q) if pos is None else pos
+    near = [tuple(int(v) for v in n) for n in scn.grid.near(pos)]
+    reasons = []
+    for n in near:
+        if n not in cs:
+            reasons.append(f"{list(n)}: {cs.why_not(n)}")
+            continue
+        qn = cs.config(n)
+        a, b = (q, qn) if end == "start" else (qn, q)
+        if np.max(np.abs(b - a)) > cs.options.max_joint_step:
+            reasons.append(f"{list(n)}: joint change too large (another IK branch)")
+            continue
+        if not check_motions(robot, a, b, obstacles, cs.options.clearance,
+                             max_depth=cs.options.max_depth)[0]:
+            reasons.append(f"{list(n)}: the connecting motion collides")
+            continue
+        return n
+    raise _err(scn, fld, f"the {end} cannot be joined to any nearby grid node of the arm's "
+               f"Cspace ({'; '.join(reasons[:4]) or 'no grid node near it'}); move it or change "
+               "grid.resolution / grid.lower")
 
 
 def _collision_text(robot: Robot, margins: np.ndarray, scn: Scenario) -> str:

@@ -6,8 +6,7 @@ configuration, and the edges between them that it can travel.
 
 Construction (deterministic, independent of any search):
 
-1. **IK by layered flood fill.** Starting from the grid node nearest to the
-   start, nodes are solved in breadth-first layers of the 26-neighbourhood.
+1. **IK by layered flood fill.** Starting around the start, nodes are solved in breadth-first layers of the 26-neighbourhood.
    Every node of a layer is solved by damped-least-squares IK (all of the
    layer in one batch) seeded with the configuration of its *seed parent*:
    the solved neighbour of the previous layer with the smallest flat index.
@@ -121,6 +120,8 @@ class ArmCspace:
         rejected_edges: Neighbouring kept pairs not joined, by reason
             (``joint_step`` or ``motion``).
         edge_rows: The edges as row pairs into :attr:`nodes`, shape (E, 2).
+        status: Per grid node (flat index): -1 never reached by the flood
+            fill, 0 kept, ``1 + i`` removed for ``REMOVAL_REASONS[i]``.
     """
 
     robot: Robot
@@ -135,6 +136,7 @@ class ArmCspace:
     edges: int
     rejected_edges: dict[str, int]
     edge_rows: np.ndarray
+    status: np.ndarray
     _index: dict[tuple[int, int, int], int] = field(repr=False)
     _adjacency: list[tuple[tuple[tuple[int, int, int], float], ...]] = field(repr=False)
 
@@ -154,7 +156,8 @@ class ArmCspace:
         counts = [self.evaluated] + [self.removed[r] for r in REMOVAL_REASONS] + [
             self.rejected_edges["joint_step"], self.rejected_edges["motion"]]
         return {"nodes": np.asarray(self.nodes), "q": np.asarray(self.q),
-                "edges": np.asarray(self.edge_rows), "counts": np.array(counts, dtype=np.int64)}
+                "edges": np.asarray(self.edge_rows), "counts": np.array(counts, dtype=np.int64),
+                "status": np.asarray(self.status)}
 
     # -- node data --------------------------------------------------------------------
     def __contains__(self, node: object) -> bool:
@@ -176,6 +179,19 @@ class ArmCspace:
     def position(self, node: tuple[int, int, int]) -> np.ndarray:
         """World position of a node [m]."""
         return self.grid.position(node)
+
+    def why_not(self, node: tuple[int, int, int]) -> str:
+        """Why a node is not in this Cspace (for error messages)."""
+        if node in self._index:
+            return "it is in the Cspace"
+        if not self.grid.contains(np.array(node))[0]:
+            return "it is outside the grid"
+        st = int(self.status[self.grid.flat(np.array(node))[0]])
+        if st == -1:
+            return "the flood fill from the start never reached it (cut off by unreachable nodes)"
+        if st == 0:
+            return "it is in the Cspace"
+        return f"it was removed: {REMOVAL_REASONS[st - 1].replace('_', ' ')}"
 
     def counts(self) -> dict[str, int]:
         """Counts for the report: kept, evaluated, removed by reason, edges."""
@@ -304,9 +320,9 @@ def build_cspace(
     size = grid.size
     status = np.full(size, -1, dtype=np.int8)  # -1 unvisited, 0 solved, 1 unreachable, 2 limits
     qs = np.zeros((size, robot.nq))
-    start_node = np.array(grid.nearest(robot.ee_position(start_q)))
-    layer = grid.flat(start_node[None])
-    seeds = start_q[None].copy()
+    near = grid.near(robot.ee_position(start_q))
+    layer = np.sort(grid.flat(near))
+    seeds = np.repeat(start_q[None], layer.size, axis=0)
     rng = np.random.default_rng(order_seed) if order_seed is not None else None
     evaluated = 0
     while layer.size:
@@ -359,6 +375,10 @@ def build_cspace(
     removed["self_collision"] = int(bad_self.sum())
     removed["singular"] = int(bad_sing.sum())
     keep = ~(bad_obs | bad_self | bad_sing)
+    # per-grid-node status: -1 never reached, 0 kept, 1 + index in REMOVAL_REASONS
+    status[solved[bad_obs]] = 3
+    status[solved[bad_self]] = 4
+    status[solved[bad_sing]] = 5
     kept_flat = solved[keep]
     kept_q = q_solved[keep]
     kept_m = margins[keep]
@@ -384,14 +404,15 @@ def build_cspace(
     )
     rejected["motion"] = int((~free).sum())
     src, dst = src[free], dst[free]
+    status.setflags(write=False)
     return _assemble(robot, grid, opts, nodes, kept_q, start_q, rot, evaluated, removed,
-                     rejected, src, dst)
+                     rejected, src, dst, status)
 
 
 def _assemble(
     robot: Robot, grid: Grid, opts: CspaceOptions, nodes: np.ndarray, q: np.ndarray,
     start_q: np.ndarray, rot: np.ndarray | None, evaluated: int, removed: dict[str, int],
-    rejected: dict[str, int], src: np.ndarray, dst: np.ndarray,
+    rejected: dict[str, int], src: np.ndarray, dst: np.ndarray, status: np.ndarray,
 ) -> ArmCspace:
     """Build the adjacency lists and freeze everything."""
     nodes = np.array(nodes, dtype=np.int64).reshape(-1, 3)
@@ -419,6 +440,7 @@ def _assemble(
         edges=int(src.size),
         rejected_edges=rejected,
         edge_rows=edges,
+        status=status,
         _index={n: i for i, n in enumerate(node_t)},
         _adjacency=[tuple(a) for a in adj],
     )
@@ -433,5 +455,7 @@ def cspace_from_arrays(
     removed = dict(zip(REMOVAL_REASONS, (int(v) for v in counts[1:6]), strict=True))
     rejected = {"joint_step": int(counts[6]), "motion": int(counts[7])}
     edges = arrays["edges"]
+    status = np.array(arrays["status"], dtype=np.int8)
+    status.setflags(write=False)
     return _assemble(robot, grid, opts, arrays["nodes"], arrays["q"], start_q, rot,
-                     int(counts[0]), removed, rejected, edges[:, 0], edges[:, 1])
+                     int(counts[0]), removed, rejected, edges[:, 0], edges[:, 1], status)

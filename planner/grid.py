@@ -81,6 +81,22 @@ class Grid:
         idx = np.clip(np.rint(p).astype(int), 0, np.asarray(self.shape) - 1)
         return (int(idx[0]), int(idx[1]), int(idx[2]))
 
+    def near(self, point: object) -> np.ndarray:
+        """Nodes within sqrt(3) resolutions of a world point, nearest first, (N, 3).
+
+        Ties are broken by flat index, so the order is deterministic.
+        """
+        p = (np.asarray(point, dtype=float) - np.asarray(self.lower)) / self.resolution
+        base = np.floor(p).astype(int)
+        offs = np.array([(i, j, k) for i in (-1, 0, 1, 2) for j in (-1, 0, 1, 2)
+                         for k in (-1, 0, 1, 2)])
+        cand = base + offs
+        cand = cand[self.contains(cand)]
+        d = np.linalg.norm(cand - p, axis=1)
+        cand, d = cand[d <= math.sqrt(3) + 1e-9], d[d <= math.sqrt(3) + 1e-9]
+        order = np.lexsort((self.flat(cand) if len(cand) else np.zeros(0, int), d))
+        return cand[order]
+
     def flat(self, nodes: np.ndarray) -> np.ndarray:
         """Flat (C-order) indices of (N, 3) nodes."""
         nodes = np.atleast_2d(nodes)
