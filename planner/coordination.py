@@ -209,7 +209,8 @@ def prepare_cell(
                            ee_frame=spec.ee_frame, relative_to=scn.base_dir)
             )
         except RobotError as exc:
-            field_name = f"{fld}.ee_frame" if "frame" in type(exc).__name__.lower() else f"{fld}.arm"
+            frame_err = "frame" in type(exc).__name__.lower()
+            field_name = f"{fld}.ee_frame" if frame_err else f"{fld}.arm"
             raise _err(scn, field_name, str(exc)) from exc
         robot = robots[-1]
         for name, q in (("start_q_deg", spec.start_q), ("goal_q_deg", spec.goal_q),
@@ -225,7 +226,8 @@ def prepare_cell(
                 raise _err(
                     scn, f"{fld}.{name}",
                     f"{robot.joint_names[j]} = {math.degrees(qa[j]):.3f} deg is outside its "
-                    f"limits [{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}]"
+                    f"limits [{math.degrees(robot.lower[j]):.1f}, "
+                    f"{math.degrees(robot.upper[j]):.1f}]"
                     " deg",
                 )
     # obstacles overlapping a base (capsules on the root, which never move)
@@ -321,7 +323,8 @@ def prepare_cell(
             res = robot.ik(gpos, rotation=cs.rotation, seed=seeds[0])
             if not res.success:
                 raise _err(scn, f"{fld}.goal", f"{list(spec.goal)} is unreachable with the fixed "
-                           f"end-effector orientation (IK residual {res.position_error * 1e3:.2f} mm)")
+                           "end-effector orientation (IK residual "
+                           f"{res.position_error * 1e3:.2f} mm)")
             qg = res.q
         m = node_margins(robot, qg, obstacles, clearance)[0]
         if m.min() < 0:
@@ -381,7 +384,8 @@ def _check_arms_apart(scn: Scenario, robots: list[Robot], qs: list[np.ndarray],
             d = pair_distances(sa, ra, sb, rb)
             if d.min() < clearance:
                 raise _err(scn, f"robot[{b}].{end}",
-                           f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at their "
+                           f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at "
+                           "their "
                            f"{end} configurations (distance {d.min() * 1e3:.1f} mm < clearance "
                            f"{clearance * 1e3:.1f} mm)")
 

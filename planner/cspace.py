@@ -6,7 +6,8 @@ configuration, and the edges between them that it can travel.
 
 Construction (deterministic, independent of any search):
 
-1. **IK by layered flood fill.** Starting around the start, nodes are solved in breadth-first layers of the 26-neighbourhood.
+1. **IK by layered flood fill.** Starting around the start, nodes are solved
+   in breadth-first layers of the 26-neighbourhood.
    Every node of a layer is solved by damped-least-squares IK (all of the
    layer in one batch) seeded with the configuration of its *seed parent*:
    the solved neighbour of the previous layer with the smallest flat index.
@@ -16,8 +17,8 @@ Construction (deterministic, independent of any search):
    (the start's, or the scenario's) unless ``orientation="free"``. A node
    whose IK fails is not expanded further.
 2. **Node checks.** A solved node is removed, for the first reason in this
-   order: ``unreachable`` (IK does not converge even without joint limits),
-   ``joint_limits`` (it converges only outside the limits), ``obstacle``
+   order: ``unreachable`` (IK does not converge),
+   ``joint_limits`` (IK stalls with a joint resting on its limit), ``obstacle``
    (a capsule closer than the clearance to a static obstacle),
    ``self_collision`` (two non-adjacent capsules of the arm closer than the
    clearance; pairs touching by construction are excluded like an SRDF
@@ -55,6 +56,8 @@ from .grid import NEIGHBOR_OFFSETS, Grid
 from .motion import certify_motions
 
 __all__ = ["REMOVAL_REASONS", "ArmCspace", "CspaceOptions", "build_cspace"]
+
+Node = tuple[int, int, int]
 
 REMOVAL_REASONS = ("unreachable", "joint_limits", "obstacle", "self_collision", "singular")
 
@@ -141,7 +144,7 @@ class ArmCspace:
     _adjacency: list[tuple[tuple[tuple[int, int, int], float], ...]] = field(repr=False)
 
     # -- graph contract ---------------------------------------------------------------
-    def neighbors(self, node: tuple[int, int, int]) -> tuple[tuple[tuple[int, int, int], float], ...]:
+    def neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
         """Joined neighbours of a node with edge costs [m]."""
         return self._adjacency[self._index[node]]
 
@@ -210,28 +213,19 @@ def _classify_ik(
     robot: Robot, targets: np.ndarray, seeds: np.ndarray, rotation: np.ndarray | None,
     options: CspaceOptions,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """IK for a layer. Returns configurations and status (0 ok, 1 unreachable, 2 limits)."""
+    """IK for a layer. Returns configurations and status (0 ok, 1 unreachable, 2 limits).
+
+    A failed node whose best configuration rests on a joint limit is counted as
+    ``joint_limits`` (the limit stopped the solver), otherwise ``unreachable``.
+    """
     chain = robot.chain
     res = chain.ik(
         robot.ee_joint, robot.ee_placement, targets, seeds,
         target_rotation=rotation, tolerance=options.ik_tolerance,
         max_iterations=options.ik_iterations,
     )
-    status = np.where(res.success, 0, 1)
-    fail = np.flatnonzero(~res.success)
-    if fail.size:
-        lo, hi = chain.lower, chain.upper
-        try:
-            chain.lower = np.full_like(lo, -np.inf)
-            chain.upper = np.full_like(hi, np.inf)
-            free = chain.ik(
-                robot.ee_joint, robot.ee_placement, targets[fail], seeds[fail],
-                target_rotation=rotation, tolerance=options.ik_tolerance,
-                max_iterations=options.ik_iterations,
-            )
-        finally:
-            chain.lower, chain.upper = lo, hi
-        status[fail[free.success]] = 2
+    at_limit = np.any((res.q <= chain.lower + 1e-9) | (res.q >= chain.upper - 1e-9), axis=1)
+    status = np.where(res.success, 0, np.where(at_limit, 2, 1))
     return res.q, status
 
 

@@ -48,9 +48,10 @@ class Grid:
             raise PlannerError("grid corners need three coordinates [m]")
         if not (math.isfinite(res) and res > 0):
             raise PlannerError(f"grid resolution must be a positive length [m], got {res}")
-        if not all(math.isfinite(v) for v in lo + hi) or any(h <= l for l, h in zip(lo, hi)):
+        pairs = list(zip(lo, hi, strict=True))
+        if not all(math.isfinite(v) for v in lo + hi) or any(h <= a for a, h in pairs):
             raise PlannerError(f"grid upper corner {hi} must exceed lower corner {lo}")
-        shape = tuple(int(math.floor((h - l) / res + 1e-9)) + 1 for l, h in zip(lo, hi))
+        shape = tuple(int(math.floor((h - a) / res + 1e-9)) + 1 for a, h in pairs)
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)
         object.__setattr__(self, "resolution", res)
@@ -73,7 +74,8 @@ class Grid:
     def inside(self, point: object, *, tol: float = 1e-9) -> bool:
         """Whether a world point [m] lies inside the grid's box."""
         p = np.asarray(point, dtype=float)
-        return bool(np.all(p >= np.asarray(self.lower) - tol) and np.all(p <= np.asarray(self.upper) + tol))
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        return bool(np.all(p >= lo - tol) and np.all(p <= hi + tol))
 
     def nearest(self, point: object) -> tuple[int, int, int]:
         """The node nearest to a world point [m], clamped into the grid."""

@@ -95,7 +95,8 @@ def table_ii(results: Sequence[object]) -> str:
         state = r.status if r.failure is None else f"{r.status}: {r.failure.message}"
         lines.append(f"{r.algorithm}: {state} after {r.episodes} episodes "
                      f"(Cspace {r.timing.get('cspace_s', 0):.2f} s, phase 1 "
-                     f"{r.timing.get('phase1_s', 0):.3f} s, phase 2 {r.timing.get('phase2_s', 0):.3f} s)")
+                     f"{r.timing.get('phase1_s', 0):.3f} s, "
+                     f"phase 2 {r.timing.get('phase2_s', 0):.3f} s)")
     return "\n".join(lines)
 
 

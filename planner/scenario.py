@@ -283,7 +283,7 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
         raise c.err("grid.resolution", f"{res} m is coarser than 1 m: lengths are in metres")
     lo = c.vector(g["lower"], "grid.lower", length=True)
     hi = c.vector(g["upper"], "grid.upper", length=True)
-    if any(h <= l for l, h in zip(lo, hi, strict=True)):
+    if any(h <= a for a, h in zip(lo, hi, strict=True)):
         raise c.err("grid.upper", f"{list(hi)} must exceed grid.lower {list(lo)} on every axis")
     grid = Grid(lo, hi, res)
     if grid.size > 2_000_000:
@@ -368,7 +368,8 @@ def _obstacle(c: _Ctx, o: Any, fld: str) -> Obstacle:
     o = c.table(o, fld, _SHAPES[kind])
     for k in sorted(_SHAPES[kind]):
         if k not in o:
-            raise c.err(f"{fld}.{k}", f"missing (a {kind} needs {', '.join(sorted(_SHAPES[kind]))})")
+            needs = ", ".join(sorted(_SHAPES[kind]))
+            raise c.err(f"{fld}.{k}", f"missing (a {kind} needs {needs})")
     name = o["name"]
     if not isinstance(name, str) or not name:
         raise c.err(f"{fld}.name", "must be a non-empty string")

@@ -72,6 +72,35 @@ def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) times a fixed 3-vector, skipping zero components (faster than matmul)."""
+    out = np.zeros(m.shape[:-1])
+    for k in range(3):
+        if v[k] != 0.0:
+            out += m[..., k] * v[k]
+    return out
+
+
+def _matmat(m: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) times a fixed 3 x 3 matrix, skipping its zero entries.
+
+    Joint placements are often signed permutations (DH twists of 0, +-pi/2, pi),
+    so this is a handful of scaled copies instead of a stacked matmul.
+    """
+    out = np.zeros(m.shape)
+    for k in range(3):
+        col = out[..., k]
+        for j in range(3):
+            c = p[j, k]
+            if c == 1.0:
+                col += m[..., j]
+            elif c == -1.0:
+                col -= m[..., j]
+            elif c != 0.0:
+                col += m[..., j] * c
+    return out
+
+
 class Chain:
     """Batched forward kinematics and Jacobians of a Pinocchio model.
 
@@ -131,8 +160,8 @@ class Chain:
             par = self.parents[j]
             theta = q[:, self.idx_q[j]]
             r_par = rot[:, par]
-            r_place = r_par @ self.place_r[j]
-            pos_j = pos[:, par] + r_par @ self.place_p[j]
+            r_place = _matmat(r_par, self.place_r[j])
+            pos_j = pos[:, par] + _matvec(r_par, self.place_p[j])
             ax = self.axes[j]
             if self.revolute[j]:
                 c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
@@ -154,7 +183,7 @@ class Chain:
                     rot[:, j] = r_place @ rq
             else:
                 rot[:, j] = r_place
-                pos_j = pos_j + (r_place @ ax) * theta[:, None]
+                pos_j = pos_j + _matvec(r_place, ax) * theta[:, None]
             pos[:, j] = pos_j
         return rot, pos
 
@@ -174,7 +203,8 @@ class Chain:
         rot: np.ndarray, pos: np.ndarray, joint: int, placement: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         r_j = rot[:, joint]
-        return r_j @ placement[:3, :3], pos[:, joint] + r_j @ placement[:3, 3]
+        return (_matmat(r_j, placement[:3, :3]),
+                pos[:, joint] + _matvec(r_j, placement[:3, 3]))
 
     def frame_jacobians(
         self, q: np.ndarray, joint: int, placement: np.ndarray
@@ -190,7 +220,7 @@ class Chain:
         jac = np.zeros((n, 6, self.nq))
         j = joint
         while j > 0:
-            axis_w = rot[:, j] @ self.axes[j]
+            axis_w = _matvec(rot[:, j], self.axes[j])
             col = self.idx_q[j]
             if self.revolute[j]:
                 jac[:, :3, col] = _cross(axis_w, p_f - pos[:, j])

@@ -68,6 +68,19 @@ def _erd_names() -> tuple[str, ...]:
     return tuple(sorted(ROBOTS))
 
 
+def _erd_package_dirs() -> tuple[str, ...]:
+    """Folders that resolve example-robot-data's ``package://`` URIs."""
+    try:
+        from example_robot_data.utils import getModelPath
+    except ImportError:  # pragma: no cover
+        return ()
+    try:
+        root = Path(getModelPath(os.path.join("ur_description", "urdf", "ur5_robot.urdf")))
+    except OSError:  # pragma: no cover
+        return ()
+    return (str(root.resolve().parent.parent), str(root.resolve()))
+
+
 def known_names() -> tuple[str, ...]:
     """Every name :func:`resolve` accepts (built-in and example-robot-data)."""
     return builtin_names() + _erd_names()
@@ -108,5 +121,8 @@ def resolve(name_or_path: str | os.PathLike, *, relative_to: Path | None = None)
         path = relative_to / path
     if path.suffix.lower() == ".urdf" or path.exists() or os.sep in text or "/" in text:
         path = path.resolve()
-        return RobotSource(path.stem, path, (str(path.parent),), None)
+        dirs = [str(path.parent)] + list(_erd_package_dirs())
+        # a URDF of a built-in or example-robot-data arm keeps its usual ee frame
+        ee = next((e for n, (f, e) in BUILTIN.items() if _urdf_dir() / f == path), None)
+        return RobotSource(path.stem, path, tuple(dirs), ee)
     raise UnknownRobot(text, builtin_names() + erd)

@@ -129,6 +129,7 @@ def load_robot(
     base: np.ndarray | None = None,
     ee_frame: str | None = None,
     relative_to: Path | None = None,
+    package_dirs: tuple[str, ...] | list[str] | None = None,
 ) -> Robot:
     """Load an arm by name or URDF path.
 
@@ -138,6 +139,8 @@ def load_robot(
         base: World pose of the arm's base, 4 x 4 (default identity).
         ee_frame: End-effector frame (default: the arm's usual tool frame).
         relative_to: Folder for relative URDF paths.
+        package_dirs: Folders for ``package://`` URIs (default: the file's own
+            folder, plus example-robot-data's robots folder).
 
     Returns:
         The arm. One description loads once; every call with another ``base``
@@ -150,6 +153,10 @@ def load_robot(
         UnsupportedJoint: A joint type the planner cannot handle.
     """
     source = resolve(name_or_path, relative_to=relative_to)
+    if package_dirs is not None:
+        source = RobotSource(source.name, source.urdf,
+                             tuple(str(p) for p in package_dirs) + source.package_dirs,
+                             source.ee_frame)
     key = (str(source.urdf), ee_frame)
     desc = _CACHE.get(key)
     if desc is None:
@@ -388,10 +395,13 @@ class Robot:
         single = q.ndim == 1
         joints, a, b, r = self._capsule_arrays
         rot, pos = self.chain.joint_poses(np.atleast_2d(q))
-        rj, pj = rot[:, joints], pos[:, joints]
-        pa = np.einsum("nkij,kj->nki", rj, a) + pj
-        pb = np.einsum("nkij,kj->nki", rj, b) + pj
-        seg = np.stack([pa, pb], axis=2)
+        rj, pj = rot[:, joints], pos[:, joints]  # (N, K, 3, 3), (N, K, 3)
+        seg = np.empty(pj.shape[:2] + (2, 3))
+        for e, ends in enumerate((a, b)):
+            acc = pj.copy()
+            for j in range(3):
+                acc += rj[..., j] * ends[:, j, None]
+            seg[:, :, e] = acc
         return (seg[0] if single else seg), r
 
     def collision_objects(self, q: object) -> list[tuple[str, coal.CollisionGeometry, np.ndarray]]:

@@ -73,7 +73,8 @@ def main() -> None:
     print(f"  Jacobian (Pinocchio, 6 x 6)         {jac:9.2f}")
     print(f"  IK (DLS, position + orientation)    {ik:9.2f}")
     print(f"  batch Jacobian (numpy, per config)  {batch_jac:9.3f}")
-    print(f"  batch IK (numpy, per config)        {batch_ik:9.3f}  success {np.mean(res.success):.3f}")
+    ok = np.mean(res.success)
+    print(f"  batch IK (numpy, per config)        {batch_ik:9.3f}  success {ok:.3f}")
 
 
 if __name__ == "__main__":
