@@ -16,7 +16,7 @@ from robots import Robot
 from . import ssv
 from .ssv import Capsule, Rectangle, Sphere
 
-__all__ = ["Obstacles", "pair_distances", "self_collision_pairs", "self_pair_levers"]
+__all__ = ["Obstacles", "pair_distances", "self_collision_pairs", "self_pair_masks"]
 
 
 class Obstacles:
@@ -138,39 +138,35 @@ def self_collision_pairs(robot: Robot, *, samples: int = 400, always: float = 0.
     return out
 
 
-_LEVERS: dict[tuple, np.ndarray] = {}
+_MASKS: dict[tuple, np.ndarray] = {}
 
 
-def self_pair_levers(robot: Robot, pairs: np.ndarray) -> np.ndarray:
-    """Rate matrix W (nq, P) of self-collision pairs: ``|dq| @ W`` bounds their change.
+def self_pair_masks(robot: Robot, pairs: np.ndarray) -> np.ndarray:
+    """Which joints change the distance of each self-collision pair, (2, nq, P).
 
     A joint that moves both capsules of a pair moves them rigidly together and
     does not change their distance, so only the joints on the chain between
-    the two capsules count: for capsules i (joint Ji) and k (joint Jk), the
-    joints that are ancestors of Jk but not of Ji act on k with its lever arm
-    :attr:`robots.Robot.lever_arms`, and vice versa. Tighter than adding both
-    capsules' full displacement bounds, and still a bound [m per unit |dq|].
+    the two capsules count: for capsules i (joint Ji) and k (joint Jk),
+    ``masks[1][:, p]`` marks the joints that move k but not i (they act on k),
+    ``masks[0][:, p]`` those that move i but not k.
     """
     key = (str(robot.urdf_path), robot.ee_frame, np.asarray(pairs).tobytes())
-    hit = _LEVERS.get(key)
+    hit = _MASKS.get(key)
     if hit is not None:
         return hit
     model = robot.model
-    caps = robot.capsules
-    lever = robot.lever_arms
     anc = []
-    for c in caps:
+    for c in robot.capsules:
         mask = np.zeros(robot.nq, dtype=bool)
         j = c.joint
         while j > 0:
             mask[model.joints[j].idx_q] = True
             j = model.parents[j]
         anc.append(mask)
-    w = np.zeros((robot.nq, len(pairs)))
+    out = np.zeros((2, robot.nq, len(pairs)))
     for p, (i, k) in enumerate(np.asarray(pairs)):
-        only_k = anc[k] & ~anc[i]
-        only_i = anc[i] & ~anc[k]
-        w[:, p] = np.where(only_k, lever[:, k], 0.0) + np.where(only_i, lever[:, i], 0.0)
-    w.setflags(write=False)
-    _LEVERS[key] = w
-    return w
+        out[0, :, p] = anc[i] & ~anc[k]
+        out[1, :, p] = anc[k] & ~anc[i]
+    out.setflags(write=False)
+    _MASKS[key] = out
+    return out

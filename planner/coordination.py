@@ -457,10 +457,8 @@ def first_collision(
                 t_idx = np.arange(1, first)
                 dqa = qs[a][t_idx] - qs[a][t_idx - 1]
                 dqb = qs[b][t_idx] - qs[b][t_idx - 1]
-                la = np.abs(dqa) @ robots[a].lever_arms  # (E, Ka)
-                lb = np.abs(dqb) @ robots[b].lever_arms
-                rate = (la[:, :, None] + lb[:, None, :]).reshape(len(t_idx), -1)
                 q0a, q0b = qs[a][t_idx - 1], qs[b][t_idx - 1]
+                rate = _pair_rates(robots[a], q0a, qs[a][t_idx], robots[b], q0b, qs[b][t_idx])
 
                 def margins(idx: np.ndarray, s: np.ndarray, q0a=q0a, q0b=q0b, dqa=dqa,
                             dqb=dqb, a=a, b=b) -> np.ndarray:
@@ -495,15 +493,27 @@ def first_collision(
     return _Collision(best, tuple(pairs), tuple(links))
 
 
+def _capsule_rates(robot: Robot, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Bounds (E, K) [m] on how far each capsule moves during q0 -> q1."""
+    c = robot.motion_levers(robot.axis_distances(q0), robot.axis_distances(q1), q1 - q0)
+    return c.sum(axis=1)
+
+
+def _pair_rates(ra: Robot, q0a: np.ndarray, q1a: np.ndarray,
+                rb: Robot, q0b: np.ndarray, q1b: np.ndarray) -> np.ndarray:
+    """Rates (E, Ka * Kb) of all capsule pairs of two arms moving at once."""
+    la = _capsule_rates(ra, q0a, q1a)
+    lb = _capsule_rates(rb, q0b, q1b)
+    return (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)
+
+
 def _pair_collides_moving(robots: list[Robot], qs: list[np.ndarray], a: int, b: int, t: int,
                           clearance: float, max_depth: int) -> bool:
     q0a, q1a, q0b, q1b = qs[a][t - 1], qs[a][t], qs[b][t - 1], qs[b][t]
     sa0, ra = robots[a].capsules_in_world(np.stack([q0a, q1a]))
     sb0, rb = robots[b].capsules_in_world(np.stack([q0b, q1b]))
     m = pair_distances(sa0, ra, sb0, rb) - clearance
-    la = np.abs(q1a - q0a) @ robots[a].lever_arms
-    lb = np.abs(q1b - q0b) @ robots[b].lever_arms
-    rate = (la[:, None] + lb[None, :]).reshape(1, -1)
+    rate = _pair_rates(robots[a], q0a[None], q1a[None], robots[b], q0b[None], q1b[None])
 
     def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
         ca = robots[a].capsules_in_world(q0a[None] + s[:, None] * (q1a - q0a)[None])

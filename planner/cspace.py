@@ -43,6 +43,7 @@ has three linear rows [m/rad] and three angular rows [1/rad].
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -50,7 +51,7 @@ import numpy as np
 
 from robots import Robot
 
-from .collision import Obstacles, pair_distances, self_collision_pairs, self_pair_levers
+from .collision import Obstacles, pair_distances, self_collision_pairs, self_pair_masks
 from .errors import PlannerError
 from .grid import NEIGHBOR_OFFSETS, Grid
 from .motion import certify_motions
@@ -84,7 +85,7 @@ class CspaceOptions:
 
     clearance: float = 0.005
     singularity_threshold: float = 1e-3
-    max_joint_step: float = math.radians(20.0)
+    max_joint_step: float = math.radians(30.0)
     orientation: str = "fixed"
     ik_tolerance: float = 1e-10
     ik_iterations: int = 60
@@ -125,6 +126,11 @@ class ArmCspace:
         edge_rows: The edges as row pairs into :attr:`nodes`, shape (E, 2).
         status: Per grid node (flat index): -1 never reached by the flood
             fill, 0 kept, ``1 + i`` removed for ``REMOVAL_REASONS[i]``.
+        removed_flat: Flat indices of the nodes with a valid IK solution that
+            were removed (obstacle, self-collision, singular).
+        removed_q: Their configurations [rad], for inspection and tests.
+        timing: Wall time of the construction steps [s] (``ik``, ``nodes``,
+            ``edges``, ``assemble``); empty when read from the cache.
     """
 
     robot: Robot
@@ -142,6 +148,9 @@ class ArmCspace:
     status: np.ndarray
     _index: dict[tuple[int, int, int], int] = field(repr=False)
     _adjacency: list[tuple[tuple[tuple[int, int, int], float], ...]] = field(repr=False)
+    removed_flat: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
+    removed_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    timing: dict[str, float] = field(default_factory=dict, repr=False)
 
     # -- graph contract ---------------------------------------------------------------
     def neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
@@ -160,7 +169,8 @@ class ArmCspace:
             self.rejected_edges["joint_step"], self.rejected_edges["motion"]]
         return {"nodes": np.asarray(self.nodes), "q": np.asarray(self.q),
                 "edges": np.asarray(self.edge_rows), "counts": np.array(counts, dtype=np.int64),
-                "status": np.asarray(self.status)}
+                "status": np.asarray(self.status), "removed_flat": self.removed_flat,
+                "removed_q": self.removed_q}
 
     # -- node data --------------------------------------------------------------------
     def __contains__(self, node: object) -> bool:
@@ -244,11 +254,37 @@ def node_margins(
     return np.concatenate([d_obs, d_self], axis=1) - clearance
 
 
-def margin_rates(robot: Robot, dq: np.ndarray) -> np.ndarray:
-    """Displacement bounds (E, K + P) [m] of the channels of :func:`node_margins`."""
-    adq = np.abs(dq)
+def margin_rates(
+    robot: Robot,
+    q0: np.ndarray,
+    q1: np.ndarray,
+    rho0: np.ndarray | None = None,
+    rho1: np.ndarray | None = None,
+    *,
+    chunk: int = 20000,
+) -> np.ndarray:
+    """Displacement bounds (E, K + P) [m] of the channels of :func:`node_margins`.
+
+    Capsule channels: every joint's bound from :meth:`robots.Robot.motion_levers`
+    (uses the actual distances of the capsules from the joint axes at both
+    ends). Self-collision pairs: only the joints between the two capsules
+    count (:func:`planner.collision.self_pair_levers` explains why).
+    """
     pairs = self_collision_pairs(robot)
-    return np.concatenate([adq @ robot.lever_arms, adq @ self_pair_levers(robot, pairs)], axis=1)
+    masks = self_pair_masks(robot, pairs)  # (2, nq, P)
+    out = []
+    for lo in range(0, q0.shape[0], chunk):
+        a, b = q0[lo:lo + chunk], q1[lo:lo + chunk]
+        r0 = robot.axis_distances(a) if rho0 is None else rho0[lo:lo + chunk]
+        r1 = robot.axis_distances(b) if rho1 is None else rho1[lo:lo + chunk]
+        c = robot.motion_levers(r0, r1, b - a)  # (e, nq, K)
+        caps = c.sum(axis=1)
+        pair = (np.einsum("ejp,jp->ep", c[:, :, pairs[:, 0]], masks[0])
+                + np.einsum("ejp,jp->ep", c[:, :, pairs[:, 1]], masks[1]))
+        out.append(np.concatenate([caps, pair], axis=1))
+    if not out:
+        return np.zeros((0, len(robot.capsules) + len(pairs)))
+    return np.concatenate(out, axis=0)
 
 
 def check_motions(
@@ -260,6 +296,8 @@ def check_motions(
     *,
     margin0: np.ndarray | None = None,
     margin1: np.ndarray | None = None,
+    rho0: np.ndarray | None = None,
+    rho1: np.ndarray | None = None,
     max_depth: int = 10,
 ) -> np.ndarray:
     """Which linear joint motions q0[e] -> q1[e] are free of obstacles and self-collision."""
@@ -272,7 +310,8 @@ def check_motions(
     def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
         return node_margins(robot, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
 
-    return certify_motions(m0, m1, margin_rates(robot, dq), margins, max_depth=max_depth).free
+    rate = margin_rates(robot, q0, q1, rho0, rho1)
+    return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
 
 
 def build_cspace(
@@ -319,6 +358,7 @@ def build_cspace(
     seeds = np.repeat(start_q[None], layer.size, axis=0)
     rng = np.random.default_rng(order_seed) if order_seed is not None else None
     evaluated = 0
+    t0 = time.perf_counter()
     while layer.size:
         if rng is not None:
             perm = rng.permutation(layer.size)
@@ -349,6 +389,7 @@ def build_cspace(
         first[1:] = flat[1:] != flat[:-1]
         layer, par = flat[first], parent[first]
         seeds = qs[par]
+    t1 = time.perf_counter()
     solved = np.flatnonzero(status == 0)
     removed = {r: 0 for r in REMOVAL_REASONS}
     removed["unreachable"] = int(np.sum(status == 1))
@@ -377,6 +418,7 @@ def build_cspace(
     kept_q = q_solved[keep]
     kept_m = margins[keep]
     nodes = grid.unflat(kept_flat)
+    t2 = time.perf_counter()
     row_of = np.full(size, -1, dtype=np.int64)
     row_of[kept_flat] = np.arange(kept_flat.size)
     # candidate edges: each kept node with its 13 "positive" neighbours
@@ -392,15 +434,23 @@ def build_cspace(
     small = np.max(np.abs(dq), axis=1) <= opts.max_joint_step
     rejected = {"joint_step": int((~small).sum()), "motion": 0}
     src, dst = src[small], dst[small]
+    rho = robot.axis_distances(kept_q)
     free = check_motions(
         robot, kept_q[src], kept_q[dst], obstacles, opts.clearance,
-        margin0=kept_m[src], margin1=kept_m[dst], max_depth=opts.max_depth,
+        margin0=kept_m[src], margin1=kept_m[dst], rho0=rho[src], rho1=rho[dst],
+        max_depth=opts.max_depth,
     )
     rejected["motion"] = int((~free).sum())
     src, dst = src[free], dst[free]
+    t3 = time.perf_counter()
     status.setflags(write=False)
-    return _assemble(robot, grid, opts, nodes, kept_q, start_q, rot, evaluated, removed,
-                     rejected, src, dst, status)
+    cs = _assemble(robot, grid, opts, nodes, kept_q, start_q, rot, evaluated, removed,
+                   rejected, src, dst, status)
+    object.__setattr__(cs, "removed_flat", solved[~keep])
+    object.__setattr__(cs, "removed_q", q_solved[~keep])
+    object.__setattr__(cs, "timing", {"ik": t1 - t0, "nodes": t2 - t1, "edges": t3 - t2,
+                                      "assemble": time.perf_counter() - t3})
+    return cs
 
 
 def _assemble(
@@ -451,5 +501,8 @@ def cspace_from_arrays(
     edges = arrays["edges"]
     status = np.array(arrays["status"], dtype=np.int8)
     status.setflags(write=False)
-    return _assemble(robot, grid, opts, arrays["nodes"], arrays["q"], start_q, rot,
-                     int(counts[0]), removed, rejected, edges[:, 0], edges[:, 1], status)
+    cs = _assemble(robot, grid, opts, arrays["nodes"], arrays["q"], start_q, rot,
+                   int(counts[0]), removed, rejected, edges[:, 0], edges[:, 1], status)
+    object.__setattr__(cs, "removed_flat", np.asarray(arrays["removed_flat"]))
+    object.__setattr__(cs, "removed_q", np.asarray(arrays["removed_q"]))
+    return cs

@@ -118,7 +118,7 @@ class PlannerOptions:
     clearance: float = 0.005
     max_episodes: int = 100
     singularity_threshold: float = 1e-3
-    max_joint_step_deg: float = 20.0
+    max_joint_step_deg: float = 30.0
     max_depth: int = 10
 
 
@@ -295,7 +295,7 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
         max_episodes=_int(c, p.get("max_episodes", 100), "planner.max_episodes", 1),
         singularity_threshold=c.number(p.get("singularity_threshold", 1e-3),
                                        "planner.singularity_threshold", nonneg=True),
-        max_joint_step_deg=c.number(p.get("max_joint_step_deg", 20.0),
+        max_joint_step_deg=c.number(p.get("max_joint_step_deg", 30.0),
                                     "planner.max_joint_step_deg", positive=True),
         max_depth=_int(c, p.get("max_depth", 10), "planner.max_depth", 1),
     )

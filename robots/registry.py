@@ -42,12 +42,15 @@ class RobotSource:
         urdf: Absolute path of the URDF file.
         package_dirs: Folders that ``package://`` URIs resolve against.
         ee_frame: Default end-effector frame, or None to pick the deepest frame.
+        srdf: The arm's SRDF (its ``disable_collisions`` pairs are honoured),
+            or None.
     """
 
     name: str
     urdf: Path
     package_dirs: tuple[str, ...]
     ee_frame: str | None
+    srdf: Path | None = None
 
 
 def _urdf_dir() -> Path:
@@ -114,8 +117,12 @@ def resolve(name_or_path: str | os.PathLike, *, relative_to: Path | None = None)
         sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
         root = getModelPath(sub)
         urdf = Path(root, sub).resolve()
+        srdf = None
+        if getattr(loader, "srdf_filename", ""):
+            cand = Path(root, loader.path, loader.srdf_subpath, loader.srdf_filename).resolve()
+            srdf = cand if cand.is_file() else None
         return RobotSource(text, urdf, (str(Path(root).resolve().parent.parent),
-                                        str(Path(root).resolve())), ERD_EE.get(text))
+                                        str(Path(root).resolve())), ERD_EE.get(text), srdf)
     path = Path(text)
     if relative_to is not None and not path.is_absolute():
         path = relative_to / path

@@ -450,17 +450,99 @@ class Robot:
         out.setflags(write=False)
         return out
 
+    def axis_distances(self, q: np.ndarray) -> np.ndarray:
+        """Distance from each joint axis to the farthest point of each capsule.
+
+        Args:
+            q: Configurations (N, nq).
+
+        Returns:
+            (N, nq, K) [m]: for revolute joint j the largest distance of capsule
+            k's core segment from the axis line of j (a convex function along
+            the segment, so attained at an end point); 1 for prismatic joints;
+            0 where joint j does not move capsule k.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        joints, a, b, _ = self._capsule_arrays
+        rot, pos = self.chain.joint_poses(q)
+        seg, _ = self.capsules_in_world(q)  # (N, K, 2, 3)
+        out = np.zeros((q.shape[0], self.nq, len(joints)))
+        moves = self.lever_arms > 0  # (nq, K)
+        model = self.model
+        for j in range(1, model.njoints):
+            iq = model.joints[j].idx_q
+            if not moves[iq].any():
+                continue
+            if not self.chain.revolute[j]:
+                out[:, iq, moves[iq]] = 1.0
+                continue
+            u = np.einsum("nij,j->ni", rot[:, j], self.chain.axes[j])  # (N, 3)
+            rel = seg - pos[:, j][:, None, None, :]  # (N, K, 2, 3)
+            along = np.einsum("nkei,ni->nke", rel, u)
+            perp2 = np.einsum("nkei,nkei->nke", rel, rel) - along**2
+            dist = np.sqrt(np.maximum(perp2, 0.0)).max(axis=2)  # (N, K)
+            out[:, iq] = np.where(moves[iq], dist, 0.0)
+        return out
+
+    @cached_property
+    def _after(self) -> np.ndarray:
+        """after[j, j'] is True when joint j' lies strictly between joint j and the tip."""
+        model = self.model
+        after = np.zeros((self.nq, self.nq), dtype=bool)
+        for jp in range(1, model.njoints):
+            j = model.parents[jp]
+            while j > 0:
+                after[model.joints[j].idx_q, model.joints[jp].idx_q] = True
+                j = model.parents[j]
+        return after
+
+    def motion_levers(self, rho0: np.ndarray, rho1: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Per-joint bounds on how far each capsule moves during linear joint motions.
+
+        For the motion q0 -> q0 + dq, the distance of capsule k from joint j's
+        axis at any point of the motion is at most ``(rho0 + rho1) / 2 + X / 2``
+        where ``rho0``, ``rho1`` are that distance at both ends
+        (:meth:`axis_distances`) and ``X = sum over joints j' after j of
+        |dq_j'| lever_arms[j', k]`` bounds how much the joints beyond j can
+        change it; :attr:`lever_arms` bounds it too, and the smaller bound is
+        used. So joint j moves capsule k by at most ``|dq_j|`` times that.
+
+        Args:
+            rho0: :meth:`axis_distances` at the start configurations, (E, nq, K).
+            rho1: The same at the end configurations, (E, nq, K).
+            dq: Joint changes (E, nq).
+
+        Returns:
+            (E, nq, K) [m]; summing over joints bounds each capsule's motion.
+        """
+        adq = np.abs(dq)
+        lever = self.lever_arms  # (nq, K)
+        # X[e, j, k] = sum_j' after[j, j'] |dq_j'| lever[j', k]
+        w = self._after.T[:, :, None] * lever[:, None, :]  # w[l, j, k]
+        x = (adq @ w.reshape(self.nq, -1)).reshape(adq.shape[0], self.nq, -1)
+        prismatic = np.zeros(self.nq, dtype=bool)
+        for j in range(1, self.model.njoints):
+            prismatic[self.model.joints[j].idx_q] = not self.chain.revolute[j]
+        # both the refined distance and the configuration-free lever bound hold
+        c = adq[:, :, None] * np.minimum(0.5 * (rho0 + rho1) + 0.5 * x, lever[None])
+        if prismatic.any():
+            c[:, prismatic] = adq[:, prismatic, None] * (lever[prismatic] > 0)
+        return c
+
     @cached_property
     def self_pair_candidates(self) -> np.ndarray:
         """Capsule index pairs (i, j), i < j, that may self-collide by topology.
 
         Excludes capsules on the same joint and on adjacent joints (parent and
-        child), like an SRDF's ``Adjacent`` entries. Pairs that touch in every
+        child), like an SRDF's ``Adjacent`` entries, and the link pairs the
+        arm's own SRDF disables (example-robot-data ships one for UR arms and
+        Panda), when it has one. Pairs that touch in every
         configuration are removed on top of this by the planner
         (:func:`planner.collision.self_collision_pairs`), which owns distances.
         """
         caps = self.capsules
         parents = self.model.parents
+        disabled = _srdf_disabled(self._d.source.srdf)
         out = [
             (i, j)
             for i in range(len(caps))
@@ -468,6 +550,7 @@ class Robot:
             if caps[i].joint != caps[j].joint
             and parents[caps[i].joint] != caps[j].joint
             and parents[caps[j].joint] != caps[i].joint
+            and frozenset((caps[i].link, caps[j].link)) not in disabled
         ]
         arr = np.array(out, dtype=int).reshape(-1, 2)
         arr.setflags(write=False)
@@ -476,3 +559,19 @@ class Robot:
     def __repr__(self) -> str:
         """Name, joints and base position."""
         return f"Robot({self.name!r}, nq={self.nq}, base_xyz={self.base[:3, 3].tolist()})"
+
+
+def _srdf_disabled(srdf: Path | None) -> set[frozenset[str]]:
+    """Link pairs an SRDF disables (``<disable_collisions link1= link2=/>``)."""
+    if srdf is None:
+        return set()
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(srdf).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise URDFError(srdf, f"cannot read the SRDF: {exc}") from exc
+    return {
+        frozenset((e.get("link1", ""), e.get("link2", "")))
+        for e in root.iter("disable_collisions")
+    }

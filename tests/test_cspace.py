@@ -1,0 +1,208 @@
+"""The collision-free Cartesian Cspace of one arm.
+
+Oracles: forward kinematics (Pinocchio, not the batched kernels that built
+the Cspace), coal distances between the capsules and obstacles, |det J| from
+Pinocchio, and a rebuild in another evaluation order.
+"""
+
+import math
+
+import coal
+import numpy as np
+import pytest
+
+from planner.cache import CspaceCache
+from planner.collision import Obstacles, self_collision_pairs
+from planner.cspace import REMOVAL_REASONS, CspaceOptions, build_cspace
+from planner.grid import Grid
+from planner.search import astar
+from planner.ssv import Rectangle, Sphere
+from robots import load_robot, pose_from_xyz_rpy
+
+SEED_Q = np.radians([180.4, 85.5, -70.1, -127.5, -84.9, -91.5])
+START = np.array([-0.403946, 0.0760782, 1.27503])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))
+
+
+@pytest.fixture(scope="module")
+def obstacles():
+    rect = Rectangle.from_block([0.0, 0.35, 0.95], np.eye(3), [0.05, 0.025, 0.005])
+    return Obstacles([Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025), rect])
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return Grid((-0.5, -0.1, 0.55), (0.45, 0.45, 1.35), 0.06)
+
+
+@pytest.fixture(scope="module")
+def start_q(arm):
+    res = arm.ik(START, seed=SEED_Q, restarts=0)
+    assert res.success
+    return res.q
+
+
+@pytest.fixture(scope="module")
+def cspace(arm, grid, obstacles, start_q):
+    return build_cspace(arm, grid, obstacles, start_q)
+
+
+def coal_capsule(seg, radius):
+    axis = seg[1] - seg[0]
+    length = float(np.linalg.norm(axis))
+    tf = coal.Transform3s()
+    if length > 1e-12:
+        z = axis / length
+        helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
+        x = np.cross(helper, z)
+        x /= np.linalg.norm(x)
+        tf.setRotation(np.column_stack([x, np.cross(z, x), z]))
+    tf.setTranslation(0.5 * (seg[0] + seg[1]))
+    return coal.Capsule(radius, length), tf
+
+
+def coal_obstacle(shape):
+    tf = coal.Transform3s()
+    if isinstance(shape, Sphere):
+        tf.setTranslation(shape.center)
+        return coal.Sphere(shape.radius), tf
+    box = coal.Box(2 * shape.half_extents[0], 2 * shape.half_extents[1], 0.0)
+    box.setSweptSphereRadius(shape.radius)
+    tf.setRotation(np.asarray(shape.rotation))
+    tf.setTranslation(shape.center)
+    return box, tf
+
+
+def coal_distance(g0, t0, g1, t1):
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = 1e-10
+    return coal.distance(g0, t0, g1, t1, req, coal.DistanceResult())
+
+
+def test_counts_add_up(cspace, grid):
+    assert len(cspace) > 300
+    assert cspace.evaluated == len(cspace) + sum(cspace.removed.values())
+    assert cspace.evaluated <= grid.size
+    assert set(cspace.removed) == set(REMOVAL_REASONS)
+    st = np.asarray(cspace.status)
+    assert np.sum(st == 0) == len(cspace)
+    for i, reason in enumerate(REMOVAL_REASONS, start=1):
+        assert np.sum(st == i) == cspace.removed[reason]
+    assert cspace.removed["obstacle"] > 0  # the obstacles are in the arm's way
+
+
+def test_kept_nodes_reproduce_their_grid_points_within_limits(cspace, arm, grid):
+    for node, q in zip(cspace.nodes, cspace.q, strict=True):
+        assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
+        assert np.linalg.norm(arm.ee_position(q) - grid.position(node)) <= 1e-6
+
+
+def test_fixed_orientation_is_held(cspace, arm, start_q):
+    r0 = arm.ee_pose(start_q)[:3, :3]
+    for q in cspace.q[::7]:
+        assert np.linalg.norm(arm.ee_pose(q)[:3, :3] - r0) <= 1e-6
+
+
+def test_no_kept_node_collides_by_coal(cspace, arm, obstacles):
+    clearance = cspace.options.clearance
+    obs = [coal_obstacle(s) for s in obstacles.shapes]
+    pairs = self_collision_pairs(arm)
+    worst = np.inf
+    for q in cspace.q[::3]:
+        seg, radii = arm.capsules_in_world(q)
+        caps = [coal_capsule(seg[k], radii[k]) for k in range(len(radii))]
+        for g, t in caps:
+            for go, to in obs:
+                worst = min(worst, coal_distance(g, t, go, to))
+        for i, j in pairs:
+            worst = min(worst, coal_distance(*caps[i], *caps[j]))
+    assert worst >= clearance - 1e-7
+
+
+def test_obstacle_removals_really_collide(cspace, arm, obstacles, grid):
+    obs = [coal_obstacle(s) for s in obstacles.shapes]
+    st = np.asarray(cspace.status)[cspace.removed_flat]
+    hit = cspace.removed_q[st == 1 + REMOVAL_REASONS.index("obstacle")]
+    assert len(hit) > 0
+    for q in hit[::5]:
+        seg, radii = arm.capsules_in_world(q)
+        d = min(
+            coal_distance(*coal_capsule(seg[k], radii[k]), go, to)
+            for k in range(len(radii)) for go, to in obs
+        )
+        assert d < cspace.options.clearance + 1e-7
+
+
+def test_singular_nodes_have_small_determinant(arm, grid, start_q):
+    # a loose threshold makes some nodes singular; they must really be below it
+    opts = CspaceOptions(singularity_threshold=0.02)
+    cs = build_cspace(arm, grid, Obstacles([]), start_q, options=opts)
+    st = np.asarray(cs.status)[cs.removed_flat]
+    sing = cs.removed_q[st == 1 + REMOVAL_REASONS.index("singular")]
+    assert len(sing) > 0
+    for q in sing:
+        assert abs(arm.jacobian_det(q)) < 0.02
+    for q in cs.q[::5]:
+        assert abs(arm.jacobian_det(q)) >= 0.02
+
+
+def test_edges_respect_the_joint_step_and_are_symmetric(cspace):
+    lim = cspace.options.max_joint_step
+    for node in map(tuple, cspace.nodes[::4]):
+        for nb, cost in cspace.neighbors(node):
+            assert np.max(np.abs(cspace.config(nb) - cspace.config(node))) <= lim + 1e-12
+            d = np.asarray(nb) - np.asarray(node)
+            assert np.max(np.abs(d)) == 1
+            assert cost == pytest.approx(cspace.grid.resolution * np.linalg.norm(d), abs=1e-12)
+            assert any(n == node and c == cost for n, c in cspace.neighbors(nb))
+            assert cspace.heuristic(node, nb) <= cost + 1e-15
+
+
+def test_same_cspace_whatever_the_construction_order(cspace, arm, grid, obstacles, start_q):
+    other = build_cspace(arm, grid, obstacles, start_q, order_seed=7)
+    assert len(other) == len(cspace)
+    order_a = np.lexsort(cspace.nodes.T)
+    order_b = np.lexsort(other.nodes.T)
+    np.testing.assert_array_equal(cspace.nodes[order_a], other.nodes[order_b])
+    np.testing.assert_array_equal(cspace.q[order_a], other.q[order_b])
+    assert other.edges == cspace.edges
+    assert other.removed == cspace.removed
+
+
+def test_search_runs_on_the_cspace(cspace, arm, grid):
+    start = tuple(int(v) for v in grid.near(arm.ee_position(cspace.start_q))[0])
+    assert start in cspace
+    seen, todo = {start}, [start]
+    while todo:
+        for nb, _ in cspace.neighbors(todo.pop()):
+            if nb not in seen:
+                seen.add(nb)
+                todo.append(nb)
+    assert len(seen) > 0.9 * len(cspace)
+    goal = max(seen, key=lambda n: cspace.heuristic(start, n))
+    res = astar(cspace, start, goal)
+    assert res.path[0] == start and res.path[-1] == goal
+    assert res.cost >= cspace.heuristic(start, goal) - 1e-12
+
+
+def test_cache_round_trip_and_invalidation(tmp_path, arm, grid, obstacles, start_q, cspace):
+    cache = CspaceCache(tmp_path)
+    opts = cspace.options
+    a = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    b = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    assert (cache.misses, cache.hits) == (1, 1)
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.edges == b.edges and a.removed == b.removed
+    node = tuple(int(v) for v in a.nodes[0])
+    assert a.neighbors(node) == b.neighbors(node)
+    moved = Obstacles(list(obstacles.shapes[:-1]) + [Sphere([0.0, 0.3, 1.0], 0.03)])
+    c = cache.get_or_build(arm, grid, moved, start_q, opts, cspace.rotation)
+    assert cache.misses == 2
+    assert c.removed != a.removed or not np.array_equal(c.nodes, a.nodes)
+    assert len(list(tmp_path.glob("*.npz"))) == 2
+    assert not list(tmp_path.glob(".*"))  # no temp files left
