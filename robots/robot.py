@@ -318,31 +318,70 @@ class Robot:
             The configuration and residuals; ``success`` is False instead of a
             wrong answer when the target is out of reach or outside the limits.
         """
-        p = np.asarray(position, dtype=float).reshape(1, 3)
         s = self.neutral() if seed is None else self._check_q(seed)
         rot = None if rotation is None else np.asarray(rotation, dtype=float)
-        seeds = s[None]
-        res = self.chain.ik(self._d.ee_joint, self._d.ee_placement, p, seeds,
-                            target_rotation=rot, tolerance=tolerance,
-                            max_iterations=max_iterations)
-        if not res.success[0] and restarts > 0:
+        seeds = [s]
+        if restarts > 0:
             rng = np.random.default_rng(0)
-            seeds = np.vstack([s[None], rng.uniform(self.lower, self.upper, (restarts, self.nq))])
-            res = self.chain.ik(self._d.ee_joint, self._d.ee_placement,
-                                np.repeat(p, len(seeds), axis=0), seeds, target_rotation=rot,
-                                tolerance=tolerance, max_iterations=max_iterations)
-        ok = np.flatnonzero(res.success)
-        if ok.size:  # the successful answer nearest the seed
-            best = ok[np.argmin(np.abs(res.q[ok] - s).sum(axis=1))]
-        else:
-            best = int(np.argmin(res.position_error + res.rotation_error))
-        return IKResult(
-            res.q[best].copy(),
-            bool(res.success[best]),
-            float(res.position_error[best]),
-            float(res.rotation_error[best]),
-            res.iterations,
-        )
+            seeds += list(rng.uniform(self.lower, self.upper, (restarts, self.nq)))
+        best: IKResult | None = None
+        found: list[IKResult] = []
+        for k, s0 in enumerate(seeds):
+            res = self._ik_once(position, rot, s0, tolerance, max_iterations)
+            if res.success:
+                found.append(res)
+                if k == 0:
+                    break
+            elif best is None or (res.position_error + res.rotation_error
+                                  < best.position_error + best.rotation_error):
+                best = res
+            if k >= 1 and found:
+                break
+        if found:  # the successful answer nearest the seed
+            return min(found, key=lambda r: float(np.abs(r.q - s).sum()))
+        assert best is not None
+        return best
+
+    def _ik_once(
+        self, position: object, rotation: np.ndarray | None, seed: np.ndarray,
+        tolerance: float, max_iterations: int, damping: float = 1e-6, max_step: float = 0.3,
+    ) -> IKResult:
+        """One damped-least-squares run with Pinocchio (the same iteration as
+        :meth:`robots.chain.Chain.ik`, which does it for many targets at once)."""
+        model, data, fid = self.model, self.data, self._d.ee_fid
+        rb, tb = self.base[:3, :3], self.base[:3, 3]
+        p_target = rb.T @ (np.asarray(position, dtype=float).reshape(3) - tb)
+        r_target = None if rotation is None else rb.T @ rotation
+        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+        q = np.clip(np.asarray(seed, dtype=float), lo, hi)
+        m = 3 if r_target is None else 6
+        eye = np.eye(m) * damping**2
+        history: list[float] = []
+        e_p = e_r = 0.0
+        it = 0
+        for it in range(1, max_iterations + 1):  # noqa: B007
+            jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+            pose = pin.updateFramePlacement(model, data, fid)
+            err_p = p_target - pose.translation
+            e_p = float(np.linalg.norm(err_p))
+            if r_target is None:
+                err, jm, e_r = err_p, jac[:3], 0.0
+            else:
+                err_r = pin.log3(r_target @ pose.rotation.T)
+                e_r = float(np.linalg.norm(err_r))
+                err, jm = np.concatenate([err_p, err_r]), jac
+            if e_p <= tolerance and e_r <= tolerance:
+                break
+            history.append(e_p + e_r)
+            if len(history) > 8 and history[-1] > 0.5 * history[-9]:
+                break  # stalled: out of reach or stuck on a limit
+            dq = jm.T @ np.linalg.solve(jm @ jm.T + eye, err)
+            biggest = float(np.max(np.abs(dq)))
+            if biggest > max_step:
+                dq *= max_step / biggest
+            q = np.clip(q + dq, lo, hi)
+        ok = e_p <= tolerance and e_r <= tolerance
+        return IKResult(q.copy(), ok, e_p, e_r, it)
 
     @property
     def ee_joint(self) -> int:

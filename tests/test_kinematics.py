@@ -208,3 +208,21 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(UnsupportedJoint, match="continuous|RUBZ"):
         load_robot(cont, ee_frame="b")
     assert issubclass(UnsupportedJoint, RobotError)
+
+
+def test_single_ik_agrees_with_batched_ik():
+    """Pinocchio's one-at-a-time DLS and the batched numpy DLS take the same steps."""
+    base = robots.pose_from_xyz_rpy([0.2, -0.1, 0.4], [math.pi, 0.0, 0.5])
+    robot = load_robot("six_axis_arm_tool", base=base)
+    q = random_q(robot, 40, seed=9)
+    seeds = np.clip(q + 0.15, robot.lower, robot.upper)
+    r, p = robot.chain.frame_poses(q, robot.ee_joint, robot.ee_placement)
+    batch = robot.chain.ik(robot.ee_joint, robot.ee_placement, p, seeds, target_rotation=r,
+                           tolerance=1e-10, max_iterations=100)
+    for k in range(len(q)):
+        one = robot.ik(p[k], rotation=r[k], seed=seeds[k], tolerance=1e-10,
+                       max_iterations=100, restarts=0)
+        assert one.success == bool(batch.success[k])
+        if one.success:
+            np.testing.assert_allclose(one.q, batch.q[k], atol=1e-7)
+            np.testing.assert_allclose(robot.ee_pose(one.q)[:3, 3], p[k], atol=1e-9)
