@@ -346,8 +346,11 @@ class Robot:
         self, position: object, rotation: np.ndarray | None, seed: np.ndarray,
         tolerance: float, max_iterations: int, damping: float = 1e-6, max_step: float = 0.3,
     ) -> IKResult:
-        """One damped-least-squares run with Pinocchio (the same iteration as
-        :meth:`robots.chain.Chain.ik`, which does it for many targets at once)."""
+        """One damped-least-squares run with Pinocchio.
+
+        The same iteration as :meth:`robots.chain.Chain.ik`, which does it for
+        many targets at once.
+        """
         model, data, fid = self.model, self.data, self._d.ee_fid
         rb, tb = self.base[:3, :3], self.base[:3, 3]
         p_target = rb.T @ (np.asarray(position, dtype=float).reshape(3) - tb)
