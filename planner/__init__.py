@@ -1,3 +1,57 @@
-"""ssvplan: decoupled, coordinated path planning for several robot arms."""
+"""ssvplan: decoupled, coordinated path planning for several robot arms.
+
+The method of "Offline decoupled path planning approach for effective
+coordination of multiple robots" (Robotica, 2009): swept-sphere-volume (SSV)
+geometry, a collision-free Cartesian Cspace per arm on a grid shared by all
+arms, A* for each arm alone, then lockstep replay and replanning with
+Lifelong Planning A* until the arms no longer collide.
+
+Typical use::
+
+    import planner
+    scn = planner.load_scenario("example1")
+    result = planner.plan(scn, algorithm="lpa")
+    print(planner.table_ii([result]))
+    result.to_json()
+"""
 
 __version__ = "0.1.0"
+
+from .coordination import ALGORITHMS, ArmPath, ArmPlan, PlanResult, plan, prepare_cell
+from .errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
+from .grid import Grid
+from .report import table_ii
+from .scenario import (
+    Obstacle,
+    PlannerOptions,
+    RobotSpec,
+    Scenario,
+    builtin_scenarios,
+    load_scenario,
+)
+from .ssv import Capsule, Rectangle, Sphere
+
+__all__ = [
+    "ALGORITHMS",
+    "ArmPath",
+    "ArmPlan",
+    "Capsule",
+    "GeometryError",
+    "Grid",
+    "NoPathFound",
+    "Obstacle",
+    "PlanResult",
+    "PlannerError",
+    "PlannerOptions",
+    "Rectangle",
+    "RobotSpec",
+    "Scenario",
+    "ScenarioError",
+    "SearchError",
+    "Sphere",
+    "builtin_scenarios",
+    "load_scenario",
+    "plan",
+    "prepare_cell",
+    "table_ii",
+]
