@@ -8,7 +8,9 @@ Two cells, each built from scratch (no cache): the Table I arm (with its
 Example 1), and a UR5 (fitted capsules) among the same obstacles. "Nodes
 evaluated" counts every grid node on which IK ran (kept or removed); the time
 includes IK, obstacle / self-collision / singularity checks and the certified
-edge checks. The per-step split shows where the time goes.
+edge checks. The per-step split shows where the time goes. ``cpu [s]`` is
+the process's CPU time (numpy runs single-threaded here), which stays
+meaningful when other work shares the machine.
 """
 
 from __future__ import annotations
@@ -51,15 +53,17 @@ def _cell(name: str, res: float) -> tuple:
 
 def bench(name: str, res: float) -> dict:
     arm, grid, obs, q0 = _cell(name, res)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cs = build_cspace(arm, grid, obs, q0)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "nodes_evaluated": cs.evaluated,
         "nodes_kept": len(cs),
         "edges": cs.edges,
         "wall_s": wall,
+        "cpu_s": cpu,
         "nodes_per_s": cs.evaluated / wall,
+        "nodes_per_cpu_s": cs.evaluated / cpu,
         "split_s": {k: round(v, 3) for k, v in cs.timing.items()},
     }
 
@@ -81,11 +85,11 @@ def main() -> None:
         print(json.dumps(out))
         return
     print(f"{'cell':<14}{'evaluated':>10}{'kept':>8}{'edges':>9}{'wall [s]':>10}"
-          f"{'nodes/s':>10}   split [s]")
+          f"{'cpu [s]':>9}{'nodes/s':>10}   split [s]")
     for name, r in (("six_axis_arm", six), ("ur5", ur5)):
         split = ", ".join(f"{k} {v:.2f}" for k, v in r["split_s"].items())
         print(f"{name:<14}{r['nodes_evaluated']:>10}{r['nodes_kept']:>8}{r['edges']:>9}"
-              f"{r['wall_s']:>10.2f}{r['nodes_per_s']:>10.0f}   {split}")
+              f"{r['wall_s']:>10.2f}{r['cpu_s']:>9.2f}{r['nodes_per_s']:>10.0f}   {split}")
 
 
 if __name__ == "__main__":
