@@ -2,10 +2,11 @@
 
 For every pair type (sphere-sphere, capsule-sphere, capsule-capsule,
 capsule-rectangle, sphere-rectangle, rectangle-rectangle) random pairs are
-drawn, about half of them hard cases: parallel, nearly parallel (1e-10 to
-1e-3 rad), collinear, crossing, skimming/touching (gap of +-1e-12 to 1e-6 m),
-zero-length segments, degenerate rectangles, axis-aligned and millimetre-scale
-configurations. Each pair is evaluated by the vectorised batch functions of
+drawn, about half of them hard cases: parallel, nearly parallel (1e-13 to
+1e-3 rad, also crossing with zero radii), collinear, crossing,
+skimming/touching (gap of +-1e-12 to 1e-6 m), zero-length segments,
+degenerate rectangles, axis-aligned and millimetre-scale configurations.
+Each pair is evaluated by the vectorised batch functions of
 :mod:`planner.ssv` and by coal (:mod:`planner.ssv_coal`, one call per pair).
 
 Where the two differ by more than :data:`TOLERANCE` (1e-9 m), or their signs
@@ -402,13 +403,17 @@ def _case_capsule_capsule(rng: np.random.Generator) -> tuple[str, Shape, Shape]:
     n = _perp(rng, u)
     gap = 0.0 if kind == "collinear" else _logu(rng, 1e-6, 0.5)
     v = u.copy()
+    r0, r1 = _radius(rng, 0.01), _radius(rng, 0.01)
     if kind == "near_parallel":
-        v = _rotate_about(u, _perp(rng, u), _logu(rng, 1e-10, 1e-3))
+        v = _rotate_about(u, _perp(rng, u), _logu(rng, 1e-13, 1e-3))
+        if rng.random() < 0.4:  # nearly parallel lines that cross (or almost)
+            gap = 0.0 if rng.random() < 0.5 else _logu(rng, 1e-12, 1e-6)
+            r0 = r1 = 0.0
     if rng.random() < 0.5:
         v = -v
     shift = float(rng.uniform(-1.5, 1.5)) * max(l1, l2)
     a1 = p0 + n * gap + u * shift
-    return kind, Capsule(a0, b0, _radius(rng, 0.01)), Capsule(a1, a1 + v * l2, _radius(rng, 0.01))
+    return kind, Capsule(a0, b0, r0), Capsule(a1 - v * l2 * float(rng.random()), a1 + v * l2, r1)
 
 
 def _local_rect(rng: np.random.Generator, scale: float = 1.0) -> Rectangle:

@@ -21,21 +21,23 @@ Algorithms (all in double precision, no iteration, no tolerance):
   ``|w|^2 - (w.d)^2/|d|^2``) keeps the error at a few ulps of the coordinates.
 
 * **Segment-segment** (Fig. 3). The squared distance ``|P(s) - Q(t)|^2`` is a
-  convex quadratic on the unit square. Its minimum is either at the interior
-  stationary point or on one of the four sides of the square, and on a side it
-  is a clamped point-segment projection (the four "endpoint against the other
-  segment" distances the paper falls back to for intersecting segments). The
-  kernel evaluates all five candidates and keeps the smallest; each candidate is
-  a real pair of points, so a poorly conditioned candidate can never make the
-  result too small. The interior point solves the 2x2 normal equations with the
-  denominator ``|d1 x d2|^2`` (computed from the cross product, not as
-  ``a e - b^2``, which cancels catastrophically) and two Newton refinement steps
-  in which the right-hand side is the current separation vector. The refinement
-  makes the result accurate for nearly parallel segments: the error of the
-  refined step scales with the remaining separation, not with the segment
-  length. Parallel, collinear, intersecting and zero-length segments need no
-  special case: for ``sin^2(angle) < 1e-24`` the interior candidate is skipped
-  and the side candidates are exact.
+  convex quadratic on the unit square. The stationary point of the two lines
+  is computed from the 2x2 normal equations with the denominator
+  ``|d1 x d2|^2`` taken from the cross product (not ``a e - b^2``, which
+  cancels catastrophically for nearly parallel lines) and refined by two
+  Newton steps whose right-hand side is the separation between ``P(s)`` and
+  the closest point of the other line; that separation is small, so the
+  step's error scales with it instead of with the segment length, and the
+  error left after the steps is below ~2e-12 times the length at any angle.
+  Ericson's clamped sequence (Real-Time Collision Detection, 5.1.9) then
+  gives the exact minimiser over the square: ``s <- clamp(s)``,
+  ``t <- clamp(T(s))``, ``s <- clamp(S(t))``, where ``T``/``S`` project a
+  point of one line onto the other segment -- the paper's fallback of
+  endpoint-against-segment distances for intersecting segments is contained
+  in these clamps. Parallel and collinear segments (``sin^2(angle) < 1e-24``)
+  start from ``s = 0``, for which the sequence is exact as well; intersecting
+  segments give 0; zero-length segments need no special case because every
+  division is by ``max(|d|^2, 1e-300)``.
 
 * **Point-rectangle**. Express the point in the rectangle frame, clamp its
   local ``x, y`` to the half extents; the distance is the length of the residual.
@@ -43,27 +45,37 @@ Algorithms (all in double precision, no iteration, no tolerance):
 * **Segment-rectangle** (Fig. 4). In the rectangle frame the squared distance
   ``f(s) = dx(s)^2 + dy(s)^2 + z(s)^2`` (``dx`` = distance of ``x(s)`` to
   ``[-hx, hx]``) is a convex, continuously differentiable, piecewise quadratic
-  function of the segment parameter. Each piece corresponds to a state of the
-  closest rectangle feature: the plate interior (``z(s)^2``; its stationary
-  point is the plane crossing of Fig. 4, where the distance is 0 if the
-  crossing lies on the plate and the endpoints are on opposite sides), one of
-  the four edges (distance to the edge line) or one of the four corners. The
-  kernel finds the state at the minimiser from the sign of ``f'`` at the four
-  breakpoints ``x(s) = +-hx``, ``y(s) = +-hy`` (``f'`` is monotone), takes that
-  state's stationary point, clamps it into the state's piece and into
-  ``[0, 1]``, and also evaluates both endpoints (the projections ``P7``/``P8``
-  of the paper). This is exactly the minimum over "segment crosses the plate",
-  "endpoints against the plate" and "segment against the four edges" that the
-  paper prescribes, at the cost of one segment-edge evaluation instead of four.
-  Because the edges are axis aligned in the rectangle frame, a segment nearly
-  parallel to an edge only makes small components small; it does not cause
-  cancellation.
+  function of the line parameter. Each piece is a state of the closest
+  rectangle feature: the plate interior (``z(s)^2``; its stationary point is
+  the plane crossing of Fig. 4, where the distance is 0 when the crossing lies
+  on the plate, i.e. the endpoints are on opposite sides and the projection is
+  on the rectangle), one of the four edges (distance to the edge line, the
+  "edges as cylinders" fallback of the paper) or one of the four corners. As
+  ``f'`` is monotone, the signs of ``f'`` at the four breakpoints
+  ``x(s) = +-hx``, ``y(s) = +-hy`` tell which piece holds the minimiser over
+  the whole line; that piece's quadratic is stationary there. Its stationary
+  point, clamped into the piece (needed only when the piece is flat, e.g. a
+  segment parallel to the plate) and then into ``[0, 1]`` (1-D convexity; this
+  yields the endpoint projections ``P7``/``P8`` when the minimiser lies
+  beyond an end), is the exact minimiser. This equals the paper's minimum
+  over "crossing", "endpoints against the plate" and "segment against the
+  four edges", evaluated as one segment-feature distance instead of four
+  segment-segment ones. Because the edges are axis aligned in the rectangle
+  frame, a segment nearly parallel to an edge only makes some direction
+  components small; nothing cancels.
 
 * **Rectangle-rectangle**. If the plates are apart, one of the two closest
   points can be chosen on an edge, and if they intersect an edge of one plate
   meets the other plate; so the core distance is the minimum over the four
   edges of each plate against the other plate (segment-rectangle, which
   includes the crossing test).
+
+Accuracy: every result is the distance of an actual pair of core points,
+computed from their difference vector, so it is never too small by more than
+rounding; against an exact rational oracle (:mod:`planner.crossval`) the
+error is a few 1e-16 m for metre-sized shapes, including the degenerate
+configurations above (at most ~1e-11 m for deeply crossing, nearly parallel
+segments, whose distance is then far below the radii).
 
 Every kernel is written once against a tiny operations table and runs both on
 Python floats (the scalar API: :func:`distance`, :func:`distance_and_points`)
@@ -574,8 +586,9 @@ def _k_segment_segment(o: _Ops, p0: tuple, p1: tuple, q0: tuple, q1: tuple) -> l
     """Segment-segment (Fig. 3): squared distance and parameters ``(s, t)``.
 
     The interior stationary point ``s`` of the two lines is computed with the
-    denominator ``|d1 x d2|^2`` from the cross product and refined by one Newton
-    step whose right-hand side is the separation at the first estimate; then
+    denominator ``|d1 x d2|^2`` from the cross product and refined by two
+    Newton steps whose right-hand side is the separation between ``P(s)`` and
+    the closest point of line Q; then
     Ericson's clamped sequence ``s <- clamp(s)``, ``t <- clamp(T(s))``,
     ``s <- clamp(S(t))`` (``T``, ``S``: best parameter on one line for a point
     of the other) gives the exact minimiser over the unit square. For
@@ -615,17 +628,22 @@ def _k_segment_segment(o: _Ops, p0: tuple, p1: tuple, q0: tuple, q1: tuple) -> l
     nn = nx * nx + ny * ny + nz * nz
     thr = _PARALLEL * a * e + _TINY
     inv = (nn > thr) / o.maximum(nn, thr)
+    ie = 1.0 / o.maximum(e, _TINY)
     s = (b * f - c * e) * inv
-    t = (a * f - b * c) * inv
-    # Newton step from the separation u = P(s) - Q(t): the error of the step
-    # scales with |u|, not with |r|.
-    ux = rx + s * d1x - t * d2x
-    uy = ry + s * d1y - t * d2y
-    uz = rz + s * d1z - t * d2z
-    cu = d1x * ux + d1y * uy + d1z * uz
-    fu = d2x * ux + d2y * uy + d2z * uz
-    s = o.clamp01(s + (b * fu - cu * e) * inv)
-    t = o.clamp01((b * s + f) / o.maximum(e, _TINY))
+    # Newton step from u = P(s) - Q(T(s)), T(s) = the point of line Q closest
+    # to P(s). u is perpendicular to Q and small (~ angle * error of s), and
+    # the step's error scales with |u| instead of |r|.
+    # Two steps: the error after step k is ~ (eps/angle)^k * eps/angle^2.
+    for _ in range(2):
+        t = (b * s + f) * ie
+        ux = rx + s * d1x - t * d2x
+        uy = ry + s * d1y - t * d2y
+        uz = rz + s * d1z - t * d2z
+        cu = d1x * ux + d1y * uy + d1z * uz
+        fu = d2x * ux + d2y * uy + d2z * uz
+        s = s + (b * fu - cu * e) * inv
+    s = o.clamp01(s)
+    t = o.clamp01((b * s + f) * ie)
     s = o.clamp01((b * t - c) / o.maximum(a, _TINY))
     ux = rx + s * d1x - t * d2x
     uy = ry + s * d1y - t * d2y
@@ -1020,7 +1038,10 @@ def _run_batch(
                 comps.append(arg)
             else:
                 blk = arg[i:j]
-                comps.append([blk[:, c].copy() for c in range(blk.shape[1])])
+                if blk.shape[1] == 1:
+                    comps.append([blk[:, 0]])
+                else:
+                    comps.append([blk[:, c].copy() for c in range(blk.shape[1])])
         out[i:j] = kernel(comps)
     return out.reshape(lead)
 

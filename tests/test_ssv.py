@@ -279,6 +279,26 @@ def test_hard_cases_against_coal_and_oracle(pair_type: str) -> None:
         assert abs(ours[i] - exact) <= TOL, (cases[i][0], ours[i], exact)
 
 
+def test_near_parallel_crossing_segments() -> None:
+    """Nearly parallel lines that cross: the hardest case for the 2x2 solve."""
+    rng = np.random.default_rng(17)
+    worst = 0.0
+    for _ in range(300):
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        w = np.cross(u, rng.normal(size=3))
+        w /= np.linalg.norm(w)
+        angle = 10.0 ** rng.uniform(-13, -4)
+        v = u * math.cos(angle) + np.cross(w, u) * math.sin(angle)
+        p = rng.uniform(-1, 1, 3)
+        gap = 0.0 if rng.random() < 0.5 else 10.0 ** rng.uniform(-12, -6)
+        q = p + 0.3 * u + gap * np.cross(u, v) / max(np.linalg.norm(np.cross(u, v)), 1e-300)
+        x = Capsule(p, p + rng.uniform(0.1, 2) * u, 0.0)
+        y = Capsule(q - rng.uniform(0, 1) * v, q + rng.uniform(0.1, 2) * v, 0.0)
+        worst = max(worst, abs(ssv.distance(x, y) - float(exact_distance(x, y))))
+    assert worst <= 1e-11
+
+
 def test_near_parallel_capsules_where_coal_is_off() -> None:
     """Nearly parallel axes: ours matches the oracle, coal may be off by ~1e-7 m."""
     rng = np.random.default_rng(3)

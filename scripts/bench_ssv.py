@@ -1,0 +1,267 @@
+"""Benchmark: hand-written SSV batch distances against coal called per pair.
+
+``python scripts/bench_ssv.py [--pairs N] [--repeats R] [--seed S] [--json]``
+
+For each section (capsule-capsule, capsule-sphere, capsule-rectangle; 10^5
+pairs each by default) the same random pairs go through
+
+* the vectorised batch function of :mod:`planner.ssv` (one call for all pairs),
+* coal from Python in its fastest per-pair form: a prebuilt
+  ``coal.ComputeDistance`` functor per pair, prebuilt ``Transform3s`` and one
+  reused ``DistanceRequest``/``DistanceResult`` (building them is not timed;
+  only the calls are),
+
+timed alternately ``R`` times, keeping the best time of each (the machine may
+be shared). The pairs model robot links (capsules 5-60 cm long, 2-8 cm radius)
+among obstacles in a 1.5 m workcell. Reported: pairs/s both ways, their ratio,
+and the largest ``|ssv - coal|`` over separated pairs (same answers). The
+target is a ratio of at least 5 in every section.
+
+``--json`` prints one JSON object; ``batch_over_coal`` is the smallest ratio.
+To add a section (e.g. arm against arm), write a function
+``(rng, n) -> Workload`` and append it to :data:`SECTIONS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import coal
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from planner import ssv  # noqa: E402
+from planner.ssv_coal import capsule_frame, distance_request  # noqa: E402
+
+TARGET_RATIO = 5.0
+
+
+@dataclass
+class Workload:
+    """One benchmark section.
+
+    Attributes:
+        name: Section name (pair type).
+        batch: Calls the hand-written batch function on all pairs, returns (N,).
+        coal_items: Per pair ``(functor, transform_1, transform_2)``.
+        keepalive: The coal geometries; ``coal.ComputeDistance`` holds raw
+            pointers to them, so they must outlive the functors.
+    """
+
+    name: str
+    batch: Callable[[], np.ndarray]
+    coal_items: list[tuple[Any, Any, Any]]
+    keepalive: list[Any]
+
+
+def _rotations(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Uniform random rotation matrices (n, 3, 3)."""
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+
+
+def _links(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Link capsules: ends (n, 3) x 2 [m] and radii (n,) [m]."""
+    a = rng.uniform(-0.75, 0.75, (n, 3))
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    b = a + u * rng.uniform(0.05, 0.6, (n, 1))
+    return a, b, rng.uniform(0.02, 0.08, n)
+
+
+def _coal_capsules(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> list[tuple[Any, Any]]:
+    """Coal capsules and transforms."""
+    out = []
+    for ai, bi, ri in zip(a, b, r):
+        rot, mid, length = capsule_frame(ai, bi)
+        out.append((coal.Capsule(float(ri), length), coal.Transform3s(rot, mid)))
+    return out
+
+
+def _functors(
+    first: list[tuple[Any, Any]], second: list[tuple[Any, Any]]
+) -> tuple[list[tuple[Any, Any, Any]], list[Any]]:
+    """Prebuilt per-pair coal functors and the geometries they point to."""
+    items = [(coal.ComputeDistance(g1, g2), t1, t2) for (g1, t1), (g2, t2) in zip(first, second)]
+    return items, [first, second]
+
+
+def capsule_capsule(rng: np.random.Generator, n: int) -> Workload:
+    """Link against link."""
+    a0, b0, r0 = _links(rng, n)
+    a1, b1, r1 = _links(rng, n)
+    items, keep = _functors(_coal_capsules(a0, b0, r0), _coal_capsules(a1, b1, r1))
+    return Workload(
+        "capsule-capsule", lambda: ssv.capsule_capsule_batch(a0, b0, r0, a1, b1, r1), items, keep
+    )
+
+
+def capsule_sphere(rng: np.random.Generator, n: int) -> Workload:
+    """Link against spherical obstacle."""
+    a, b, r = _links(rng, n)
+    c = rng.uniform(-0.75, 0.75, (n, 3))
+    rc = rng.uniform(0.01, 0.15, n)
+    spheres = [(coal.Sphere(float(ri)), coal.Transform3s(np.eye(3), ci)) for ci, ri in zip(c, rc)]
+    items, keep = _functors(_coal_capsules(a, b, r), spheres)
+    return Workload(
+        "capsule-sphere", lambda: ssv.capsule_sphere_batch(a, b, r, c, rc), items, keep
+    )
+
+
+def capsule_rectangle(rng: np.random.Generator, n: int) -> Workload:
+    """Link against rounded block."""
+    a, b, r = _links(rng, n)
+    c = rng.uniform(-0.75, 0.75, (n, 3))
+    rot = _rotations(rng, n)
+    h = rng.uniform(0.02, 0.4, (n, 2))
+    rr = rng.uniform(0.002, 0.02, n)
+    plates = []
+    for ci, ri, hi, rri in zip(c, rot, h, rr):
+        box = coal.Box(2.0 * float(hi[0]), 2.0 * float(hi[1]), 0.0)
+        box.setSweptSphereRadius(float(rri))
+        plates.append((box, coal.Transform3s(ri, ci)))
+    items, keep = _functors(_coal_capsules(a, b, r), plates)
+    return Workload(
+        "capsule-rectangle",
+        lambda: ssv.capsule_rectangle_batch(a, b, r, c, rot, h, rr),
+        items,
+        keep,
+    )
+
+
+#: Benchmark sections, in report order. Append ``(rng, n) -> Workload`` functions.
+SECTIONS: list[Callable[[np.random.Generator, int], Workload]] = [
+    capsule_capsule,
+    capsule_sphere,
+    capsule_rectangle,
+]
+
+
+def _coal_loop(items: list[tuple[Any, Any, Any]], req: Any) -> np.ndarray:
+    """Coal per pair from Python (the timed loop)."""
+    res = coal.DistanceResult()
+    out = np.empty(len(items))
+    for i, (f, t1, t2) in enumerate(items):
+        out[i] = f(t1, t2, req, res)
+    return out
+
+
+def measure(work: Workload, repeats: int) -> dict[str, Any]:
+    """Time one section; both sides alternate and keep their best time.
+
+    Args:
+        work: The section.
+        repeats: Number of alternating rounds.
+
+    Returns:
+        Section results (pairs/s, ratio, max difference over separated pairs).
+    """
+    req = distance_request()
+    n = len(work.coal_items)
+    ours = work.batch()
+    theirs = _coal_loop(work.coal_items, req)
+    best_ssv = best_coal = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        work.batch()
+        best_ssv = min(best_ssv, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        _coal_loop(work.coal_items, req)
+        best_coal = min(best_coal, time.perf_counter() - t0)
+    sep = (ours > 0) & (theirs > 0)
+    ssv_rate = n / best_ssv
+    coal_rate = n / best_coal
+    return {
+        "pairs": n,
+        "ssv_pairs_per_s": ssv_rate,
+        "coal_pairs_per_s": coal_rate,
+        "ratio": ssv_rate / coal_rate,
+        "separated": int(sep.sum()),
+        "max_abs_diff": float(np.abs(ours[sep] - theirs[sep]).max()) if sep.any() else 0.0,
+        "sign_agreement": float(np.mean((ours > 0) == (theirs > 0))),
+    }
+
+
+def run(pairs: int = 100_000, repeats: int = 5, seed: int = 0) -> dict[str, Any]:
+    """Run all sections.
+
+    Args:
+        pairs: Pairs per section.
+        repeats: Alternating timing rounds per section.
+        seed: Random seed.
+
+    Returns:
+        ``{"pairs", "repeats", "sections": {name: results}, "batch_over_coal",
+        "target", "meets_target"}``.
+    """
+    rng = np.random.default_rng(seed)
+    sections = {}
+    for make in SECTIONS:
+        work = make(rng, pairs)
+        sections[work.name] = measure(work, repeats)
+    ratio = min(s["ratio"] for s in sections.values())
+    return {
+        "pairs": pairs,
+        "repeats": repeats,
+        "seed": seed,
+        "sections": sections,
+        "batch_over_coal": ratio,
+        "target": TARGET_RATIO,
+        "meets_target": ratio >= TARGET_RATIO,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line; returns 0."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=100_000, help="pairs per section")
+    parser.add_argument("--repeats", type=int, default=5, help="alternating timing rounds")
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    if args.pairs < 1 or args.repeats < 1:
+        parser.error("--pairs and --repeats must be >= 1")
+    result = run(args.pairs, args.repeats, args.seed)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"SSV distance benchmark: {args.pairs} pairs per section, best of {args.repeats}")
+    head = (
+        f"{'section':<20} {'ssv batch [pairs/s]':>20} {'coal per pair [pairs/s]':>24} "
+        f"{'ratio':>7} {'max|diff| [m]':>14}"
+    )
+    print(head)
+    print("-" * len(head))
+    for name, s in result["sections"].items():
+        print(
+            f"{name:<20} {s['ssv_pairs_per_s']:>20.3e} {s['coal_pairs_per_s']:>24.3e} "
+            f"{s['ratio']:>7.2f} {s['max_abs_diff']:>14.2e}"
+        )
+    verdict = "meets" if result["meets_target"] else "MISSES"
+    print(
+        f"batch_over_coal = {result['batch_over_coal']:.2f} ({verdict} the target "
+        f">= {TARGET_RATIO:g})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
