@@ -7,8 +7,10 @@ obstacle (or once for all capsule pairs) over the whole batch.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 
+import coal
 import numpy as np
 
 from robots import Robot
@@ -16,7 +18,17 @@ from robots import Robot
 from . import ssv
 from .ssv import Capsule, Rectangle, Sphere
 
-__all__ = ["Obstacles", "pair_distances", "self_collision_pairs", "self_pair_masks"]
+__all__ = [
+    "BODY_MODELS",
+    "ArmBodies",
+    "Obstacles",
+    "arm_bodies",
+    "as_bodies",
+    "bodies_distances",
+    "pair_distances",
+    "self_collision_pairs",
+    "self_pair_masks",
+]
 
 
 class Obstacles:
@@ -59,6 +71,14 @@ class Obstacles:
                 )
             out[..., i] = np.asarray(d).reshape(a.shape[:-1])
         return out
+
+    def coal_objects(self) -> list:
+        """The obstacles as (coal geometry, transform) pairs (built once)."""
+        if not hasattr(self, "_coal"):
+            from .ssv_coal import to_coal
+
+            self._coal = [to_coal(s) for s in self.shapes]
+        return self._coal
 
     def distances(self, seg: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """Distance of each capsule to the nearest obstacle, shape (..., K) [m].
@@ -170,3 +190,175 @@ def self_pair_masks(robot: Robot, pairs: np.ndarray) -> np.ndarray:
     out.setflags(write=False)
     _MASKS[key] = out
     return out
+
+
+#: Collision models an arm can be planned with.
+BODY_MODELS = ("capsules", "urdf")
+
+
+class ArmBodies:
+    """The collision bodies of one arm: its capsules, or its URDF's own geometry.
+
+    ``"capsules"`` (default) uses :attr:`robots.Robot.capsules` (the URDF's
+    capsules, or capsules fitted to its meshes) with the vectorised SSV
+    distances of :mod:`planner.ssv`. ``"urdf"`` uses the URDF's collision
+    objects (meshes, boxes, cylinders...) through coal, one pair at a time:
+    exact for the URDF geometry, and much slower. Either way the certified
+    motion check bounds a body's motion by that of the capsule of its link,
+    which encloses it (fitted capsules contain every mesh vertex).
+
+    Args:
+        robot: The arm.
+        model: ``"capsules"`` or ``"urdf"``.
+    """
+
+    def __init__(self, robot: Robot, model: str = "capsules") -> None:
+        """Index the bodies and their self-collision pairs."""
+        if model not in BODY_MODELS:
+            raise ValueError(f"collision model must be one of {BODY_MODELS}, got {model!r}")
+        self.robot = robot
+        self.model = model
+        caps = robot.capsules
+        if model == "capsules":
+            self.names = tuple(c.name for c in caps)
+            self.capsule_of = np.arange(len(caps))
+            self.joints = np.array([c.joint for c in caps], dtype=int)
+            self.self_pairs = self_collision_pairs(robot)
+            self._objects: list = []
+        else:
+            geom = robot.geometry_model
+            link_cap = {c.link: k for k, c in enumerate(caps)}
+            self._objects = list(geom.geometryObjects)
+            self.names = tuple(g.name for g in self._objects)
+            self.joints = np.array([g.parentJoint for g in self._objects], dtype=int)
+            links = [robot.model.frames[g.parentFrame].name for g in self._objects]
+            self.capsule_of = np.array([link_cap[lk] for lk in links], dtype=int)
+            self.self_pairs = _urdf_self_pairs(self, links)
+        self.self_pairs.setflags(write=False)
+
+    def __len__(self) -> int:
+        """Number of bodies."""
+        return len(self.names)
+
+    @property
+    def fixed(self) -> np.ndarray:
+        """Which bodies never move (attached to the base)."""
+        return self.joints == 0
+
+    def place(self, q: np.ndarray) -> object:
+        """The bodies at N configurations (an opaque value for the distance functions)."""
+        q = np.atleast_2d(q)
+        if self.model == "capsules":
+            return self.robot.capsules_in_world(q)
+        rot, pos = self.robot.chain.joint_poses(q)
+        out = []
+        for n in range(q.shape[0]):
+            row = []
+            for g, j in zip(self._objects, self.joints, strict=True):
+                m = g.placement.homogeneous
+                tf = coal.Transform3s()
+                tf.setRotation(rot[n, j] @ m[:3, :3])
+                tf.setTranslation(pos[n, j] + rot[n, j] @ m[:3, 3])
+                row.append((g.geometry, tf))
+            out.append(row)
+        return out
+
+    def obstacle_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
+        """Distance of each body to the nearest obstacle, (N, B) [m]."""
+        q = np.atleast_2d(q)
+        if self.model == "capsules":
+            seg, radii = self.robot.capsules_in_world(q)
+            return obstacles.distances(seg, radii)
+        out = np.full((q.shape[0], len(self)), np.inf)
+        if not len(obstacles):
+            return out
+        obs = obstacles.coal_objects()
+        for n, row in enumerate(self.place(q)):
+            for b, (g, tf) in enumerate(row):
+                out[n, b] = min(_coal_distance(g, tf, go, to) for go, to in obs)
+        return out
+
+    def self_distances(self, q: np.ndarray) -> np.ndarray:
+        """Distances of the self-collision pairs, (N, P) [m]."""
+        q = np.atleast_2d(q)
+        if self.model == "capsules":
+            seg, radii = self.robot.capsules_in_world(q)
+            return pair_distances(seg, radii, seg, radii, self.self_pairs)
+        placed = self.place(q)
+        out = np.empty((q.shape[0], len(self.self_pairs)))
+        for n, row in enumerate(placed):
+            for p, (i, k) in enumerate(self.self_pairs):
+                out[n, p] = _coal_distance(*row[i], *row[k])
+        return out
+
+
+_BODIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def arm_bodies(robot: Robot, model: str = "capsules") -> ArmBodies:
+    """The (cached) :class:`ArmBodies` of an arm instance."""
+    per = _BODIES.setdefault(robot, {})
+    if model not in per:
+        per[model] = ArmBodies(robot, model)
+    return per[model]
+
+
+def as_bodies(arm: Robot | ArmBodies) -> ArmBodies:
+    """An arm's bodies: itself if already :class:`ArmBodies`, else its capsules."""
+    return arm if isinstance(arm, ArmBodies) else arm_bodies(arm, "capsules")
+
+
+def bodies_distances(a: ArmBodies, qa: np.ndarray, b: ArmBodies, qb: np.ndarray) -> np.ndarray:
+    """Distances of every body pair of two arms at N configuration pairs, (N, Ba * Bb) [m]."""
+    if a.model == "capsules" and b.model == "capsules":
+        sa, ra = a.place(qa)
+        sb, rb = b.place(qb)
+        return pair_distances(sa, ra, sb, rb)
+    pa, pb = _as_coal(a, qa), _as_coal(b, qb)
+    out = np.empty((len(pa), len(a) * len(b)))
+    for n, (row_a, row_b) in enumerate(zip(pa, pb, strict=True)):
+        out[n] = [_coal_distance(*x, *y) for x in row_a for y in row_b]
+    return out
+
+
+def _as_coal(bodies: ArmBodies, q: np.ndarray) -> list:
+    if bodies.model == "urdf":
+        return bodies.place(q)
+    from .ssv_coal import to_coal
+
+    seg, radii = bodies.place(q)
+    return [[to_coal(Capsule(s[0], s[1], float(r))) for s, r in zip(row, radii, strict=True)]
+            for row in seg]
+
+
+def _coal_distance(g0: object, t0: object, g1: object, t1: object) -> float:
+    return float(coal.distance(g0, t0, g1, t1, _REQ, coal.DistanceResult()))
+
+
+_REQ = coal.DistanceRequest()
+_REQ.gjk_tolerance = 1e-10
+
+
+def _urdf_self_pairs(bodies: ArmBodies, links: list[str], samples: int = 200,
+                     always: float = 0.95) -> np.ndarray:
+    """Self pairs of URDF bodies.
+
+    The capsule candidates mapped to bodies, minus the pairs in contact in at
+    least ``always`` of ``samples`` configurations.
+    """
+    robot = bodies.robot
+    cand_caps = {tuple(p) for p in robot.self_pair_candidates.tolist()}
+    cap = bodies.capsule_of
+    cand = [(i, k) for i in range(len(links)) for k in range(i + 1, len(links))
+            if (min(cap[i], cap[k]), max(cap[i], cap[k])) in cand_caps]
+    if not cand:
+        return np.zeros((0, 2), dtype=int)
+    rng = np.random.default_rng(12345)
+    qs = rng.uniform(robot.lower, robot.upper, size=(samples, robot.nq))
+    placed = bodies.place(qs)
+    keep = []
+    for i, k in cand:
+        hits = sum(_coal_distance(*row[i], *row[k]) <= 0.0 for row in placed)
+        if hits < always * samples:
+            keep.append((i, k))
+    return np.array(keep, dtype=int).reshape(-1, 2)

@@ -29,7 +29,7 @@ import numpy as np
 
 from robots import Robot, RobotError, load_robot, pose_from_xyz_rpy
 
-from .collision import Obstacles, pair_distances, self_collision_pairs
+from .collision import ArmBodies, Obstacles, arm_bodies, as_bodies, bodies_distances
 from .cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
 from .errors import NoPathFound, PlannerError, ScenarioError
 from .motion import certify_motions
@@ -165,6 +165,7 @@ class Cell:
 
     scenario: Scenario
     robots: list[Robot]
+    bodies: list[ArmBodies]
     obstacles: Obstacles
     cspaces: list[ArmCspace]
     start_q: list[np.ndarray]
@@ -231,15 +232,15 @@ def prepare_cell(
                     " deg",
                 )
     # obstacles overlapping a base (capsules on the root, which never move)
-    for i, robot in enumerate(robots):
-        seg, radii = robot.capsules_in_world(robot.neutral())
-        fixed = np.array([c.joint == 0 for c in robot.capsules])
-        if fixed.any() and len(obstacles):
-            d = obstacles.per_obstacle(seg[fixed], radii[fixed])
-            if d.min() < clearance:
-                j = int(np.argmin(d.min(axis=0)))
+    bodies = [arm_bodies(r, s.collision) for r, s in zip(robots, scn.robots, strict=True)]
+    for i, (robot, body) in enumerate(zip(robots, bodies, strict=True)):
+        if not body.fixed.any():
+            continue
+        for j, obs in enumerate(scn.obstacles):
+            d = body.obstacle_distances(robot.neutral(), Obstacles([obs.shape]))[0]
+            if d[body.fixed].min() < clearance:
                 raise _err(scn, f"obstacle[{j}]",
-                           f"{scn.obstacles[j].name!r} overlaps the base of {scn.robots[i].name!r}")
+                           f"{obs.name!r} overlaps the base of {scn.robots[i].name!r}")
     # start configurations
     start_q: list[np.ndarray] = []
     rotations: list[np.ndarray | None] = []
@@ -269,10 +270,10 @@ def prepare_cell(
             rot = robot.ee_pose(q0)[:3, :3]
         start_q.append(q0)
         rotations.append(rot if spec.orientation == "fixed" else None)
-        m = node_margins(robot, q0, obstacles, clearance)[0]
+        m = node_margins(bodies[i], q0, obstacles, clearance)[0]
         if m.min() < 0:
-            raise _err(scn, f"{fld}.start", _collision_text(robot, m, scn))
-    _check_arms_apart(scn, robots, start_q, clearance, "start")
+            raise _err(scn, f"{fld}.start", _collision_text(bodies[i], m))
+    _check_arms_apart(scn, bodies, start_q, clearance, "start")
     t1 = time.perf_counter()
     # Cspaces
     cspaces: list[ArmCspace] = []
@@ -283,6 +284,7 @@ def prepare_cell(
             max_joint_step=math.radians(popts.max_joint_step_deg),
             orientation=spec.orientation,
             max_depth=popts.max_depth,
+            collision=spec.collision,
         )
 
         def layer_progress(done: int, total: int, _name: str = spec.name) -> None:
@@ -312,7 +314,7 @@ def prepare_cell(
         if not scn.grid.inside(gpos):
             raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
                        f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
-        sn = _connect(scn, f"{fld}.start", robot, cs, obstacles, start_q[i], None, "start")
+        sn = _connect(scn, f"{fld}.start", bodies[i], cs, obstacles, start_q[i], None, "start")
         if spec.goal_q is None:
             # IK at the goal, seeded by the nearest Cspace node there
             near = [tuple(int(v) for v in n) for n in scn.grid.near(gpos)]
@@ -326,23 +328,23 @@ def prepare_cell(
                            "end-effector orientation (IK residual "
                            f"{res.position_error * 1e3:.2f} mm)")
             qg = res.q
-        m = node_margins(robot, qg, obstacles, clearance)[0]
+        m = node_margins(bodies[i], qg, obstacles, clearance)[0]
         if m.min() < 0:
-            raise _err(scn, f"{fld}.goal", _collision_text(robot, m, scn))
-        gn = _connect(scn, f"{fld}.goal", robot, cs, obstacles, qg, gpos, "goal")
+            raise _err(scn, f"{fld}.goal", _collision_text(bodies[i], m))
+        gn = _connect(scn, f"{fld}.goal", bodies[i], cs, obstacles, qg, gpos, "goal")
         goal_q.append(qg)
         start_node.append(sn)
         goal_node.append(gn)
-    _check_arms_apart(scn, robots, goal_q, clearance, "goal")
+    _check_arms_apart(scn, bodies, goal_q, clearance, "goal")
     t3 = time.perf_counter()
-    return Cell(scn, robots, obstacles, cspaces, start_q, goal_q, start_node, goal_node,
+    return Cell(scn, robots, bodies, obstacles, cspaces, start_q, goal_q, start_node, goal_node,
                 {"setup_s": (t1 - t0) + (t3 - t2), "cspace_s": t2 - t1})
 
 
-def _connect(scn: Scenario, fld: str, robot: Robot, cs: ArmCspace, obstacles: Obstacles,
+def _connect(scn: Scenario, fld: str, bodies: ArmBodies, cs: ArmCspace, obstacles: Obstacles,
              q: np.ndarray, pos: np.ndarray | None, end: str) -> Node:
     """The nearest Cspace node that a short certified connector joins to ``q``."""
-    pos = robot.ee_position(q) if pos is None else pos
+    pos = bodies.robot.ee_position(q) if pos is None else pos
     near = [tuple(int(v) for v in n) for n in scn.grid.near(pos)]
     reasons = []
     for n in near:
@@ -354,7 +356,7 @@ def _connect(scn: Scenario, fld: str, robot: Robot, cs: ArmCspace, obstacles: Ob
         if np.max(np.abs(b - a)) > cs.options.max_joint_step:
             reasons.append(f"{list(n)}: joint change too large (another IK branch)")
             continue
-        if not check_motions(robot, a, b, obstacles, cs.options.clearance,
+        if not check_motions(bodies, a, b, obstacles, cs.options.clearance,
                              max_depth=cs.options.max_depth)[0]:
             reasons.append(f"{list(n)}: the connecting motion collides")
             continue
@@ -364,30 +366,27 @@ def _connect(scn: Scenario, fld: str, robot: Robot, cs: ArmCspace, obstacles: Ob
                "grid.resolution / grid.lower")
 
 
-def _collision_text(robot: Robot, margins: np.ndarray, scn: Scenario) -> str:
-    k = len(robot.capsules)
+def _collision_text(bodies: ArmBodies, margins: np.ndarray) -> str:
+    k = len(bodies)
     j = int(np.argmin(margins))
     if j < k:
-        return (f"in collision: capsule {robot.capsules[j].name!r} is within the clearance of an "
+        return (f"in collision: body {bodies.names[j]!r} is within the clearance of an "
                 f"obstacle (margin {margins[j] * 1e3:.1f} mm)")
-    a, b = self_collision_pairs(robot)[j - k]
-    return (f"in self-collision: capsules {robot.capsules[a].name!r} and "
-            f"{robot.capsules[b].name!r} (margin {margins[j] * 1e3:.1f} mm)")
+    a, b = bodies.self_pairs[j - k]
+    return (f"in self-collision: bodies {bodies.names[a]!r} and "
+            f"{bodies.names[b]!r} (margin {margins[j] * 1e3:.1f} mm)")
 
 
-def _check_arms_apart(scn: Scenario, robots: list[Robot], qs: list[np.ndarray],
+def _check_arms_apart(scn: Scenario, bodies: list[ArmBodies], qs: list[np.ndarray],
                       clearance: float, end: str) -> None:
-    for a in range(len(robots)):
-        for b in range(a + 1, len(robots)):
-            sa, ra = robots[a].capsules_in_world(qs[a][None])
-            sb, rb = robots[b].capsules_in_world(qs[b][None])
-            d = pair_distances(sa, ra, sb, rb)
+    for a in range(len(bodies)):
+        for b in range(a + 1, len(bodies)):
+            d = bodies_distances(bodies[a], qs[a][None], bodies[b], qs[b][None])
             if d.min() < clearance:
                 raise _err(scn, f"robot[{b}].{end}",
                            f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at "
-                           "their "
-                           f"{end} configurations (distance {d.min() * 1e3:.1f} mm < clearance "
-                           f"{clearance * 1e3:.1f} mm)")
+                           f"their {end} configurations (distance {d.min() * 1e3:.1f} mm < "
+                           f"clearance {clearance * 1e3:.1f} mm)")
 
 
 # -- paths -------------------------------------------------------------------------------
@@ -435,92 +434,78 @@ def _lockstep(paths: list[ArmPath]) -> tuple[int, list[np.ndarray]]:
 
 
 def first_collision(
-    robots: list[Robot], paths: list[ArmPath], clearance: float, *, max_depth: int = 10
+    bodies: list[ArmBodies] | list[Robot], paths: list[ArmPath], clearance: float, *,
+    max_depth: int = 10,
 ) -> _Collision | None:
     """The first lockstep step at which two arms come closer than the clearance.
 
-    A collision strictly between steps t-1 and t is reported at step t.
+    A collision strictly between steps t-1 and t (found by the certified
+    motion check of :mod:`planner.motion`) is reported at step t. Arms given
+    as :class:`robots.Robot` are checked with their capsules.
     """
+    bodies = [as_bodies(b) for b in bodies]
     t_max, qs = _lockstep(paths)
-    segs = [r.capsules_in_world(q) for r, q in zip(robots, qs, strict=True)]
     best: int | None = None
-    found: dict[tuple[int, int], np.ndarray] = {}
-    for a in range(len(robots)):
-        for b in range(a + 1, len(robots)):
-            sa, ra = segs[a]
-            sb, rb = segs[b]
-            m = pair_distances(sa, ra, sb, rb) - clearance  # (T, Ka*Kb)
-            bad_step = np.flatnonzero(m.min(axis=1) < 0)
-            first = int(bad_step[0]) if bad_step.size else t_max
-            # transitions t-1 -> t, t < first (a collision at a step ends the search there)
-            if first > 1:
-                t_idx = np.arange(1, first)
-                dqa = qs[a][t_idx] - qs[a][t_idx - 1]
-                dqb = qs[b][t_idx] - qs[b][t_idx - 1]
-                q0a, q0b = qs[a][t_idx - 1], qs[b][t_idx - 1]
-                rate = _pair_rates(robots[a], q0a, qs[a][t_idx], robots[b], q0b, qs[b][t_idx])
-
-                def margins(idx: np.ndarray, s: np.ndarray, q0a=q0a, q0b=q0b, dqa=dqa,
-                            dqb=dqb, a=a, b=b) -> np.ndarray:
-                    ca = robots[a].capsules_in_world(q0a[idx] + s[:, None] * dqa[idx])
-                    cb = robots[b].capsules_in_world(q0b[idx] + s[:, None] * dqb[idx])
-                    return pair_distances(ca[0], ca[1], cb[0], cb[1]) - clearance
-
-                chk = certify_motions(m[t_idx - 1], m[t_idx], rate, margins, max_depth=max_depth)
-                bad_move = np.flatnonzero(~chk.free)
-                if bad_move.size:
-                    first = min(first, int(t_idx[bad_move[0]]))
-            if first < t_max:
-                found[(a, b)] = m[first]
+    found: list[tuple[int, int]] = []
+    for a in range(len(bodies)):
+        for b in range(a + 1, len(bodies)):
+            first = _first_pair_collision(bodies[a], qs[a], bodies[b], qs[b], clearance,
+                                          max_depth)
+            if first is not None:
+                found.append((a, b, first))
                 best = first if best is None else min(best, first)
     if best is None:
         return None
     pairs = []
     links = []
-    for (a, b), _m in sorted(found.items()):
-        # recompute at the chosen step (a pair found later than `best` is not part of it)
-        sa, ra = robots[a].capsules_in_world(qs[a][best][None])
-        sb, rb = robots[b].capsules_in_world(qs[b][best][None])
-        m = (pair_distances(sa, ra, sb, rb) - clearance)[0]
-        moving = best > 0 and (
-            _pair_collides_moving(robots, qs, a, b, best, clearance, max_depth)
-        )
-        if m.min() < 0 or moving:
-            pairs.append((a, b))
-            kb = len(robots[b].capsules)
-            k = int(np.argmin(m))
-            links.append((a, k // kb, b, k % kb))
+    for a, b, first in found:
+        if first != best:
+            continue
+        pairs.append((a, b))
+        m = bodies_distances(bodies[a], qs[a][best][None], bodies[b], qs[b][best][None])[0]
+        kb = len(bodies[b])
+        k = int(np.argmin(m))
+        links.append((a, k // kb, b, k % kb))
     return _Collision(best, tuple(pairs), tuple(links))
 
 
-def _capsule_rates(robot: Robot, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Bounds (E, K) [m] on how far each capsule moves during q0 -> q1."""
+def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.ndarray,
+                          clearance: float, max_depth: int) -> int | None:
+    """First lockstep step (or transition into it) where two arms collide, or None."""
+    t_max = qa.shape[0]
+    m = bodies_distances(ba, qa, bb, qb) - clearance  # (T, Ba*Bb)
+    bad_step = np.flatnonzero(m.min(axis=1) < 0)
+    first = int(bad_step[0]) if bad_step.size else t_max
+    if first > 1:  # transitions t-1 -> t before the first colliding step
+        t_idx = np.arange(1, first)
+        q0a, q1a, q0b, q1b = qa[t_idx - 1], qa[t_idx], qb[t_idx - 1], qb[t_idx]
+        rate = _pair_rates(ba, q0a, q1a, bb, q0b, q1b)
+
+        def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+            xa = q0a[idx] + s[:, None] * (q1a - q0a)[idx]
+            xb = q0b[idx] + s[:, None] * (q1b - q0b)[idx]
+            return bodies_distances(ba, xa, bb, xb) - clearance
+
+        chk = certify_motions(m[t_idx - 1], m[t_idx], rate, margins, max_depth=max_depth)
+        bad_move = np.flatnonzero(~chk.free)
+        if bad_move.size:
+            first = min(first, int(t_idx[bad_move[0]]))
+    return first if first < t_max else None
+
+
+def _capsule_rates(bodies: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Bounds (E, B) [m] on how far each body moves during q0 -> q1."""
+    robot = bodies.robot
     c = robot.motion_levers(robot.axis_distances(q0), robot.axis_distances(q1), q1 - q0)
-    return c.sum(axis=1)
+    return c.sum(axis=1)[:, bodies.capsule_of]
 
 
-def _pair_rates(ra: Robot, q0a: np.ndarray, q1a: np.ndarray,
-                rb: Robot, q0b: np.ndarray, q1b: np.ndarray) -> np.ndarray:
-    """Rates (E, Ka * Kb) of all capsule pairs of two arms moving at once."""
-    la = _capsule_rates(ra, q0a, q1a)
-    lb = _capsule_rates(rb, q0b, q1b)
+def _pair_rates(ba: ArmBodies, q0a: np.ndarray, q1a: np.ndarray,
+                bb: ArmBodies, q0b: np.ndarray, q1b: np.ndarray) -> np.ndarray:
+    """Rates (E, Ba * Bb) of all body pairs of two arms moving at once."""
+    la = _capsule_rates(ba, q0a, q1a)
+    lb = _capsule_rates(bb, q0b, q1b)
     return (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)
-
-
-def _pair_collides_moving(robots: list[Robot], qs: list[np.ndarray], a: int, b: int, t: int,
-                          clearance: float, max_depth: int) -> bool:
-    q0a, q1a, q0b, q1b = qs[a][t - 1], qs[a][t], qs[b][t - 1], qs[b][t]
-    sa0, ra = robots[a].capsules_in_world(np.stack([q0a, q1a]))
-    sb0, rb = robots[b].capsules_in_world(np.stack([q0b, q1b]))
-    m = pair_distances(sa0, ra, sb0, rb) - clearance
-    rate = _pair_rates(robots[a], q0a[None], q1a[None], robots[b], q0b[None], q1b[None])
-
-    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-        ca = robots[a].capsules_in_world(q0a[None] + s[:, None] * (q1a - q0a)[None])
-        cb = robots[b].capsules_in_world(q0b[None] + s[:, None] * (q1b - q0b)[None])
-        return pair_distances(ca[0], ca[1], cb[0], cb[1]) - clearance
-
-    return not certify_motions(m[:1], m[1:], rate, margins, max_depth=max_depth).free[0]
 
 
 # -- planning ------------------------------------------------------------------------------
@@ -612,13 +597,13 @@ def plan(
         {cell.start_node[i], cell.goal_node[i]} for i in range(n)
     ]
     while True:
-        col = first_collision(cell.robots, paths, clearance, max_depth=scn.planner.max_depth)
+        col = first_collision(cell.bodies, paths, clearance, max_depth=scn.planner.max_depth)
         if col is None:
             break
         names = [scn.robots[i].name for i in range(n)]
         links = tuple(
-            (names[a], cell.robots[a].capsules[ka].name) for a, ka, _, _ in col.links
-        ) + tuple((names[b], cell.robots[b].capsules[kb].name) for _, _, b, kb in col.links)
+            (names[a], cell.bodies[a].names[ka]) for a, ka, _, _ in col.links
+        ) + tuple((names[b], cell.bodies[b].names[kb]) for _, _, b, kb in col.links)
         if episodes >= scn.planner.max_episodes:
             failure = CoordinationFailure(
                 "max_episodes", tuple(sorted({names[a] for p in col.pairs for a in p})),

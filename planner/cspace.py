@@ -51,7 +51,7 @@ import numpy as np
 
 from robots import Robot
 
-from .collision import Obstacles, pair_distances, self_collision_pairs, self_pair_masks
+from .collision import BODY_MODELS, ArmBodies, Obstacles, arm_bodies, as_bodies, self_pair_masks
 from .errors import PlannerError
 from .grid import NEIGHBOR_OFFSETS, Grid
 from .motion import certify_motions
@@ -81,6 +81,8 @@ class CspaceOptions:
         ik_tolerance: IK convergence threshold [m] and [rad].
         ik_iterations: IK iteration cap per node.
         max_depth: Bisection depth limit of the motion certificate.
+        collision: Collision model of the arm: ``"capsules"`` (its SSV
+            capsules, fast) or ``"urdf"`` (its URDF's own geometry via coal).
     """
 
     clearance: float = 0.005
@@ -90,9 +92,14 @@ class CspaceOptions:
     ik_tolerance: float = 1e-10
     ik_iterations: int = 60
     max_depth: int = 10
+    collision: str = "capsules"
 
     def __post_init__(self) -> None:
         """Validate."""
+        if self.collision not in BODY_MODELS:
+            raise PlannerError(
+                f"collision must be one of {', '.join(BODY_MODELS)}, got {self.collision!r}"
+            )
         if self.orientation not in ("fixed", "free"):
             raise PlannerError(
                 f"orientation must be 'fixed' or 'free', got {self.orientation!r}"
@@ -240,22 +247,22 @@ def _classify_ik(
 
 
 def node_margins(
-    robot: Robot, q: np.ndarray, obstacles: Obstacles, clearance: float
+    bodies: ArmBodies | Robot, q: np.ndarray, obstacles: Obstacles, clearance: float
 ) -> np.ndarray:
-    """Margins of N configurations: (N, K + P) [m].
+    """Margins of N configurations: (N, B + P) [m].
 
-    Columns: each capsule against all obstacles (K), then each self-collision
-    pair (P), minus the clearance.
+    Columns: each body against all obstacles (B), then each self-collision
+    pair (P), minus the clearance. A :class:`robots.Robot` means its capsules.
     """
-    seg, radii = robot.capsules_in_world(np.atleast_2d(q))
-    d_obs = obstacles.distances(seg, radii)
-    pairs = self_collision_pairs(robot)
-    d_self = pair_distances(seg, radii, seg, radii, pairs)
+    bodies = as_bodies(bodies)
+    q = np.atleast_2d(q)
+    d_obs = bodies.obstacle_distances(q, obstacles)
+    d_self = bodies.self_distances(q)
     return np.concatenate([d_obs, d_self], axis=1) - clearance
 
 
 def margin_rates(
-    robot: Robot,
+    bodies: ArmBodies | Robot,
     q0: np.ndarray,
     q1: np.ndarray,
     rho0: np.ndarray | None = None,
@@ -263,14 +270,18 @@ def margin_rates(
     *,
     chunk: int = 20000,
 ) -> np.ndarray:
-    """Displacement bounds (E, K + P) [m] of the channels of :func:`node_margins`.
+    """Displacement bounds (E, B + P) [m] of the channels of :func:`node_margins`.
 
-    Capsule channels: every joint's bound from :meth:`robots.Robot.motion_levers`
-    (uses the actual distances of the capsules from the joint axes at both
-    ends). Self-collision pairs: only the joints between the two capsules
-    count (:func:`planner.collision.self_pair_levers` explains why).
+    Body channels: every joint's bound from :meth:`robots.Robot.motion_levers`
+    for the capsule that encloses the body (it uses the actual distances of
+    the capsules from the joint axes at both ends). Self-collision pairs: only
+    the joints between the two bodies count (:func:`planner.collision.
+    self_pair_masks` explains why).
     """
-    pairs = self_collision_pairs(robot)
+    bodies = as_bodies(bodies)
+    robot = bodies.robot
+    cap = bodies.capsule_of
+    pairs = cap[bodies.self_pairs]  # (P, 2) capsule indices
     masks = self_pair_masks(robot, pairs)  # (2, nq, P)
     out = []
     for lo in range(0, q0.shape[0], chunk):
@@ -278,17 +289,17 @@ def margin_rates(
         r0 = robot.axis_distances(a) if rho0 is None else rho0[lo:lo + chunk]
         r1 = robot.axis_distances(b) if rho1 is None else rho1[lo:lo + chunk]
         c = robot.motion_levers(r0, r1, b - a)  # (e, nq, K)
-        caps = c.sum(axis=1)
+        caps = c.sum(axis=1)[:, cap]
         pair = (np.einsum("ejp,jp->ep", c[:, :, pairs[:, 0]], masks[0])
                 + np.einsum("ejp,jp->ep", c[:, :, pairs[:, 1]], masks[1]))
         out.append(np.concatenate([caps, pair], axis=1))
     if not out:
-        return np.zeros((0, len(robot.capsules) + len(pairs)))
+        return np.zeros((0, len(bodies) + len(pairs)))
     return np.concatenate(out, axis=0)
 
 
 def check_motions(
-    robot: Robot,
+    bodies: ArmBodies | Robot,
     q0: np.ndarray,
     q1: np.ndarray,
     obstacles: Obstacles,
@@ -301,16 +312,17 @@ def check_motions(
     max_depth: int = 10,
 ) -> np.ndarray:
     """Which linear joint motions q0[e] -> q1[e] are free of obstacles and self-collision."""
+    bodies = as_bodies(bodies)
     q0 = np.atleast_2d(q0)
     q1 = np.atleast_2d(q1)
-    m0 = node_margins(robot, q0, obstacles, clearance) if margin0 is None else margin0
-    m1 = node_margins(robot, q1, obstacles, clearance) if margin1 is None else margin1
+    m0 = node_margins(bodies, q0, obstacles, clearance) if margin0 is None else margin0
+    m1 = node_margins(bodies, q1, obstacles, clearance) if margin1 is None else margin1
     dq = q1 - q0
 
     def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return node_margins(robot, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
+        return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
 
-    rate = margin_rates(robot, q0, q1, rho0, rho1)
+    rate = margin_rates(bodies, q0, q1, rho0, rho1)
     return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
 
 
@@ -396,8 +408,9 @@ def build_cspace(
     removed["joint_limits"] = int(np.sum(status == 2))
     q_solved = qs[solved]
     # the start node's configuration is the start configuration itself when they coincide
-    margins = node_margins(robot, q_solved, obstacles, opts.clearance)
-    k = len(robot.capsules)
+    bodies = arm_bodies(robot, opts.collision)
+    margins = node_margins(bodies, q_solved, obstacles, opts.clearance)
+    k = len(bodies)
     bad_obs = margins[:, :k].min(axis=1, initial=np.inf) < 0
     bad_self = ~bad_obs & (margins[:, k:].min(axis=1, initial=np.inf) < 0)
     _, _, jac = robot.chain.frame_jacobians(q_solved, robot.ee_joint, robot.ee_placement)
@@ -436,7 +449,7 @@ def build_cspace(
     src, dst = src[small], dst[small]
     rho = robot.axis_distances(kept_q)
     free = check_motions(
-        robot, kept_q[src], kept_q[dst], obstacles, opts.clearance,
+        bodies, kept_q[src], kept_q[dst], obstacles, opts.clearance,
         margin0=kept_m[src], margin1=kept_m[dst], rho0=rho[src], rho1=rho[dst],
         max_depth=opts.max_depth,
     )

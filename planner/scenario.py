@@ -87,6 +87,9 @@ class RobotSpec:
         orientation_rpy: Fixed end-effector orientation (world) [rad], or
             None for the start configuration's orientation.
         orientation: ``"fixed"`` or ``"free"`` (position only).
+        seed_q: Seed of the start IK [rad], or None (the arm's neutral pose).
+        collision: ``"capsules"`` (SSV capsules, default) or ``"urdf"`` (the
+            URDF's own collision geometry through coal; slower).
     """
 
     name: str
@@ -101,6 +104,7 @@ class RobotSpec:
     orientation_rpy: tuple[float, float, float] | None = None
     orientation: str = "fixed"
     seed_q: tuple[float, ...] | None = None
+    collision: str = "capsules"
 
 
 @dataclass(frozen=True)
@@ -208,7 +212,8 @@ _GRID = {"resolution", "lower", "upper"}
 _PLANNER = {"clearance", "max_episodes", "singularity_threshold", "max_joint_step_deg",
             "max_depth"}
 _ROBOT = {"name", "arm", "ee_frame", "base_xyz", "base_rpy", "start", "goal", "start_q_deg",
-          "goal_q_deg", "orientation_rpy", "orientation", "seed_q_deg"}
+          "goal_q_deg", "orientation_rpy", "orientation", "seed_q_deg",
+          "collision"}
 _SHAPES = {
     "sphere": {"name", "shape", "center", "radius"},
     "capsule": {"name", "shape", "a", "b", "radius"},
@@ -329,6 +334,9 @@ def _robot(c: _Ctx, r: Any, fld: str) -> RobotSpec:
     ee = r.get("ee_frame")
     if ee is not None and not isinstance(ee, str):
         raise c.err(f"{fld}.ee_frame", "must be a string")
+    collision = r.get("collision", "capsules")
+    if collision not in ("capsules", "urdf"):
+        raise c.err(f"{fld}.collision", f"must be 'capsules' or 'urdf', got {collision!r}")
     orient = r.get("orientation", "fixed")
     if orient not in ("fixed", "free"):
         raise c.err(f"{fld}.orientation", f"must be 'fixed' or 'free', got {orient!r}")
@@ -356,6 +364,7 @@ def _robot(c: _Ctx, r: Any, fld: str) -> RobotSpec:
                          if "orientation_rpy" in r else None),
         orientation=orient,
         seed_q=qdeg("seed_q_deg"),
+        collision=collision,
     )
 
 

@@ -206,3 +206,37 @@ def test_cache_round_trip_and_invalidation(tmp_path, arm, grid, obstacles, start
     assert c.removed != a.removed or not np.array_equal(c.nodes, a.nodes)
     assert len(list(tmp_path.glob("*.npz"))) == 2
     assert not list(tmp_path.glob(".*"))  # no temp files left
+
+
+def test_urdf_collision_model_on_ur5():
+    """The URDF's own meshes through coal: kept nodes clear of the obstacle by
+    Pinocchio's independent distance computation, and a mesh collision is
+    always a capsule collision too (fitted capsules enclose the meshes)."""
+    import pinocchio as pin
+
+    ur5 = load_robot("ur5")
+    q0 = np.array([0.3, -1.2, 1.4, -1.8, -1.57, 0.0])
+    p0 = ur5.ee_position(q0)
+    grid = Grid(tuple(p0 - 0.12), tuple(p0 + 0.12), 0.06)
+    ball = Sphere(p0 + np.array([0.0, 0.09, 0.05]), 0.04)
+    obstacles = Obstacles([ball])
+    mesh = build_cspace(ur5, grid, obstacles, q0,
+                        options=CspaceOptions(collision="urdf", orientation="free"))
+    caps = build_cspace(ur5, grid, obstacles, q0, options=CspaceOptions(orientation="free"))
+    assert len(mesh) > 20 and mesh.removed["obstacle"] > 0
+    hit = 1 + REMOVAL_REASONS.index("obstacle")
+    mesh_hit = set(np.flatnonzero(np.asarray(mesh.status) == hit))
+    caps_hit = set(np.flatnonzero(np.asarray(caps.status) == hit))
+    assert mesh_hit <= caps_hit | set(np.flatnonzero(np.asarray(caps.status) > hit))
+    # independent check with Pinocchio's geometry model plus the ball
+    model = ur5.model
+    gmodel = ur5.geometry_model.copy()
+    ball_id = gmodel.addGeometryObject(
+        pin.GeometryObject("ball", 0, pin.SE3(np.eye(3), ball.center), coal.Sphere(ball.radius)))
+    for i in range(len(gmodel.geometryObjects) - 1):
+        gmodel.addCollisionPair(pin.CollisionPair(i, ball_id))
+    data, gdata = model.createData(), gmodel.createData()
+    for q in mesh.q:
+        pin.computeDistances(model, data, gmodel, gdata, q)
+        d = min(r.min_distance for r in gdata.distanceResults)
+        assert d >= mesh.options.clearance - 1e-7
