@@ -109,6 +109,7 @@ __all__ = [
     "core_distance",
     "distance",
     "distance_and_points",
+    "min_distance_batch",
     "pair_type",
     "pairwise_distances",
     "point_rectangle_sqdist",
@@ -1771,3 +1772,18 @@ def pairwise_distances(shapes_a: Sequence[Shape], shapes_b: Sequence[Shape]) -> 
                 block = block.T
             out[np.ix_(ia, ib)] = block
     return out
+
+
+def min_distance_batch(shapes_a: Sequence[Shape], shapes_b: Sequence[Shape]) -> float:
+    """Smallest SSV distance between any shape of ``shapes_a`` and any of ``shapes_b``.
+
+    Args:
+        shapes_a: First list of shapes.
+        shapes_b: Second list of shapes.
+
+    Returns:
+        The minimum distance [m]; ``inf`` if either list is empty.
+    """
+    if len(shapes_a) == 0 or len(shapes_b) == 0:
+        return math.inf
+    return float(pairwise_distances(shapes_a, shapes_b).min())

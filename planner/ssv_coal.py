@@ -25,19 +25,38 @@ Semantics and accuracy (measured against the exact oracle of
   crossing a plate), whereas :mod:`planner.ssv` reports ``-(r_x + r_y)``; the
   signs agree.
 * Plate-plate (box-box) distances go through GJK; at the default
-  ``DistanceRequest.gjk_tolerance`` (1e-6) they are off by up to ~3e-7 m, at
-  1e-10 by less than 1e-9 m, hence the default ``gjk_tolerance=1e-10`` here.
-  Independently of the tolerance and of the GJK variant, box-box results are
-  biased low by ~1e-10 times the box size (0.4999999999 for a 0.5 m gap
-  between 2 m plates).
-* Capsule-capsule at nearly parallel axes can be off by ~1e-7 m (1.3e-7 m
-  seen at 2.5e-7 rad) whatever the tolerance: coal is not always right.
+  ``DistanceRequest.gjk_tolerance`` (1e-6) they are off by up to ~3e-7 m
+  (4.7e-7 m seen), at 1e-10 by less than 1e-9 m for generic poses, hence the
+  default ``gjk_tolerance=1e-10`` here. Independently of the tolerance and of
+  the GJK variant, box-box results are biased low by ~1e-10 times the box size
+  (0.4999999999 for a 0.5 m gap between 2 m plates).
+* Capsule-capsule at nearly parallel axes is off by about ``angle * 0.5 m``
+  between 1e-9 and 2.5e-7 rad (1.2e-7 m at 2.5e-7 rad for 0.7-0.8 m links)
+  whatever the tolerance: coal is not always right.
 
-Speed: the fastest per-pair form from Python is a prebuilt
-``coal.ComputeDistance`` functor called with prebuilt ``Transform3s`` and a
-reused ``DistanceRequest``/``DistanceResult`` (about 2x faster than
-``coal.distance``); :class:`CoalPair` packages that. The result object does not
-need ``clear()`` between calls.
+* Capsule-capsule uses an absolute parallelism threshold: when
+  ``|d1|^2 |d2|^2 - (d1.d2)^2`` falls below ~1e-14 m^4 (between 8e-15 and
+  6e-14 in a probe) the segments are treated as parallel. Hence the errors for
+  nearly parallel links and, worse, for any pair of sub-millimetre capsules:
+  perpendicular skew segments 0.3 mm long, 30 um apart, come out 95 um apart;
+  at a 0.1 mm scale most random pairs are wrong by up to 0.17 mm.
+* Nearly parallel plates (tilt 1e-10 to 1e-3 rad) are off by up to 4.7e-7 m at
+  ``gjk_tolerance`` 1e-6, 1.8e-8 m at 1e-8 and 7.7e-9 m at 1e-10; smaller
+  tolerances do not improve on that floor.
+
+Pitfall: ``coal.ComputeDistance.__call__`` *updates* the ``DistanceResult`` it
+is given. For the GJK-based pairs (box-box, capsule-box) a result that has seen
+an overlap makes every later call return that stale negative distance (and
+GJK stops early against it, so such a loop looks 3-4x faster than it is);
+after a separated query only ``min_distance`` stays stale (it keeps the
+minimum). The closed-form pairs (capsule-capsule, capsule-sphere, sphere-box)
+are not affected. Always call ``DistanceResult.clear()`` before a query
+(:class:`CoalPair` does).
+
+Speed: the fastest correct per-pair form from Python is a prebuilt
+``coal.ComputeDistance`` functor called with prebuilt ``Transform3s``, a shared
+``DistanceRequest`` and a reused, cleared ``DistanceResult`` (about 2x faster
+than ``coal.distance``); :class:`CoalPair` packages that.
 """
 
 from __future__ import annotations
@@ -174,6 +193,7 @@ class CoalPair:
 
     def distance(self) -> float:
         """SSV distance according to coal [m] (see the module docstring)."""
+        self._res.clear()
         return self._functor(self._tx, self._ty, self._req, self._res)
 
     def nearest_points(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -199,7 +219,13 @@ def coal_distance(x: Shape, y: Shape, *, gjk_tolerance: float = DEFAULT_GJK_TOLE
     Returns:
         Distance [m], negative when overlapping.
     """
-    return CoalPair(x, y, gjk_tolerance=gjk_tolerance).distance()
+    req = _REQUESTS.get(gjk_tolerance)
+    if req is None:
+        req = _REQUESTS.setdefault(gjk_tolerance, distance_request(gjk_tolerance))
+    return CoalPair(x, y, request=req).distance()
+
+
+_REQUESTS: dict[float, coal.DistanceRequest] = {}
 
 
 def coal_distances(

@@ -7,9 +7,10 @@ pairs each by default) the same random pairs go through
 
 * the vectorised batch function of :mod:`planner.ssv` (one call for all pairs),
 * coal from Python in its fastest per-pair form: a prebuilt
-  ``coal.ComputeDistance`` functor per pair, prebuilt ``Transform3s`` and one
-  reused ``DistanceRequest``/``DistanceResult`` (building them is not timed;
-  only the calls are),
+  ``coal.ComputeDistance`` functor per pair, prebuilt ``Transform3s``, one
+  shared ``DistanceRequest`` and one reused ``DistanceResult``, cleared before
+  each call (without ``clear()`` GJK pairs return the minimum of all calls so
+  far and look 3-4x faster); building the objects is not timed, the calls are,
 
 timed alternately ``R`` times, keeping the best time of each (the machine may
 be shared). The pairs model robot links (capsules 5-60 cm long, 2-8 cm radius)
@@ -158,8 +159,10 @@ SECTIONS: list[Callable[[np.random.Generator, int], Workload]] = [
 def _coal_loop(items: list[tuple[Any, Any, Any]], req: Any) -> np.ndarray:
     """Coal per pair from Python (the timed loop)."""
     res = coal.DistanceResult()
+    clear = res.clear
     out = np.empty(len(items))
     for i, (f, t1, t2) in enumerate(items):
+        clear()  # required: GJK pairs otherwise keep the minimum of all calls
         out[i] = f(t1, t2, req, res)
     return out
 

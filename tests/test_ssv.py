@@ -446,6 +446,8 @@ def test_pairwise_distances_mixed_types() -> None:
     m = ssv.pairwise_distances(shapes_a, shapes_b)
     expected = np.array([[ssv.distance(x, y) for y in shapes_b] for x in shapes_a])
     assert np.array_equal(m, expected)
+    assert ssv.min_distance_batch(shapes_a, shapes_b) == expected.min()
+    assert ssv.min_distance_batch([], shapes_b) == math.inf
 
 
 def test_sqdist_kernels() -> None:
@@ -614,6 +616,40 @@ def test_coal_pair_reuse_and_overlap_semantics() -> None:
     assert ssv.distance(through, plate) == pytest.approx(-0.06, abs=1e-15)
     far = CoalPair(Sphere([0, 0, 3], 0.5), plate)
     assert far.distance() == pytest.approx(2.45, abs=1e-12)
-    assert far.distance() == pytest.approx(2.45, abs=1e-12)  # no clear() needed
+    assert far.distance() == pytest.approx(2.45, abs=1e-12)
     p1, p2 = far.nearest_points()
     assert np.allclose(p1, [0, 0, 2.5], atol=1e-9) and np.allclose(p2, [0, 0, 0.05], atol=1e-9)
+
+
+def test_coal_result_must_be_cleared_for_gjk_pairs() -> None:
+    """coal 3.0.3 keeps the minimum in a reused DistanceResult for GJK pairs."""
+    plate = Rectangle([0, 0, 0], I3, [0.5, 0.5], 0.05)
+    gp, tp = to_coal(plate)
+    near, tn = to_coal(Capsule([0, 0, 0.12], [0, 0, 0.32], 0.1))  # overlapping
+    _, tf = to_coal(Capsule([0, 0, 2.2], [0, 0, 2.4], 0.1))
+    functor = coal.ComputeDistance(gp, near)
+    req = distance_request()
+    res = coal.DistanceResult()
+    assert functor(tp, tn, req, res) == pytest.approx(-0.03, abs=1e-9)
+    assert functor(tp, tf, req, res) == pytest.approx(-0.03, abs=1e-9)  # stale!
+    res.clear()
+    assert functor(tp, tf, req, res) == pytest.approx(2.05, abs=1e-9)
+    # A separated first query only leaves min_distance stale.
+    res = coal.DistanceResult()
+    _, tn2 = to_coal(Capsule([0, 0, 0.2], [0, 0, 0.4], 0.1))
+    assert functor(tp, tn2, req, res) == pytest.approx(0.05, abs=1e-9)
+    assert functor(tp, tf, req, res) == pytest.approx(2.05, abs=1e-9)
+    assert res.min_distance == pytest.approx(0.05, abs=1e-9)
+    # CoalPair clears, so it is safe for any sequence of queries.
+    pairs = [CoalPair(Capsule([0, 0, z], [0, 0, z + 0.2], 0.1), plate) for z in (0.12, 2.2)]
+    assert [q.distance() for q in pairs] == pytest.approx([-0.03, 2.05], abs=1e-9)
+
+
+def test_coal_capsule_capsule_absolute_parallel_threshold() -> None:
+    """coal treats sub-millimetre capsules as parallel; the hand-written kernel does not."""
+    length = 3e-4
+    x = Capsule([-0.3 * length, 0, 0], [0.7 * length, 0, 0], 0.0)
+    y = Capsule([0, -0.6 * length, 0.1 * length], [0, 0.4 * length, 0.1 * length], 0.0)
+    assert ssv.distance(x, y) == pytest.approx(0.1 * length, abs=1e-18)
+    assert float(exact_distance(x, y)) == pytest.approx(0.1 * length, abs=1e-18)
+    assert coal_distance(x, y) > 2.0 * length * 0.1  # documented coal failure
