@@ -52,6 +52,10 @@ ALGORITHMS = {"lpa": "lpa*", "astar": "a*"}
 
 Node = tuple[int, int, int]
 
+#: Configurations closer than this [rad] are the same step (IK reproduces a
+#: configuration to ~1e-9 rad).
+_SAME_Q = 1e-6
+
 
 @dataclass(frozen=True)
 class ArmPath:
@@ -401,12 +405,13 @@ def _arm_path(cell: Cell, i: int, nodes: tuple[Node, ...]) -> ArmPath:
     qs.append(cell.goal_q[i])
     steps.append(None)
     q = np.array(qs)
-    # drop connectors of zero length (start/goal exactly on a node)
+    # drop connectors of zero length (start/goal on a node: IK reproduces the
+    # configuration to ~1e-9 rad; the exact start/goal configuration is kept)
     keep = np.ones(len(q), dtype=bool)
-    if np.max(np.abs(q[1] - q[0])) < 1e-12:
+    if np.max(np.abs(q[1] - q[0])) < _SAME_Q:
         keep[1] = False  # the start node coincides with the start: keep step 0 only
         steps[0] = steps[1]
-    if np.max(np.abs(q[-1] - q[-2])) < 1e-12:
+    if np.max(np.abs(q[-1] - q[-2])) < _SAME_Q:
         keep[-2] = False
         steps[-1] = steps[-2]
     q = q[keep]
@@ -568,7 +573,12 @@ def plan(
         raise PlannerError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
     if cell is None:
         cell = prepare_cell(scenario, progress=progress, cache=cache)
-    scn = cell.scenario
+    elif not _same_cell(cell.scenario, scenario):
+        raise PlannerError(
+            "the prepared cell belongs to another scenario (grid, arms, obstacles or "
+            "clearance differ); prepare_cell(scenario) again"
+        )
+    scn = scenario
     n = len(cell.robots)
     clearance = scn.planner.clearance
     t0 = time.perf_counter()
@@ -681,6 +691,15 @@ def plan(
         arms=tuple(arms), episodes=episodes, failure=failure, timing=timing,
         clearance=clearance,
     )
+
+
+def _same_cell(a: Scenario, b: Scenario) -> bool:
+    """Whether two scenarios describe the same Cspaces (only episode options may differ)."""
+    pa, pb = a.planner, b.planner
+    return (a.grid == b.grid and a.robots == b.robots and a.obstacles == b.obstacles
+            and pa.clearance == pb.clearance
+            and pa.singularity_threshold == pb.singularity_threshold
+            and pa.max_joint_step_deg == pb.max_joint_step_deg and pa.max_depth == pb.max_depth)
 
 
 def _step_node(path: ArmPath, t: int) -> Node | None:

@@ -295,8 +295,7 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
         raise c.err("grid.resolution", f"{grid.size} nodes is too many (limit 2,000,000)")
     p = c.table(data.get("planner", {}), "planner", _PLANNER)
     popts = PlannerOptions(
-        clearance=c.number(p.get("clearance", 0.005), "planner.clearance", nonneg=True,
-                           length=True),
+        clearance=_clearance(c, p.get("clearance", 0.005)),
         max_episodes=_int(c, p.get("max_episodes", 100), "planner.max_episodes", 1),
         singularity_threshold=c.number(p.get("singularity_threshold", 1e-3),
                                        "planner.singularity_threshold", nonneg=True),
@@ -314,6 +313,14 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
     obstacles = tuple(_obstacle(c, o, f"obstacle[{i}]") for i, o in enumerate(obs_raw))
     return Scenario(name=name, description=desc, grid=grid, planner=popts, robots=specs,
                     obstacles=obstacles, source=source, base_dir=base_dir)
+
+
+def _clearance(c: _Ctx, v: Any) -> float:
+    x = c.number(v, "planner.clearance", nonneg=True, length=True)
+    if x > 0.5:
+        raise c.err("planner.clearance", f"{v!r} m is implausibly large: lengths are in metres, "
+                    "not mm (a clearance of 5 mm is 0.005)")
+    return x
 
 
 def _int(c: _Ctx, v: Any, fld: str, minimum: int) -> int:

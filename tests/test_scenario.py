@@ -279,10 +279,6 @@ def test_bad_scenario(case_id: str, change: Mutation, fld: str, tmp_path: Path,
     assert fld in _check_cli(path, tmp_path, capsys)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "planner.scenario accepts any clearance up to 20 m; clearance = 5.0 (meant as 5 mm) "
-    "is then reported as \"obstacle[0]: 'ball' overlaps the base of 'R1'\", blaming the "
-    "obstacle instead of planner.clearance"))
 def test_clearance_in_mm_is_a_unit_error(tmp_path: Path) -> None:
     path = _write_case(tmp_path, "clearance_mm", _set("planner.clearance", 5.0))
     with pytest.raises(ScenarioError) as info:
