@@ -672,9 +672,10 @@ class Disagreement:
         exact: Oracle distance [m] (rounded to float).
         ssv_error: ``|ssv - exact|`` [m].
         coal_error: ``|coal - exact|`` [m]; for pairs whose cores intersect
-            coal reports a penetration depth, so only the sign is compared.
+            coal reports a penetration depth, so there only its sign is judged.
         verdict: ``"coal wrong"``, ``"ssv wrong"``, ``"both wrong"`` or
-            ``"both within tolerance"``.
+            ``"both right"`` (both within the tolerance; e.g. a sign flip of a
+            touching pair), with a note when coal was judged by sign only.
     """
 
     pair_type: str
@@ -703,7 +704,8 @@ class PairTypeReport:
         disagreements: Pairs that differ by more than the tolerance (or in sign).
         ssv_wrong: Separated pairs where the hand-written value is off by more
             than the tolerance from the oracle.
-        coal_wrong: Pairs where coal is off (separated) or of the wrong sign.
+        coal_wrong: Checked pairs where coal is off by more than the tolerance
+            (by sign only when the cores intersect).
         audited: Agreeing pairs also checked against the oracle.
         audit_max_error: Largest ``|ssv - exact|`` over the audited pairs [m].
         ssv_pairs_per_s: Throughput of the batch functions on these pairs.
@@ -766,7 +768,16 @@ def _verdict(ssv_bad: bool, coal_bad: bool) -> str:
         return "ssv wrong"
     if coal_bad:
         return "coal wrong"
-    return "both within tolerance"
+    return "both right"
+
+
+def _oracle(x: Shape, y: Shape) -> tuple[float, bool]:
+    """Exact SSV distance (rounded to float) and whether the cores intersect."""
+    d2 = exact_core_sqdist(x, y)
+    with mpmath.workdps(_DIGITS):
+        core = mpmath.sqrt(mpmath.mpf(d2.numerator) / mpmath.mpf(d2.denominator))
+        dist = core - mpmath.mpf(x.radius) - mpmath.mpf(y.radius)
+    return float(dist), d2 == 0
 
 
 def _check_type(
@@ -795,34 +806,38 @@ def _check_type(
     suspicious = np.flatnonzero((diff > tolerance) & ((ours > 0) | (theirs > 0)))
     sign_mismatch = np.flatnonzero((ours > 0) != (theirs > 0))
     to_check = sorted(set(suspicious.tolist()) | set(sign_mismatch.tolist()))
+    cores_meet: dict[int, bool] = {}
     for i in to_check:
-        exact[i] = float(exact_distance(xs[i], ys[i]))
+        exact[i], cores_meet[i] = _oracle(xs[i], ys[i])
     rest = [i for i in range(n) if i not in exact]
     audit_idx = rng.choice(rest, size=min(audit, len(rest)), replace=False) if rest else []
     audit_err = 0.0
     ssv_wrong = 0
     for i in audit_idx:
-        ex = float(exact_distance(xs[i], ys[i]))
+        ex, meet = _oracle(xs[i], ys[i])
         err = abs(float(ours[i]) - ex)
         audit_err = max(audit_err, err)
         if err > tolerance and (ex > 0 or ours[i] > 0):
-            exact[int(i)] = ex
+            exact[int(i)], cores_meet[int(i)] = ex, meet
             to_check.append(int(i))
     coal_wrong = 0
     for i in sorted(set(to_check)):
         ex = exact[i]
         o, c = float(ours[i]), float(theirs[i])
-        separated = ex > 0.0
-        ssv_bad = abs(o - ex) > tolerance and (separated or o > 0)
-        if separated or c > 0:
-            coal_bad = abs(c - ex) > tolerance
+        ssv_bad = abs(o - ex) > tolerance and (ex > 0.0 or o > 0)
+        if cores_meet[i]:
+            # Intersecting cores: coal reports a penetration depth, ssv
+            # -(r_x + r_y); only the sign is comparable.
+            coal_bad = c > tolerance
         else:
-            coal_bad = False  # overlapping: coal reports a penetration depth
+            coal_bad = abs(c - ex) > tolerance
         ssv_wrong += ssv_bad
         coal_wrong += coal_bad
+        verdict = _verdict(ssv_bad, coal_bad)
+        if cores_meet[i] and not coal_bad:
+            verdict += " (cores intersect: coal's penetration depth judged by sign)"
         disagreements.append(
-            Disagreement(pair_type, i, cases[i][0], o, c, ex, abs(o - ex), abs(c - ex),
-                         _verdict(ssv_bad, coal_bad))
+            Disagreement(pair_type, i, cases[i][0], o, c, ex, abs(o - ex), abs(c - ex), verdict)
         )
     truth = np.array([exact.get(i, float(ours[i])) for i in range(n)])
     sep = truth > 0.0

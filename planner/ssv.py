@@ -72,16 +72,22 @@ Algorithms (all in double precision, no iteration, no tolerance):
 
 Accuracy: every result is the distance of an actual pair of core points,
 computed from their difference vector, so it is never too small by more than
-rounding; against an exact rational oracle (:mod:`planner.crossval`) the
-error is a few 1e-16 m for metre-sized shapes, including the degenerate
-configurations above (at most ~1e-11 m for deeply crossing, nearly parallel
-segments, whose distance is then far below the radii).
+rounding. Against the exact rational oracle of :mod:`planner.crossval` the
+error is a few 1e-16 m for metre-sized shapes, degenerate configurations
+included, and below ~1e-12 m for nearly parallel crossing segments at any
+angle.
 
 Every kernel is written once against a tiny operations table and runs both on
-Python floats (the scalar API: :func:`distance`, :func:`distance_and_points`)
-and on NumPy arrays (the ``*_batch`` API, evaluated in cache-sized chunks
-without a Python loop per pair). Both use the same IEEE operations in the same
-order, so batch and scalar results are identical.
+Python floats (the scalar API: :func:`distance`, :func:`distance_and_points`,
+a few microseconds per call) and on NumPy arrays (the ``*_batch`` API,
+evaluated in chunks of 8192 pairs that keep the temporaries in cache, without
+a Python loop per pair). Both use the same IEEE operations in the same order,
+so batch and scalar results are bit for bit identical. Batch arguments
+broadcast; an argument without leading dimensions (one obstacle against many
+link capsules, the planner's hot path) is passed to the kernels as Python
+floats, which is about twice as fast as materialising it. Batch inputs are
+not validated beyond their shapes (NaN in, NaN out; rotations must be
+orthonormal); the shape classes validate.
 """
 
 from __future__ import annotations
@@ -132,7 +138,7 @@ ORTHONORMAL_TOL = 1e-9
 # then gives parameter 0 instead of 0/0.
 _TINY = 1e-300
 # Two segments count as parallel below sin^2(angle) = 1e-24 (angle 1e-12 rad);
-# the side candidates alone are then exact to ~1e-12 * length.
+# the clamped projections alone are then exact to ~1e-12 * length.
 _PARALLEL = 1e-24
 # A local direction component [m] at most this small is treated as zero.
 _FLAT = 1e-150
@@ -589,12 +595,11 @@ def _k_segment_segment(o: _Ops, p0: tuple, p1: tuple, q0: tuple, q1: tuple) -> l
     The interior stationary point ``s`` of the two lines is computed with the
     denominator ``|d1 x d2|^2`` from the cross product and refined by two
     Newton steps whose right-hand side is the separation between ``P(s)`` and
-    the closest point of line Q; then
-    Ericson's clamped sequence ``s <- clamp(s)``, ``t <- clamp(T(s))``,
-    ``s <- clamp(S(t))`` (``T``, ``S``: best parameter on one line for a point
-    of the other) gives the exact minimiser over the unit square. For
-    (nearly) parallel segments the interior step is skipped (``s = 0``), for
-    which the sequence is exact as well.
+    the closest point of line Q. Then Ericson's clamped sequence
+    ``s <- clamp(s)``, ``t <- clamp(T(s))``, ``s <- clamp(S(t))`` (``T``,
+    ``S``: best parameter on one line for a point of the other) gives the
+    exact minimiser over the unit square. For (nearly) parallel segments the
+    interior step is skipped (``s = 0``), for which the sequence is exact too.
 
     Args:
         o: Operations table.
@@ -631,10 +636,10 @@ def _k_segment_segment(o: _Ops, p0: tuple, p1: tuple, q0: tuple, q1: tuple) -> l
     inv = (nn > thr) / o.maximum(nn, thr)
     ie = 1.0 / o.maximum(e, _TINY)
     s = (b * f - c * e) * inv
-    # Newton step from u = P(s) - Q(T(s)), T(s) = the point of line Q closest
-    # to P(s). u is perpendicular to Q and small (~ angle * error of s), and
-    # the step's error scales with |u| instead of |r|.
-    # Two steps: the error after step k is ~ (eps/angle)^k * eps/angle^2.
+    # Newton steps from u = P(s) - Q(T(s)), T(s) = the point of line Q closest
+    # to P(s): u is perpendicular to Q and small (~ angle * error of s), so a
+    # step's error scales with |u| instead of |r|. With the rounding of u the
+    # error of s goes roughly eps/angle^2 -> eps/angle^2 * (eps/angle)^k.
     for _ in range(2):
         t = (b * s + f) * ie
         ux = rx + s * d1x - t * d2x

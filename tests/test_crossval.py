@@ -119,7 +119,8 @@ def test_run_crossval_small() -> None:
         assert t.ssv_pairs_per_s > 0 and t.coal_pairs_per_s > 0
         assert t.audited <= 2 and t.audit_max_error <= 1e-9
         for d in t.disagreements:
-            assert d.verdict in {"coal wrong", "ssv wrong", "both wrong", "both within tolerance"}
+            verdict = d.verdict.split(" (")[0]
+            assert verdict in {"coal wrong", "ssv wrong", "both wrong", "both right"}
     data = report.to_json()
     assert data["ok"] is True and data["pairs"] == 62 and data["seed"] == 3
     assert len(data["types"]) == 6
@@ -164,7 +165,10 @@ def test_wrong_coal_distance_is_reported_not_fatal(monkeypatch: pytest.MonkeyPat
     assert report.ok
     assert sum(t.coal_wrong for t in report.types) > 0
     assert all(
-        d.verdict == "coal wrong" for t in report.types for d in t.disagreements if d.exact > 1e-6
+        d.verdict.startswith("coal wrong")
+        for t in report.types
+        for d in t.disagreements
+        if d.exact > 1e-6
     )
 
 
