@@ -232,6 +232,88 @@ def run(pairs: int = 100_000, repeats: int = 5, seed: int = 0) -> dict[str, Any]
     }
 
 
+def _best(fn: Callable[[], Any], repeats: int) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def arm_vs_arm(calls: int = 200, repeats: int = 3, seed: int = 0) -> dict[str, Any]:
+    """Arm-against-arm minimum distance per call, both ways, and UR5 meshes vs capsules.
+
+    Two arms 1.2 m apart, random configurations; one call = all body pairs of
+    the two arms at one configuration pair, kinematics included:
+
+    * six-axis arms (7 capsules each, 49 pairs): planner.collision batch over
+      all calls at once, vs coal per pair (capsules from the same FK);
+    * UR5 arms: the URDF meshes through coal (the planner's ``"urdf"``
+      collision model, 7 x 7 mesh pairs) vs the fitted capsules (8 x 8 pairs)
+      through the batch path.
+    """
+    from planner.collision import arm_bodies, bodies_distances
+    from planner.ssv import Capsule
+    from planner.ssv_coal import to_coal
+    from robots import load_robot, pose_from_xyz_rpy
+
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {"calls": calls}
+    for name in ("six_axis_arm", "ur5"):
+        rpy = [math.pi, 0, 0] if name == "six_axis_arm" else [0, 0, 0]
+        ra = load_robot(name, base=pose_from_xyz_rpy([0, 0, 0], rpy))
+        rb = load_robot(name, base=pose_from_xyz_rpy([1.2, 0, 0], [rpy[0], 0, math.pi]))
+        qa = rng.uniform(ra.lower, ra.upper, (calls, ra.nq))
+        qb = rng.uniform(rb.lower, rb.upper, (calls, rb.nq))
+        ba, bb = arm_bodies(ra), arm_bodies(rb)
+        ours = bodies_distances(ba, qa, bb, qb).min(axis=1)
+        t_ours = _best(lambda: bodies_distances(ba, qa, bb, qb).min(axis=1), repeats)
+        req = coal.DistanceRequest()
+        res = coal.DistanceResult()
+
+        def coal_caps() -> np.ndarray:
+            sa, rad_a = ra.capsules_in_world(qa)
+            sb, rad_b = rb.capsules_in_world(qb)
+            d = np.empty(calls)
+            for n in range(calls):
+                objs_a = [to_coal(Capsule(s[0], s[1], float(r))) for s, r in zip(sa[n], rad_a)]
+                objs_b = [to_coal(Capsule(s[0], s[1], float(r))) for s, r in zip(sb[n], rad_b)]
+                best = math.inf
+                for g0, t0 in objs_a:
+                    for g1, t1 in objs_b:
+                        res.clear()
+                        best = min(best, coal.distance(g0, t0, g1, t1, req, res))
+                d[n] = best
+            return d
+
+        theirs = coal_caps()
+        t_coal = _best(coal_caps, repeats)
+        row = {
+            "capsule_pairs": len(ba) * len(bb),
+            "ssv_batch_us_per_call": t_ours / calls * 1e6,
+            "coal_capsules_us_per_call": t_coal / calls * 1e6,
+            "max_abs_diff": float(np.abs(ours - theirs).max()),
+        }
+        if name == "ur5":
+            # the URDF's own meshes, through coal (the planner's "urdf" collision model)
+            ma, mb = arm_bodies(ra, "urdf"), arm_bodies(rb, "urdf")
+
+            def meshes() -> np.ndarray:
+                return bodies_distances(ma, qa, mb, qb).min(axis=1)
+
+            mesh_d = meshes()
+            t_mesh = _best(meshes, repeats)
+            row.update({
+                "mesh_pairs": len(ma) * len(mb),
+                "urdf_meshes_us_per_call": t_mesh / calls * 1e6,
+                "capsules_over_meshes_speedup": t_mesh / t_ours,
+                "capsules_never_closer_than_meshes": bool(np.all(ours <= mesh_d + 1e-9)),
+            })
+        out[name] = row
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line; returns 0."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -243,6 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.pairs < 1 or args.repeats < 1:
         parser.error("--pairs and --repeats must be >= 1")
     result = run(args.pairs, args.repeats, args.seed)
+    result["arm_vs_arm"] = arm_vs_arm(repeats=min(args.repeats, 3), seed=args.seed)
     if args.json:
         print(json.dumps(result))
         return 0
@@ -258,6 +341,19 @@ def main(argv: list[str] | None = None) -> int:
             f"{name:<20} {s['ssv_pairs_per_s']:>20.3e} {s['coal_pairs_per_s']:>24.3e} "
             f"{s['ratio']:>7.2f} {s['max_abs_diff']:>14.2e}"
         )
+    arms = result["arm_vs_arm"]
+    print(f"\narm against arm, per call ({arms['calls']} random configuration pairs, "
+          "kinematics included)")
+    for name in ("six_axis_arm", "ur5"):
+        r = arms[name]
+        line = (f"  {name:<13} {r['capsule_pairs']:>3} capsule pairs: ssv batch "
+                f"{r['ssv_batch_us_per_call']:8.1f} us, coal per pair "
+                f"{r['coal_capsules_us_per_call']:8.1f} us")
+        if "urdf_meshes_us_per_call" in r:
+            line += (f"; URDF meshes (coal, {r['mesh_pairs']} pairs) "
+                     f"{r['urdf_meshes_us_per_call']:8.1f} us = "
+                     f"{r['capsules_over_meshes_speedup']:.0f}x slower than fitted capsules")
+        print(line)
     verdict = "meets" if result["meets_target"] else "MISSES"
     print(
         f"batch_over_coal = {result['batch_over_coal']:.2f} ({verdict} the target "
