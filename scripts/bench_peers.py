@@ -127,14 +127,15 @@ def ur5_pair_scenario() -> Scenario:
     q0 = (35.0, -90.0, 90.0, -90.0, -90.0, 0.0)
     q1 = (-35.0, -90.0, 90.0, -90.0, -90.0, 0.0)
     robots = (
-        RobotSpec("U1", "ur5", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), orientation="free",
-                  start_q=tuple(math.radians(v) for v in q0),
+        RobotSpec(name="U1", arm="ur5", base_xyz=(0.0, 0.0, 0.0), base_rpy=(0.0, 0.0, 0.0),
+                  orientation="free", start_q=tuple(math.radians(v) for v in q0),
                   goal_q=tuple(math.radians(v) for v in q1)),
-        RobotSpec("U2", "ur5", (0.95, 0.0, 0.0), (0.0, 0.0, math.pi), orientation="free",
+        RobotSpec(name="U2", arm="ur5", base_xyz=(0.95, 0.0, 0.0),
+                  base_rpy=(0.0, 0.0, math.pi), orientation="free",
                   start_q=tuple(math.radians(v) for v in q0),
                   goal_q=tuple(math.radians(v) for v in q1)),
     )
-    post = Obstacle("post", Capsule((0.42, 0.0, 0.0), (0.42, 0.0, 0.40), 0.04))
+    post = Obstacle(name="post", shape=Capsule((0.42, 0.0, 0.0), (0.42, 0.0, 0.40), 0.04))
     return Scenario(
         name="ur5_pair",
         description="two UR5 arms facing each other, tools sweeping past each other over a post",
