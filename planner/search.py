@@ -438,12 +438,12 @@ def astar(
                     g[v] = _BLOCKED
                     continue
                 hcache[v] = hv
-            else:
+                if ng >= glimit:  # widen the g field of the packed keys
+                    gbits, shift, heap = _repack(heap, gbits, ng)
+                    glimit = 1 << gbits
+            else:  # an improvement: ng < gv < glimit
                 hv = hcache[v]
             g[v] = ng
-            if ng >= glimit:  # widen the g field of the packed keys
-                gbits, shift, heap = _repack(heap, gbits, ng)
-                glimit = 1 << gbits
             count += 1
             append_node(v)
             append_g(ng)
