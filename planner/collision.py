@@ -263,6 +263,17 @@ class ArmBodies:
             out.append(row)
         return out
 
+    def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
+        """Obstacle distances (N, B) then self-pair distances (N, P), one placement."""
+        q = np.atleast_2d(q)
+        if self.model == "capsules":
+            seg, radii = self.robot.capsules_in_world(q)
+            return np.concatenate([obstacles.distances(seg, radii),
+                                   pair_distances(seg, radii, seg, radii, self.self_pairs)],
+                                  axis=1)
+        return np.concatenate([self.obstacle_distances(q, obstacles),
+                               self.self_distances(q)], axis=1)
+
     def obstacle_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
         """Distance of each body to the nearest obstacle, (N, B) [m]."""
         q = np.atleast_2d(q)

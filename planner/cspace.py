@@ -254,11 +254,7 @@ def node_margins(
     Columns: each body against all obstacles (B), then each self-collision
     pair (P), minus the clearance. A :class:`robots.Robot` means its capsules.
     """
-    bodies = as_bodies(bodies)
-    q = np.atleast_2d(q)
-    d_obs = bodies.obstacle_distances(q, obstacles)
-    d_self = bodies.self_distances(q)
-    return np.concatenate([d_obs, d_self], axis=1) - clearance
+    return as_bodies(bodies).all_distances(q, obstacles) - clearance
 
 
 def margin_rates(

@@ -437,13 +437,15 @@ class Robot:
         single = q.ndim == 1
         joints, a, b, r = self._capsule_arrays
         rot, pos = self.chain.joint_poses(np.atleast_2d(q))
-        rj, pj = rot[:, joints], pos[:, joints]  # (N, K, 3, 3), (N, K, 3)
-        seg = np.empty(pj.shape[:2] + (2, 3))
-        for e, ends in enumerate((a, b)):
-            acc = pj.copy()
-            for j in range(3):
-                acc += rj[..., j] * ends[:, j, None]
-            seg[:, :, e] = acc
+        seg = np.empty((rot.shape[0], len(joints), 2, 3))
+        for k, j in enumerate(joints):  # K is small; each step is (N, 3) work
+            rj, pj = rot[:, j], pos[:, j]
+            for e, end in enumerate((a[k], b[k])):
+                acc = pj.copy()
+                for c in range(3):
+                    if end[c] != 0.0:
+                        acc += rj[:, :, c] * end[c]
+                seg[:, k, e] = acc
         return (seg[0] if single else seg), r
 
     def collision_objects(self, q: object) -> list[tuple[str, coal.CollisionGeometry, np.ndarray]]:
