@@ -10,7 +10,9 @@ Construction (deterministic, independent of any search):
    in breadth-first layers of the 26-neighbourhood.
    Every node of a layer is solved by damped-least-squares IK (all of the
    layer in one batch) seeded with the configuration of its *seed parent*:
-   the solved neighbour of the previous layer with the smallest flat index.
+   the solved neighbour of the previous layer that lies in the first
+   direction of a fixed order (face neighbours first, then edge, then corner
+   neighbours), so the choice depends only on the geometry around the node.
    So each node's configuration depends only on the inputs, never on the
    order of evaluation or of any later search, and neighbouring nodes stay
    on the same IK branch. The orientation of the end effector is held fixed
@@ -61,6 +63,11 @@ __all__ = ["REMOVAL_REASONS", "ArmCspace", "CspaceOptions", "build_cspace"]
 Node = tuple[int, int, int]
 
 REMOVAL_REASONS = ("unreachable", "joint_limits", "obstacle", "self_collision", "singular")
+
+#: Rank of each offset (child minus parent) in the choice of a seed parent:
+#: shortest first, then lexicographic, so the rule is translation-invariant.
+_SEED_RANK = np.lexsort((*NEIGHBOR_OFFSETS.T[::-1], np.abs(NEIGHBOR_OFFSETS).sum(axis=1)))
+_SEED_RANK = np.argsort(_SEED_RANK)
 
 #: The 13 offsets with a positive first non-zero component: each undirected edge once.
 _HALF = np.array([d for d in NEIGHBOR_OFFSETS if tuple(d) > (0, 0, 0)], dtype=int)
@@ -381,17 +388,19 @@ def build_cspace(
         ok = layer[st == 0]
         if not ok.size:
             break
-        ok = np.sort(ok)  # seed parent = smallest flat index among solved neighbours
-        nb = grid.unflat(ok)[:, None, :] + NEIGHBOR_OFFSETS[None]  # (n, 26, 3)
+        # seed parent: the solved neighbour in the direction of smallest rank
+        # (face, then edge, then corner neighbours, in a fixed order), so the
+        # choice depends only on the geometry around a node, not on the box
+        nb = grid.unflat(ok)[:, None, :] - NEIGHBOR_OFFSETS[None]  # children (n, 26, 3)
         parent = np.repeat(ok, len(NEIGHBOR_OFFSETS))
+        rank = np.tile(_SEED_RANK, ok.size)
         nb = nb.reshape(-1, 3)
         inside = np.all((nb >= 0) & (nb < shape), axis=1)
-        nb, parent = nb[inside], parent[inside]
+        nb, parent, rank = nb[inside], parent[inside], rank[inside]
         flat = grid.flat(nb)
         fresh = status[flat] == -1
-        flat, parent = flat[fresh], parent[fresh]
-        # the first occurrence in flat order of each child comes from its smallest parent
-        order = np.lexsort((parent, flat))
+        flat, parent, rank = flat[fresh], parent[fresh], rank[fresh]
+        order = np.lexsort((rank, flat))
         flat, parent = flat[order], parent[order]
         first = np.ones(flat.size, dtype=bool)
         first[1:] = flat[1:] != flat[:-1]
