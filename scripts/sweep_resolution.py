@@ -36,7 +36,9 @@ def main() -> None:
         except planner.PlannerError as exc:
             rows.append({"resolution_m": res, "error": str(exc)})
             continue
+        t_cell = time.perf_counter() - t0
         for algo in ("lpa", "astar"):
+            t1 = time.perf_counter()
             r = planner.plan(scn, algo, cell=cell)
             rows.append({
                 "resolution_m": res,
@@ -48,7 +50,7 @@ def main() -> None:
                 "length_mm": [round(a.metrics["coordinated_length_mm"], 1) for a in r.arms],
                 "uncoordinated_mm": [round(a.metrics["uncoordinated_length_mm"], 1)
                                      for a in r.arms],
-                "time_s": round(time.perf_counter() - t0, 3),
+                "time_s": round(t_cell + time.perf_counter() - t1, 3),  # Cspace + this plan
             })
     if args.json:
         print(json.dumps(rows))
