@@ -1,6 +1,7 @@
 """A disk cache of Cspaces, keyed by everything that affects them.
 
-The key is a SHA-256 of: the ssvplan version, the URDF file's bytes, the
+The key is a SHA-256 of: the ssvplan version, the URDF file's bytes (and
+its SRDF's, and its meshes' for the ``"urdf"`` collision model), the
 end-effector frame, the base pose, the capsule model, the grid, every
 obstacle, the start configuration, the fixed orientation and every Cspace
 option. A changed input therefore never reads a stale entry. Entries are
@@ -49,6 +50,14 @@ def cspace_key(
     h = hashlib.sha256()
     h.update(f"ssvplan {__version__} cspace/1\n".encode())
     h.update(Path(robot.urdf_path).read_bytes())
+    srdf = robot.srdf_path
+    if srdf is not None:  # its disabled pairs decide the self-collision checks
+        h.update(Path(srdf).read_bytes())
+    if options.collision == "urdf":  # the meshes themselves are the collision model
+        for g in robot.geometry_model.geometryObjects:
+            mesh = getattr(g, "meshPath", "")
+            if mesh and Path(mesh).is_file():
+                h.update(Path(mesh).read_bytes())
     caps = [(c.name, c.joint, c.a.tolist(), c.b.tolist(), c.radius) for c in robot.capsules]
     meta = {
         "ee": robot.ee_frame,

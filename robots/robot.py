@@ -199,6 +199,11 @@ class Robot:
         return self._d.source.urdf
 
     @property
+    def srdf_path(self) -> Path | None:
+        """The arm's SRDF (disabled collision pairs), or None."""
+        return self._d.source.srdf
+
+    @property
     def package_dirs(self) -> tuple[str, ...]:
         """Folders ``package://`` URIs resolve against."""
         return self._d.source.package_dirs
