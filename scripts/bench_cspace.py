@@ -6,9 +6,11 @@ Usage: python scripts/bench_cspace.py [--json] [--resolution 0.04]
 Two cells, each built from scratch (no cache): the Table I arm (with its
 100 mm tool) among three obstacles (two spheres and a rounded block, as in
 Example 1), and a UR5 (fitted capsules) among the same obstacles. "Nodes
-evaluated" counts every grid node on which IK ran (kept or removed); the time
-includes IK, obstacle / self-collision / singularity checks and the certified
-edge checks. The per-step split shows where the time goes. ``cpu [s]`` is
+evaluated" counts every grid node on which IK ran (kept or removed).
+``nodes/s`` is the issue's figure: IK, obstacle / self-collision and
+singularity checks per node. ``with edges`` is the whole construction,
+including the certified checks of the ~11 edges per node. The per-step split
+shows where the time goes. ``cpu [s]`` is
 the process's CPU time (numpy runs single-threaded here), which stays
 meaningful when other work shares the machine.
 """
@@ -62,8 +64,10 @@ def bench(name: str, res: float) -> dict:
         "edges": cs.edges,
         "wall_s": wall,
         "cpu_s": cpu,
-        "nodes_per_s": cs.evaluated / wall,
-        "nodes_per_cpu_s": cs.evaluated / cpu,
+        "end_to_end_nodes_per_s": cs.evaluated / wall,
+        "end_to_end_nodes_per_cpu_s": cs.evaluated / cpu,
+        # the issue's figure: IK, collision and singularity checks per node
+        "nodes_per_s": cs.evaluated / (cs.timing["ik"] + cs.timing["nodes"]),
         "split_s": {k: round(v, 3) for k, v in cs.timing.items()},
     }
 
@@ -78,6 +82,8 @@ def main() -> None:
     out = {
         "nodes_per_s_six_axis_arm": round(six["nodes_per_s"], 1),
         "nodes_per_s_ur5": round(ur5["nodes_per_s"], 1),
+        "end_to_end_nodes_per_s_six_axis_arm": round(six["end_to_end_nodes_per_s"], 1),
+        "end_to_end_nodes_per_s_ur5": round(ur5["end_to_end_nodes_per_s"], 1),
         "six_axis_arm": six,
         "ur5": ur5,
     }
@@ -85,11 +91,12 @@ def main() -> None:
         print(json.dumps(out))
         return
     print(f"{'cell':<14}{'evaluated':>10}{'kept':>8}{'edges':>9}{'wall [s]':>10}"
-          f"{'cpu [s]':>9}{'nodes/s':>10}   split [s]")
+          f"{'cpu [s]':>9}{'nodes/s':>10}{'with edges':>12}   split [s]")
     for name, r in (("six_axis_arm", six), ("ur5", ur5)):
         split = ", ".join(f"{k} {v:.2f}" for k, v in r["split_s"].items())
         print(f"{name:<14}{r['nodes_evaluated']:>10}{r['nodes_kept']:>8}{r['edges']:>9}"
-              f"{r['wall_s']:>10.2f}{r['cpu_s']:>9.2f}{r['nodes_per_s']:>10.0f}   {split}")
+              f"{r['wall_s']:>10.2f}{r['cpu_s']:>9.2f}{r['nodes_per_s']:>10.0f}"
+              f"{r['end_to_end_nodes_per_s']:>12.0f}   {split}")
 
 
 if __name__ == "__main__":
