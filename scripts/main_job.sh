@@ -4,8 +4,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_venv.sh
-if .venv/bin/ssvplan scenarios >/dev/null 2>&1; then
-  .venv/bin/ssvplan run example1 --algorithm both --out out/example1 "$@"
-else
-  .venv/bin/ssvplan robot six_axis_arm
-fi
+.venv/bin/ssvplan run example1 --algorithm both --out out/example1 "$@"
