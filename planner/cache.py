@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -26,7 +27,11 @@ from .cspace import ArmCspace, CspaceOptions, ProgressFn, build_cspace, cspace_f
 from .grid import Grid
 from .report import obstacle_json
 
-__all__ = ["CspaceCache", "cspace_key", "default_cache_dir"]
+__all__ = ["CACHE_FORMAT", "CspaceCache", "cspace_key", "default_cache_dir"]
+
+#: Bumped whenever the construction changes what it produces (old entries are
+#: then never read).
+CACHE_FORMAT = "cspace/3"
 
 
 def default_cache_dir() -> Path:
@@ -48,7 +53,7 @@ def cspace_key(
 ) -> str:
     """The cache key of one arm's Cspace (hex SHA-256)."""
     h = hashlib.sha256()
-    h.update(f"ssvplan {__version__} cspace/1\n".encode())
+    h.update(f"ssvplan {__version__} {CACHE_FORMAT}\n".encode())
     h.update(Path(robot.urdf_path).read_bytes())
     srdf = robot.srdf_path
     if srdf is not None:  # its disabled pairs decide the self-collision checks
@@ -100,7 +105,13 @@ class CspaceCache:
         rotation: np.ndarray | None,
         progress: ProgressFn | None = None,
     ) -> ArmCspace:
-        """The cached Cspace, or a new one (then stored)."""
+        """The cached Cspace, or a new one (then stored).
+
+        A corrupt entry is rebuilt; a folder that cannot be written only costs
+        the caching (a warning on stderr), never the plan.
+        """
+        if options.orientation == "fixed" and rotation is None:
+            rotation = robot.ee_pose(start_q)[:3, :3]  # what build_cspace would use
         key = cspace_key(robot, grid, obstacles, start_q, options, rotation)
         path = self.path(key)
         if path.is_file():
@@ -110,12 +121,15 @@ class CspaceCache:
                 cs = cspace_from_arrays(robot, grid, options, start_q, rotation, arrays)
                 self.hits += 1
                 return cs
-            except (OSError, ValueError, KeyError):
-                path.unlink(missing_ok=True)  # corrupt entry: rebuild
+            except Exception:  # noqa: BLE001 - any unreadable entry is rebuilt
+                path.unlink(missing_ok=True)
         cs = build_cspace(robot, grid, obstacles, start_q, options=options, rotation=rotation,
                           progress=progress)
         self.misses += 1
-        self._store(path, cs)
+        try:
+            self._store(path, cs)
+        except OSError as exc:
+            print(f"ssvplan: warning: Cspace cache not written ({exc})", file=sys.stderr)
         return cs
 
     def _store(self, path: Path, cs: ArmCspace) -> None:
@@ -123,7 +137,10 @@ class CspaceCache:
         fd, tmp = tempfile.mkstemp(prefix=".cspace-", suffix=".npz", dir=path.parent)
         os.close(fd)
         try:
-            np.savez(tmp, **cs.to_arrays())
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **cs.to_arrays())
+                fh.flush()
+                os.fsync(fh.fileno())
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

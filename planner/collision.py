@@ -227,18 +227,51 @@ class ArmBodies:
             self._objects: list = []
         else:
             geom = robot.geometry_model
-            link_cap = {c.link: k for k, c in enumerate(caps)}
             self._objects = list(geom.geometryObjects)
             self.names = tuple(g.name for g in self._objects)
             self.joints = np.array([g.parentJoint for g in self._objects], dtype=int)
             links = [robot.model.frames[g.parentFrame].name for g in self._objects]
-            self.capsule_of = np.array([link_cap[lk] for lk in links], dtype=int)
+            by_name = {c.name: k for k, c in enumerate(caps) if c.source == "urdf"}
+            link_cap = {c.link: k for k, c in enumerate(caps) if c.source == "fit"}
+            # the capsule that encloses each body: itself (a URDF capsule) or
+            # its link's fitted capsule (which contains every mesh vertex)
+            self.capsule_of = np.array(
+                [by_name[n] if n in by_name else link_cap[lk]
+                 for n, lk in zip(self.names, links, strict=True)], dtype=int)
             self.self_pairs = _urdf_self_pairs(self, links)
         self.self_pairs.setflags(write=False)
 
     def __len__(self) -> int:
         """Number of bodies."""
         return len(self.names)
+
+    def joint_levers(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None = None,
+                     rho1: np.ndarray | None = None) -> np.ndarray:
+        """Per-joint bounds (E, nq, B) [m] on how far each body moves during q0 -> q1.
+
+        :meth:`robots.Robot.motion_levers` bounds the motion of each capsule's
+        core segment. A capsule body is that segment swept by its radius, so
+        its distances change no faster. A URDF body lies *within* its capsule,
+        up to the radius away from the core, so a revolute joint moves it by
+        up to ``|dq_j| * radius`` more.
+        """
+        robot = self.robot
+        r0 = robot.axis_distances(q0) if rho0 is None else rho0
+        r1 = robot.axis_distances(q1) if rho1 is None else rho1
+        c = robot.motion_levers(r0, r1, q1 - q0)[:, :, self.capsule_of]
+        if self.model == "urdf":
+            c = c + np.abs(q1 - q0)[:, :, None] * self._radius_levers[None]
+        return c
+
+    @property
+    def _radius_levers(self) -> np.ndarray:
+        """(nq, B): the enclosing capsule's radius where a revolute joint moves the body."""
+        robot = self.robot
+        rev = np.zeros(robot.nq, dtype=bool)
+        for j in range(1, robot.model.njoints):
+            rev[robot.model.joints[j].idx_q] = robot.chain.revolute[j]
+        moves = robot.lever_arms[:, self.capsule_of] > 0
+        return (moves & rev[:, None]) * robot.capsule_radii[self.capsule_of][None]
 
     @property
     def fixed(self) -> np.ndarray:

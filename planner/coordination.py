@@ -235,8 +235,14 @@ def prepare_cell(
                     f"{math.degrees(robot.upper[j]):.1f}]"
                     " deg",
                 )
-    # obstacles overlapping a base (capsules on the root, which never move)
-    bodies = [arm_bodies(r, s.collision) for r, s in zip(robots, scn.robots, strict=True)]
+    # the collision bodies (capsules may be fitted to meshes here)
+    bodies = []
+    for i, (robot, spec) in enumerate(zip(robots, scn.robots, strict=True)):
+        try:
+            bodies.append(arm_bodies(robot, spec.collision))
+        except RobotError as exc:
+            raise _err(scn, f"robot[{i}].arm", str(exc)) from exc
+    # obstacles overlapping a base (bodies on the root, which never move)
     for i, (robot, body) in enumerate(zip(robots, bodies, strict=True)):
         if not body.fixed.any():
             continue
@@ -263,10 +269,9 @@ def prepare_cell(
             seed = robot.neutral() if spec.seed_q is None else np.asarray(spec.seed_q)
             res = robot.ik(spec.start, rotation=rot, seed=seed)
             if not res.success:
-                res2 = robot.ik(spec.start, rotation=None, seed=seed) if rot is None else res
                 raise _err(scn, f"{fld}.start",
                            f"{list(spec.start)} is unreachable for {spec.arm!r} at this base"
-                           f" (IK residual {res2.position_error * 1e3:.1f} mm"
+                           f" (IK residual {res.position_error * 1e3:.1f} mm"
                            + (", with the given orientation_rpy" if rot is not None else "")
                            + ")")
             q0 = res.q
@@ -406,12 +411,21 @@ def _arm_path(cell: Cell, i: int, nodes: tuple[Node, ...]) -> ArmPath:
     steps.append(None)
     q = np.array(qs)
     # drop connectors of zero length (start/goal on a node: IK reproduces the
-    # configuration to ~1e-9 rad; the exact start/goal configuration is kept)
+    # configuration to ~1e-9 rad). The exact start/goal configuration is kept,
+    # so the motion from it to the next node replaces a certified one: it is
+    # certified too, and the connector stays when it is not.
+    opts = cs.options
+
+    def joins(a: np.ndarray, b: np.ndarray) -> bool:
+        return bool(check_motions(cell.bodies[i], a, b, cell.obstacles, opts.clearance,
+                                  max_depth=opts.max_depth)[0])
+
     keep = np.ones(len(q), dtype=bool)
-    if np.max(np.abs(q[1] - q[0])) < _SAME_Q:
+    if np.max(np.abs(q[1] - q[0])) < _SAME_Q and (len(q) < 3 or joins(q[0], q[2])):
         keep[1] = False  # the start node coincides with the start: keep step 0 only
         steps[0] = steps[1]
-    if np.max(np.abs(q[-1] - q[-2])) < _SAME_Q:
+    if (np.max(np.abs(q[-1] - q[-2])) < _SAME_Q and keep[-2]
+            and (len(q) < 3 or joins(q[-3], q[-1]))):
         keep[-2] = False
         steps[-1] = steps[-2]
     q = q[keep]
@@ -500,9 +514,7 @@ def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.n
 
 def _capsule_rates(bodies: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """Bounds (E, B) [m] on how far each body moves during q0 -> q1."""
-    robot = bodies.robot
-    c = robot.motion_levers(robot.axis_distances(q0), robot.axis_distances(q1), q1 - q0)
-    return c.sum(axis=1)[:, bodies.capsule_of]
+    return bodies.joint_levers(q0, q1).sum(axis=1)
 
 
 def _pair_rates(ba: ArmBodies, q0a: np.ndarray, q1a: np.ndarray,
@@ -611,9 +623,11 @@ def plan(
         if col is None:
             break
         names = [scn.robots[i].name for i in range(n)]
-        links = tuple(
-            (names[a], cell.bodies[a].names[ka]) for a, ka, _, _ in col.links
-        ) + tuple((names[b], cell.bodies[b].names[kb]) for _, _, b, kb in col.links)
+        links = tuple(  # consecutive entries are the two bodies of one colliding pair
+            link for a, ka, b, kb in col.links
+            for link in ((names[a], cell.bodies[a].names[ka]),
+                         (names[b], cell.bodies[b].names[kb]))
+        )
         if episodes >= scn.planner.max_episodes:
             failure = CoordinationFailure(
                 "max_episodes", tuple(sorted({names[a] for p in col.pairs for a in p})),

@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robots import Robot
+from robots import Robot, singularity_measure
 
 from .collision import BODY_MODELS, ArmBodies, Obstacles, arm_bodies, as_bodies, self_pair_masks
 from .errors import PlannerError
@@ -275,24 +275,21 @@ def margin_rates(
 ) -> np.ndarray:
     """Displacement bounds (E, B + P) [m] of the channels of :func:`node_margins`.
 
-    Body channels: every joint's bound from :meth:`robots.Robot.motion_levers`
-    for the capsule that encloses the body (it uses the actual distances of
-    the capsules from the joint axes at both ends). Self-collision pairs: only
-    the joints between the two bodies count (:func:`planner.collision.
-    self_pair_masks` explains why).
+    Body channels: every joint's bound from
+    :meth:`planner.collision.ArmBodies.joint_levers` (the actual distances of
+    the enclosing capsules from the joint axes at both ends). Self-collision
+    pairs: only the joints between the two bodies count
+    (:func:`planner.collision.self_pair_masks` explains why).
     """
     bodies = as_bodies(bodies)
-    robot = bodies.robot
-    cap = bodies.capsule_of
-    pairs = cap[bodies.self_pairs]  # (P, 2) capsule indices
-    masks = self_pair_masks(robot, pairs)  # (2, nq, P)
+    pairs = bodies.self_pairs  # (P, 2) body indices
+    masks = self_pair_masks(bodies.robot, bodies.capsule_of[pairs])  # (2, nq, P)
     out = []
     for lo in range(0, q0.shape[0], chunk):
-        a, b = q0[lo:lo + chunk], q1[lo:lo + chunk]
-        r0 = robot.axis_distances(a) if rho0 is None else rho0[lo:lo + chunk]
-        r1 = robot.axis_distances(b) if rho1 is None else rho1[lo:lo + chunk]
-        c = robot.motion_levers(r0, r1, b - a)  # (e, nq, K)
-        caps = c.sum(axis=1)[:, cap]
+        sl = slice(lo, lo + chunk)
+        c = bodies.joint_levers(q0[sl], q1[sl], None if rho0 is None else rho0[sl],
+                                None if rho1 is None else rho1[sl])  # (e, nq, B)
+        caps = c.sum(axis=1)
         pair = (np.einsum("ejp,jp->ep", c[:, :, pairs[:, 0]], masks[0])
                 + np.einsum("ejp,jp->ep", c[:, :, pairs[:, 1]], masks[1]))
         out.append(np.concatenate([caps, pair], axis=1))
@@ -419,10 +416,7 @@ def build_cspace(
     bad_obs = margins[:, :k].min(axis=1, initial=np.inf) < 0
     bad_self = ~bad_obs & (margins[:, k:].min(axis=1, initial=np.inf) < 0)
     _, _, jac = robot.chain.frame_jacobians(q_solved, robot.ee_joint, robot.ee_placement)
-    if robot.nq == 6:
-        measure = np.abs(np.linalg.det(jac))
-    else:
-        measure = np.sqrt(np.clip(np.linalg.det(jac @ np.transpose(jac, (0, 2, 1))), 0, None))
+    measure = singularity_measure(jac)
     bad_sing = ~bad_obs & ~bad_self & (measure < opts.singularity_threshold)
     removed["obstacle"] = int(bad_obs.sum())
     removed["self_collision"] = int(bad_self.sum())

@@ -301,7 +301,7 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
                                        "planner.singularity_threshold", nonneg=True),
         max_joint_step_deg=c.number(p.get("max_joint_step_deg", 30.0),
                                     "planner.max_joint_step_deg", positive=True),
-        max_depth=_int(c, p.get("max_depth", 10), "planner.max_depth", 1),
+        max_depth=_int(c, p.get("max_depth", 10), "planner.max_depth", 1, 20),
     )
     robots_raw = data.get("robot")
     if not isinstance(robots_raw, list) or not robots_raw:
@@ -323,11 +323,12 @@ def _clearance(c: _Ctx, v: Any) -> float:
     return x
 
 
-def _int(c: _Ctx, v: Any, fld: str, minimum: int) -> int:
+def _int(c: _Ctx, v: Any, fld: str, minimum: int, maximum: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise c.err(fld, f"must be an integer, got {v!r}")
-    if v < minimum:
-        raise c.err(fld, f"must be >= {minimum}, got {v}")
+    if v < minimum or (maximum is not None and v > maximum):
+        valid = f"{minimum}..{maximum}" if maximum is not None else f">= {minimum}"
+        raise c.err(fld, f"must be {valid}, got {v}")
     return int(v)
 
 
@@ -339,8 +340,8 @@ def _robot(c: _Ctx, r: Any, fld: str) -> RobotSpec:
         if not isinstance(r[k], str) or not r[k]:
             raise c.err(f"{fld}.{k}", "must be a non-empty string")
     ee = r.get("ee_frame")
-    if ee is not None and not isinstance(ee, str):
-        raise c.err(f"{fld}.ee_frame", "must be a string")
+    if ee is not None and (not isinstance(ee, str) or not ee):
+        raise c.err(f"{fld}.ee_frame", "must be a non-empty frame name")
     collision = r.get("collision", "capsules")
     if collision not in ("capsules", "urdf"):
         raise c.err(f"{fld}.collision", f"must be 'capsules' or 'urdf', got {collision!r}")

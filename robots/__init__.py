@@ -4,7 +4,7 @@ from .capsules import LinkCapsule
 from .chain import BatchIK, Chain
 from .errors import FrameNotFound, RobotError, UnknownRobot, UnsupportedJoint, URDFError
 from .registry import builtin_names, known_names
-from .robot import IKResult, Robot, load_robot, pose_from_xyz_rpy
+from .robot import IKResult, Robot, load_robot, pose_from_xyz_rpy, singularity_measure
 
 __all__ = [
     "BatchIK",
@@ -21,4 +21,5 @@ __all__ = [
     "known_names",
     "load_robot",
     "pose_from_xyz_rpy",
+    "singularity_measure",
 ]

@@ -30,6 +30,16 @@ _SUPPORTED = {
 }
 
 
+def singularity_measure(jac: np.ndarray) -> np.ndarray:
+    """|det J| (n = 6) or the manipulability (other n) of (N, 6, n) Jacobians."""
+    n = jac.shape[2]
+    if n == 6:
+        return np.abs(np.linalg.det(jac))
+    jt = np.transpose(jac, (0, 2, 1))
+    gram = jac @ jt if n > 6 else jt @ jac
+    return np.sqrt(np.clip(np.linalg.det(gram), 0.0, None))
+
+
 def pose_from_xyz_rpy(xyz: object = (0.0, 0.0, 0.0), rpy: object = (0.0, 0.0, 0.0)) -> np.ndarray:
     """Homogeneous 4 x 4 pose from a translation [m] and roll-pitch-yaw [rad].
 
@@ -281,15 +291,15 @@ class Robot:
         return np.vstack([r @ j[:3], r @ j[3:]])
 
     def jacobian_det(self, q: object) -> float:
-        """|det J| for six joints, manipulability sqrt(det(J J^T)) otherwise.
+        """The determinant of J for six joints (signed), the manipulability otherwise.
 
-        For a 6R arm the value has units [m^3] (three linear rows); a base
-        rotation does not change it.
+        The manipulability is sqrt(det(J J^T)) for more than six joints and
+        sqrt(det(J^T J)) (the product of J's singular values) for fewer. For a
+        6R arm the value has units [m^3] (three linear rows); a base rotation
+        does not change it. Singularity checks use its absolute value.
         """
-        j = self.jacobian(q)
-        if self.nq == 6:
-            return float(np.linalg.det(j))
-        return float(np.sqrt(max(np.linalg.det(j @ j.T), 0.0)))
+        return float(singularity_measure(self.jacobian(q)[None])[0] if self.nq != 6
+                     else np.linalg.det(self.jacobian(q)))
 
     def neutral(self) -> np.ndarray:
         """The middle of the joint limits [rad], clipped at zero where it is inside."""
@@ -315,9 +325,10 @@ class Robot:
             seed: Start configuration (default :meth:`neutral`).
             tolerance: Position [m] and rotation [rad] tolerance.
             max_iterations: Iteration cap.
-            restarts: If the seeded attempt fails, this many more attempts from
-                deterministic pseudo-random seeds inside the limits (all in one
-                batch); the best one is returned.
+            restarts: If the seeded attempt fails, up to this many more
+                attempts from deterministic pseudo-random seeds inside the
+                limits, until one succeeds; on failure the attempt with the
+                smallest residual is returned.
 
         Returns:
             The configuration and residuals; ``success`` is False instead of a
@@ -404,7 +415,11 @@ class Robot:
     # -- collision geometry -----------------------------------------------------------
     @property
     def capsules(self) -> tuple[LinkCapsule, ...]:
-        """Capsule model of the links: the URDF's capsules, or fitted to its meshes."""
+        """Capsule model of the links: the URDF's capsules, or fitted to its meshes.
+
+        Raises:
+            RobotError: The URDF has no collision geometry at all.
+        """
         caps = self._d.urdf_capsules
         if caps is None:
             caps = getattr(self._d, "fitted", None)
@@ -413,6 +428,11 @@ class Robot:
 
                 caps = fit_capsules(self.model, self.geometry_model)
                 self._d.fitted = caps
+        if not caps:
+            raise RobotError(
+                f"robot {self.name!r} ({self.urdf_path}): no collision geometry; the planner "
+                "needs <collision> elements on its links"
+            )
         return caps
 
     @cached_property

@@ -240,3 +240,20 @@ def test_urdf_collision_model_on_ur5():
         pin.computeDistances(model, data, gmodel, gdata, q)
         d = min(r.min_distance for r in gdata.distanceResults)
         assert d >= mesh.options.clearance - 1e-7
+
+
+def test_corrupt_or_unwritable_cache_never_costs_the_plan(tmp_path, arm, grid, obstacles,
+                                                           start_q, cspace, capsys):
+    cache = CspaceCache(tmp_path)
+    opts = cspace.options
+    a = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    (entry,) = tmp_path.glob("*.npz")
+    entry.write_bytes(b"not a zip file")
+    b = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    assert cache.misses == 2 and b.edges == a.edges
+    blocked = tmp_path / "file"
+    blocked.write_text("x")
+    c = CspaceCache(blocked / "sub").get_or_build(arm, grid, obstacles, start_q, opts,
+                                                   cspace.rotation)
+    assert c.edges == a.edges
+    assert "cache not written" in capsys.readouterr().err

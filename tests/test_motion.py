@@ -90,3 +90,51 @@ def test_self_pair_rates_ignore_common_joints(arm):
     moving = ~(fixed[pairs[:, 0]] | fixed[pairs[:, 1]])
     np.testing.assert_allclose(m0[:, moving], m1[:, moving], atol=1e-9)
     assert math.isfinite(rate.sum())
+
+
+SCENARIOS = __import__("pathlib").Path(__file__).parent / "scenarios"
+
+
+def test_urdf_bodies_include_the_capsule_radius_in_their_rate():
+    """A box link sweeps its corner through a ball: the end points are clear, the
+    middle is not, and the certificate for the URDF geometry must not pass it."""
+    from planner.collision import arm_bodies
+
+    robot = load_robot(SCENARIOS / "post_arm.urdf", ee_frame="ee")
+    bodies = arm_bodies(robot, "urdf")
+    q0, q1 = np.array([0.0, 0.0]), np.array([np.radians(30), 0.0])
+    ang = np.radians(60)  # the box corner (at 45 deg) passes 60 deg at mid motion
+    ball = Obstacles([Sphere([0.066 * np.cos(ang), 0.066 * np.sin(ang), 0.5], 0.001)])
+    s = np.linspace(0.0, 1.0, 201)
+    m = node_margins(bodies, q0 + s[:, None] * (q1 - q0), ball, 0.0)[:, 0]
+    assert m[0] > 0 and m[-1] > 0 and m.min() < 0
+    assert not check_motions(bodies, q0, q1, ball, 0.0)[0]
+    # the rate bounds the sampled slope of the mesh distance
+    rate = margin_rates(bodies, q0[None], q1[None])[0, 0]
+    assert np.max(np.abs(np.diff(m))) / (s[1] - s[0]) <= rate + 1e-9
+
+
+def test_urdf_model_certificate_sound_on_ur5():
+    from planner.collision import arm_bodies
+
+    ur5 = load_robot("ur5")
+    bodies = arm_bodies(ur5, "urdf")
+    rng = np.random.default_rng(5)
+    q0 = rng.uniform(-2.5, 2.5, size=(25, 6))
+    q1 = q0 + rng.normal(0, 0.4, size=q0.shape)
+    seg, _ = ur5.capsules_in_world(rng.uniform(-2.5, 2.5, size=(1, 6)))
+    ball = Obstacles([Sphere(seg[0, 3].mean(axis=0), 0.08)])
+    free = check_motions(bodies, q0, q1, ball, 0.005)
+    dense_ok = np.ones(len(q0), dtype=bool)
+    for s in np.linspace(0.0, 1.0, 41):
+        dense_ok &= node_margins(bodies, q0 + s * (q1 - q0), ball, 0.005).min(axis=1) >= 0
+    assert not np.any(free & ~dense_ok)
+    assert free.sum() > 0
+
+
+def test_manipulability_of_an_arm_with_fewer_than_six_joints():
+    robot = load_robot(SCENARIOS / "post_arm.urdf", ee_frame="ee")
+    q = np.array([0.3, 0.7])
+    jac = robot.jacobian(q)
+    assert robot.jacobian_det(q) == pytest.approx(np.sqrt(np.linalg.det(jac.T @ jac)), rel=1e-12)
+    assert robot.jacobian_det(q) > 1e-3
