@@ -711,6 +711,7 @@ def _same_cell(a: Scenario, b: Scenario) -> bool:
     """Whether two scenarios describe the same Cspaces (only episode options may differ)."""
     pa, pb = a.planner, b.planner
     return (a.grid == b.grid and a.robots == b.robots and a.obstacles == b.obstacles
+            and a.base_dir == b.base_dir
             and pa.clearance == pb.clearance
             and pa.singularity_threshold == pb.singularity_threshold
             and pa.max_joint_step_deg == pb.max_joint_step_deg and pa.max_depth == pb.max_depth)

@@ -64,7 +64,7 @@ Node = tuple[int, int, int]
 
 REMOVAL_REASONS = ("unreachable", "joint_limits", "obstacle", "self_collision", "singular")
 
-#: Rank of each offset (child minus parent) in the choice of a seed parent:
+#: Rank of each offset (parent minus child) in the choice of a seed parent:
 #: shortest first, then lexicographic, so the rule is translation-invariant.
 _SEED_RANK = np.lexsort((*NEIGHBOR_OFFSETS.T[::-1], np.abs(NEIGHBOR_OFFSETS).sum(axis=1)))
 _SEED_RANK = np.argsort(_SEED_RANK)
