@@ -165,11 +165,27 @@ class ArmCspace:
     removed_flat: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
     removed_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     timing: dict[str, float] = field(default_factory=dict, repr=False)
+    _quantised: dict = field(default_factory=dict, repr=False, compare=False)
 
     # -- graph contract ---------------------------------------------------------------
     def neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
         """Joined neighbours of a node with edge costs [m]."""
         return self._adjacency[self._index[node]]
+
+    def quantised_neighbors(self, quantum: float) -> Callable[[Node], list[tuple[Node, int]]]:
+        """Integer-cost adjacency for A*'s optional hook (:mod:`planner.search`)."""
+        cache = self._quantised
+        table = cache.get(quantum)
+        if table is None:
+            from .search import quantise_cost
+
+            ints: dict[float, int] = {}
+            table = {
+                node: [(v, ints.setdefault(c, quantise_cost(c, quantum))) for v, c in adj]
+                for node, adj in zip(self._index, self._adjacency, strict=True)
+            }
+            cache[quantum] = table
+        return table.__getitem__
 
     def heuristic(self, node: tuple[int, int, int], goal: tuple[int, int, int]) -> float:
         """Euclidean distance between the nodes' positions [m] (consistent)."""

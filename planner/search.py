@@ -9,6 +9,13 @@ Both searches work on any *graph* object (see :class:`Graph`) that offers
 Nodes only have to be hashable; they are discovered lazily, so the graph may
 be huge or implicit (nothing ever enumerates all nodes).
 
+Optionally a graph may also offer ``quantised_neighbors(quantum)``, returning
+a callable ``node -> iterable of (node, c_int)`` with exactly
+``c_int = quantise_cost(c, quantum)`` for every edge of ``neighbors``. A*
+then skips the per-edge float-to-integer conversion (the same integers, so
+the same result; see ``tests/test_search.py``); graphs with few distinct costs
+can precompute them. LPA* does not need it.
+
 Algorithms
 ==========
 :func:`astar` is textbook A* (Hart, Nilsson & Raphael 1968) in the style of
@@ -379,6 +386,9 @@ def astar(
     q = _resolve_quantum(graph, start, goal, quantum)
     inv_q = 1.0 / q  # exact: q is a power of two
     neighbors = graph.neighbors
+    hook = getattr(graph, "quantised_neighbors", None)
+    qneighbors = hook(q) if hook is not None else None
+    qmode = qneighbors is not None
     heuristic = graph.heuristic
     cache: dict[float, int] = {}
     qget = cache.get
@@ -417,13 +427,16 @@ def astar(
         expanded += 1
         if u == goal:
             break
-        for v, c in neighbors(u):
+        for v, c in (qneighbors(u) if qmode else neighbors(u)):
             gv = gget(v, absent)
             if gv <= gu:  # c_int > 0: no improvement (also: blocked)
                 continue
-            qc = qget(c)
-            if qc is None:
-                qc = _cache_cost(cache, c, inv_q)
+            if qmode:  # the graph gave the integer cost itself
+                qc = c
+            else:
+                qc = qget(c)
+                if qc is None:
+                    qc = _cache_cost(cache, c, inv_q)
             ng = gu + qc
             if ng >= gv:
                 continue

@@ -37,14 +37,14 @@ import random
 import statistics
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from planner.errors import NoPathFound  # noqa: E402
-from planner.search import LPAStar, SearchResult, astar  # noqa: E402
+from planner.search import LPAStar, SearchResult, astar, quantise_cost  # noqa: E402
 
 Node = tuple[int, int, int]
 
@@ -90,10 +90,31 @@ class GridGraph:
             if nd is not None and free[i]:
                 self._adj[nd] = [pr[i + d] for d, pr in offsets if free[i + d]]
         self.obstacles = frozenset(obstacles)
+        self._quantised: dict[float, dict[Node, list[tuple[Node, int]]]] = {}
         # Hot-path speed: bind the graph interface straight to C callables
         # (same behaviour as the documented methods below, no Python frame).
         self.neighbors = self._adj.__getitem__  # type: ignore[method-assign]
         self.heuristic = math.dist  # type: ignore[method-assign]
+
+    def quantised_neighbors(self, quantum: float) -> Callable[[Node], list[tuple[Node, int]]]:
+        """Integer-cost adjacency for ``quantum`` (the optional A* hook).
+
+        Lists are built the first time a node is asked for and kept for that
+        quantum, so repeated searches on this grid reuse them.
+        """
+        table = self._quantised.get(quantum)
+        if table is None:
+            adj = self._adj
+            costs = {c: quantise_cost(c, quantum) for c in (1.0, math.sqrt(2), math.sqrt(3))}
+
+            class _Lazy(dict):
+                def __missing__(self, node: Node) -> list[tuple[Node, int]]:
+                    lst = [(v, costs[c]) for v, c in adj[node]]
+                    self[node] = lst
+                    return lst
+
+            table = self._quantised[quantum] = _Lazy()
+        return table.__getitem__
 
     def is_free(self, node: Node) -> bool:
         """Return whether ``node`` is a free cell of the grid."""

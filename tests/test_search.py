@@ -852,3 +852,51 @@ def test_graph_protocol_is_structural():
     g: search.Graph = DictGraph([(1, 2, 1.0)])
     assert isinstance(astar(g, 1, 2), SearchResult)
 
+
+
+class _HookedGrid:
+    """A small 3D grid offering the optional ``quantised_neighbors`` hook."""
+
+    def __init__(self, n: int, blocked: set) -> None:
+        self.adj = {}
+        offs = [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)]
+        for c in itertools.product(range(n), repeat=3):
+            if c in blocked:
+                continue
+            lst = []
+            for d in offs:
+                nb = tuple(a + b for a, b in zip(c, d, strict=True))
+                if all(0 <= v < n for v in nb) and nb not in blocked:
+                    lst.append((nb, math.sqrt(sum(x * x for x in d))))
+            self.adj[c] = lst
+        self.calls = 0
+
+    def neighbors(self, node):
+        return self.adj[node]
+
+    def heuristic(self, node, goal):
+        return math.dist(node, goal)
+
+    def quantised_neighbors(self, quantum):
+        self.calls += 1
+        table = {u: [(v, quantise_cost(c, quantum)) for v, c in lst] for u, lst in self.adj.items()}
+        return table.__getitem__
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_quantised_neighbors_hook_gives_the_same_result(seed: int) -> None:
+    rng = random.Random(seed)
+    cells = list(itertools.product(range(9), repeat=3))
+    blocked = set(rng.sample(cells[1:-1], 150))
+    hooked = _HookedGrid(9, blocked)
+
+    class Plain:
+        neighbors = staticmethod(hooked.neighbors)
+        heuristic = staticmethod(hooked.heuristic)
+
+    start, goal = (0, 0, 0), (8, 8, 8)
+    a = astar(Plain(), start, goal)
+    b = astar(hooked, start, goal)
+    assert hooked.calls == 1
+    assert (a.path, a.cost, a.quantised_cost, a.expanded, a.generated) == (
+        b.path, b.cost, b.quantised_cost, b.expanded, b.generated)
