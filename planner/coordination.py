@@ -498,7 +498,12 @@ def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.n
     if first > 1:  # transitions t-1 -> t before the first colliding step
         t_idx = np.arange(1, first)
         q0a, q1a, q0b, q1b = qa[t_idx - 1], qa[t_idx], qb[t_idx - 1], qb[t_idx]
-        rate = _pair_rates(ba, q0a, q1a, bb, q0b, q1b)
+        # the transitions are consecutive lockstep rows: axis distances once per row
+        rho_a = ba.robot.axis_distances(qa[:first])
+        rho_b = bb.robot.axis_distances(qb[:first])
+        la = ba.joint_levers(q0a, q1a, rho_a[:-1], rho_a[1:]).sum(axis=1)
+        lb = bb.joint_levers(q0b, q1b, rho_b[:-1], rho_b[1:]).sum(axis=1)
+        rate = (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)
 
         def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
             xa = q0a[idx] + s[:, None] * (q1a - q0a)[idx]
@@ -510,19 +515,6 @@ def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.n
         if bad_move.size:
             first = min(first, int(t_idx[bad_move[0]]))
     return first if first < t_max else None
-
-
-def _capsule_rates(bodies: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Bounds (E, B) [m] on how far each body moves during q0 -> q1."""
-    return bodies.joint_levers(q0, q1).sum(axis=1)
-
-
-def _pair_rates(ba: ArmBodies, q0a: np.ndarray, q1a: np.ndarray,
-                bb: ArmBodies, q0b: np.ndarray, q1b: np.ndarray) -> np.ndarray:
-    """Rates (E, Ba * Bb) of all body pairs of two arms moving at once."""
-    la = _capsule_rates(ba, q0a, q1a)
-    lb = _capsule_rates(bb, q0b, q1b)
-    return (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)
 
 
 # -- planning ------------------------------------------------------------------------------
