@@ -1,20 +1,43 @@
 """A disk cache of Cspaces, keyed by everything that affects them.
 
-The key is a SHA-256 of: the ssvplan version, the URDF file's bytes (and
-its SRDF's, and its meshes' for the ``"urdf"`` collision model), the
-end-effector frame, the base pose, the capsule model, the grid, every
-obstacle, the start configuration, the fixed orientation and every Cspace
-option. A changed input therefore never reads a stale entry. Entries are
-``.npz`` files written atomically (temporary file + rename).
+The key is a SHA-256 of: the ssvplan version and :data:`CACHE_FORMAT`, the
+code that builds Cspaces (:func:`source_hash`), the versions of the libraries
+it runs on (:func:`library_versions`), the URDF file's bytes (and its SRDF's,
+and its meshes' for the ``"urdf"`` collision model), the end-effector frame,
+the base pose, the capsule model, the grid, every obstacle, the start
+configuration, the fixed orientation and every Cspace option. A changed input
+therefore never reads a stale entry. Entries are ``.npz`` files written
+atomically (temporary file + rename).
+
+The code: :func:`source_hash` is a SHA-256 over every ``.py`` file of the
+``planner`` and ``robots`` packages, found recursively (so sub-packages count
+too) under the directories of the *imported* packages' ``__file__``, which
+works for editable and normal installs alike. Files are taken in the order of
+their path relative to the package's parent (``planner/cspace.py``, ...),
+each hashed with that path and its exact bytes; ``__pycache__`` and hidden
+directories are skipped. It is computed once per process (a few ms). Editing
+any of these files, even a comment, therefore starts a fresh set of entries:
+a few needless rebuilds are the price of never reading an entry built by
+other code. Whole packages are hashed on purpose, rather than a hand-kept
+list of the modules that build Cspaces, which would silently go stale.
+
+The libraries: the versions of numpy, Pinocchio (module ``pinocchio``,
+package ``pin``) and coal, and Python's major.minor version, since any of
+them may change the kinematics, distances or floating-point results.
+:data:`CACHE_FORMAT` stays for changes of the entry layout itself.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib
+import importlib.metadata
 import json
 import os
 import sys
 import tempfile
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +50,94 @@ from .cspace import ArmCspace, CspaceOptions, ProgressFn, build_cspace, cspace_f
 from .grid import Grid
 from .report import obstacle_json
 
-__all__ = ["CACHE_FORMAT", "CspaceCache", "cspace_key", "default_cache_dir"]
+__all__ = [
+    "CACHE_FORMAT",
+    "CspaceCache",
+    "cspace_key",
+    "default_cache_dir",
+    "library_versions",
+    "package_roots",
+    "source_digest",
+    "source_files",
+    "source_hash",
+]
 
-#: Bumped whenever the construction changes what it produces (old entries are
-#: then never read).
+#: Bumped whenever the entries change layout or meaning (old entries are then
+#: never read). Code and library changes need no bump: :func:`source_hash` and
+#: :func:`library_versions` are in the key too.
 CACHE_FORMAT = "cspace/3"
+
+#: The packages whose code is hashed into the key (:func:`source_hash`).
+SOURCE_PACKAGES = ("planner", "robots")
+
+#: The libraries whose versions are part of the key: (module, distribution).
+KEY_LIBRARIES = (("numpy", "numpy"), ("pinocchio", "pin"), ("coal", "coal"))
+
+
+def package_roots(packages: Sequence[str] = SOURCE_PACKAGES) -> list[Path]:
+    """The directories of the imported ``packages`` (from their ``__file__``)."""
+    roots = []
+    for name in packages:
+        file = getattr(importlib.import_module(name), "__file__", None)
+        if file is None:
+            raise RuntimeError(f"cannot locate the sources of package {name!r}")
+        roots.append(Path(file).resolve().parent)
+    return roots
+
+
+def source_files(roots: Iterable[Path] | None = None) -> list[tuple[str, Path]]:
+    """Every ``.py`` file under ``roots`` (default :func:`package_roots`), recursively.
+
+    Returns ``(relative path, file)`` pairs sorted by the relative path, which
+    starts with the package's directory name (``"planner/cspace.py"``) and uses
+    ``/`` on every platform. ``__pycache__`` and hidden directories are skipped.
+    """
+    out = []
+    for root in package_roots() if roots is None else roots:
+        root = Path(root)
+        for f in root.rglob("*.py"):
+            rel = f.relative_to(root.parent)
+            if any(p == "__pycache__" or p.startswith(".") for p in rel.parts[:-1]):
+                continue
+            if f.is_file():
+                out.append((rel.as_posix(), f))
+    return sorted(out)
+
+
+def source_digest(files: Iterable[tuple[str, Path]]) -> str:
+    """SHA-256 (hex) of ``files``' relative paths and bytes, in the given order."""
+    h = hashlib.sha256()
+    for rel, f in files:
+        data = Path(f).read_bytes()
+        name = rel.encode()
+        h.update(b"%d:%s\0%d\0" % (len(name), name, len(data)))
+        h.update(data)
+    return h.hexdigest()
+
+
+@functools.cache
+def source_hash() -> str:
+    """SHA-256 (hex) of the code that builds Cspaces; computed once per process."""
+    return source_digest(source_files())
+
+
+def _version(module: str, dist: str) -> str:
+    mod = importlib.import_module(module)
+    version = getattr(mod, "__version__", None)
+    if version is None:
+        try:
+            version = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            version = "unknown"
+    return str(version)
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of Python (major.minor), numpy, pinocchio and coal."""
+    out = {"python": f"{sys.version_info.major}.{sys.version_info.minor}"}
+    for module, dist in KEY_LIBRARIES:
+        out[module] = _version(module, dist)
+    return out
 
 
 def default_cache_dir() -> Path:
@@ -54,6 +160,8 @@ def cspace_key(
     """The cache key of one arm's Cspace (hex SHA-256)."""
     h = hashlib.sha256()
     h.update(f"ssvplan {__version__} {CACHE_FORMAT}\n".encode())
+    h.update(f"code {source_hash()}\n".encode())
+    h.update(f"libs {json.dumps(library_versions(), sort_keys=True)}\n".encode())
     h.update(Path(robot.urdf_path).read_bytes())
     srdf = robot.srdf_path
     if srdf is not None:  # its disabled pairs decide the self-collision checks

@@ -16,6 +16,7 @@ import numpy as np
 from robots import Robot
 
 from . import ssv
+from .errors import PlannerError
 from .ssv import Capsule, Rectangle, Sphere
 
 __all__ = [
@@ -215,7 +216,9 @@ class ArmBodies:
     def __init__(self, robot: Robot, model: str = "capsules") -> None:
         """Index the bodies and their self-collision pairs."""
         if model not in BODY_MODELS:
-            raise ValueError(f"collision model must be one of {BODY_MODELS}, got {model!r}")
+            raise PlannerError(
+                f"collision model must be one of {', '.join(BODY_MODELS)}, got {model!r}"
+            )
         self.robot = robot
         self.model = model
         caps = robot.capsules

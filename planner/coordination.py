@@ -261,8 +261,9 @@ def prepare_cell(
             rot = pose_from_xyz_rpy((0, 0, 0), spec.orientation_rpy)[:3, :3]
         if spec.start_q is not None:
             q0 = np.asarray(spec.start_q, dtype=float)
+        elif spec.start is None:  # the scenario loader demands one of the two
+            raise _err(scn, f"{fld}.start", "missing (give start or start_q_deg)")
         else:
-            assert spec.start is not None
             if not scn.grid.inside(spec.start):
                 raise _err(scn, f"{fld}.start", f"{list(spec.start)} is outside the grid "
                            f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
@@ -290,6 +291,7 @@ def prepare_cell(
         opts = CspaceOptions(
             clearance=clearance,
             singularity_threshold=popts.singularity_threshold,
+            singularity_ratio=popts.singularity_ratio,
             max_joint_step=math.radians(popts.max_joint_step_deg),
             orientation=spec.orientation,
             max_depth=popts.max_depth,
@@ -317,8 +319,9 @@ def prepare_cell(
         if spec.goal_q is not None:
             qg = np.asarray(spec.goal_q, dtype=float)
             gpos = robot.ee_position(qg)
+        elif spec.goal is None:  # the scenario loader demands one of the two
+            raise _err(scn, f"{fld}.goal", "missing (give goal or goal_q_deg)")
         else:
-            assert spec.goal is not None
             gpos = np.asarray(spec.goal, dtype=float)
         if not scn.grid.inside(gpos):
             raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
@@ -438,9 +441,17 @@ def _arm_path(cell: Cell, i: int, nodes: tuple[Node, ...]) -> ArmPath:
 
 @dataclass(frozen=True)
 class _Collision:
+    """The first lockstep collision.
+
+    ``moving`` is True when no colliding pair is closer than the clearance at
+    step ``step`` itself, only during the motion from ``step - 1`` into it: the
+    configurations involved are then those of both steps.
+    """
+
     step: int
     pairs: tuple[tuple[int, int], ...]  # arm pairs colliding at that step
     links: tuple[tuple[int, int, int, int], ...]  # (arm a, capsule a, arm b, capsule b)
+    moving: bool = False
 
 
 def _lockstep(paths: list[ArmPath]) -> tuple[int, list[np.ndarray]]:
@@ -477,15 +488,17 @@ def first_collision(
         return None
     pairs = []
     links = []
+    at_step = False
     for a, b, first in found:
         if first != best:
             continue
         pairs.append((a, b))
         m = bodies_distances(bodies[a], qs[a][best][None], bodies[b], qs[b][best][None])[0]
+        at_step |= bool(m.min() < clearance)
         kb = len(bodies[b])
         k = int(np.argmin(m))
         links.append((a, k // kb, b, k % kb))
-    return _Collision(best, tuple(pairs), tuple(links))
+    return _Collision(best, tuple(pairs), tuple(links), moving=not at_step)
 
 
 def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.ndarray,
@@ -628,19 +641,17 @@ def plan(
                 f"{col.step}",
             )
             break
-        to_block: dict[int, Node] = {}
-        for a, b in col.pairs:
-            for arm in (a, b):
-                node = _step_node(paths[arm], col.step)
-                if node is not None and node not in protected[arm]:
-                    to_block[arm] = node
+        to_block = _nodes_to_block(col, paths, protected)
         if not to_block:
             involved = tuple(sorted({names[a] for p in col.pairs for a in p}))
             failure = CoordinationFailure(
                 "deadlock", involved, col.step, links,
-                f"arms {', '.join(involved)} collide at step {col.step} where every "
-                "configuration involved is a start or goal, which is never removed "
-                f"(links {', '.join(f'{r}:{c}' for r, c in links)})",
+                f"arms {', '.join(involved)} collide "
+                + (f"moving from step {col.step - 1} to step {col.step}" if col.moving
+                   else f"at step {col.step}")
+                + " where every configuration involved is a start or goal, which is never "
+                f"removed ({_describe_configurations(col, paths, names)}; links "
+                f"{', '.join(f'{r}:{c}' for r, c in links)})",
             )
             break
         episodes += 1
@@ -676,7 +687,7 @@ def plan(
             "cspace_nodes": len(cell.cspaces[i]),
             "cspace_nodes_final": len(cell.cspaces[i]) - len(rp.blocked),
             "removed_nodes": len(rp.blocked),
-            "nodes_searched_last": rp.expanded_last if rp.episodes else phase1_expanded[i],
+            "nodes_searched_last": rp.expanded_last if rp.episodes else None,
             "nodes_searched_total": rp.expanded_total,
             "nodes_searched_phase1": phase1_expanded[i],
             "coordinated_length_mm": paths[i].length * 1e3,
@@ -706,8 +717,51 @@ def _same_cell(a: Scenario, b: Scenario) -> bool:
             and a.base_dir == b.base_dir
             and pa.clearance == pb.clearance
             and pa.singularity_threshold == pb.singularity_threshold
+            and pa.singularity_ratio == pb.singularity_ratio
             and pa.max_joint_step_deg == pb.max_joint_step_deg and pa.max_depth == pb.max_depth)
 
 
 def _step_node(path: ArmPath, t: int) -> Node | None:
     return path.nodes[min(t, len(path.nodes) - 1)]
+
+
+def _collision_steps(col: _Collision) -> tuple[int, ...]:
+    """The lockstep steps whose configurations take part in a collision."""
+    return (col.step, col.step - 1) if col.moving else (col.step,)
+
+
+def _nodes_to_block(col: _Collision, paths: list[ArmPath],
+                    protected: list[set[Node]]) -> dict[int, Node]:
+    """Per arm, the node to remove for a collision (starts and goals never are).
+
+    The nodes at the colliding step come first (the paper's rule). When the
+    collision lies in the motion into that step and every node there is a start
+    or goal, the nodes the arms move from (step - 1) are removed instead: they
+    take part in the same motion.
+    """
+    for t in _collision_steps(col):
+        to_block: dict[int, Node] = {}
+        for a, b in col.pairs:
+            for arm in (a, b):
+                node = _step_node(paths[arm], t)
+                if node is not None and node not in protected[arm]:
+                    to_block[arm] = node
+        if to_block:
+            return to_block
+    return {}
+
+
+def _describe_configurations(col: _Collision, paths: list[ArmPath], names: list[str]) -> str:
+    """Each involved arm's configurations at the colliding steps, with what they are."""
+    parts = []
+    arms = sorted({a for p in col.pairs for a in p})
+    for arm in arms:
+        path = paths[arm]
+        last = len(path.nodes) - 1
+        for t in sorted(_collision_steps(col)):
+            k = min(t, last)
+            role = "start" if k == 0 else "goal" if k == last else "via"
+            node = path.nodes[k]
+            where = "off grid" if node is None else f"node {list(node)}"
+            parts.append(f"{names[arm]} step {t}: {role} ({where})")
+    return ", ".join(parts)

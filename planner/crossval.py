@@ -189,7 +189,8 @@ def exact_core_sqdist(x: Shape, y: Shape) -> Fraction:
         val += sum(z[i] * gram[i][j] * z[j] for i in range(k) for j in range(k))
         if best is None or val < best:
             best = val
-    assert best is not None
+    if best is None:  # the corner cases (no free variable) always give one; never reached
+        raise GeometryError("exact oracle: no candidate face was feasible")
     return max(best, Fraction(0))
 
 

@@ -24,8 +24,9 @@ Construction (deterministic, independent of any search):
    (a capsule closer than the clearance to a static obstacle),
    ``self_collision`` (two non-adjacent capsules of the arm closer than the
    clearance; pairs touching by construction are excluded like an SRDF
-   would), ``singular`` (|det J| below ``singularity_threshold`` for six
-   joints, manipulability sqrt(det(J J^T)) below it otherwise).
+   would), ``singular`` (the singularity measure at or below
+   ``singularity_ratio`` times the arm's reference value, or at or below the
+   absolute ``singularity_threshold``; see below).
 3. **Edges.** Two kept 26-neighbours are joined when no joint changes by
    more than ``max_joint_step`` between them (no IK branch flip) and the
    linearly interpolated motion is certified free of obstacles and
@@ -34,12 +35,23 @@ Construction (deterministic, independent of any search):
 Edge cost is the Euclidean distance between the nodes' positions [m]; the
 heuristic is the Euclidean distance to the goal, which is consistent.
 
-Default singularity threshold: 1e-3 m^3. |det J| of the Table I arm is about
-0.1-0.4 m^3 away from singularities and falls linearly with the distance to
-one (e.g. |det J| ~ 0.25 |sin theta5| m^3 near the wrist singularity), so the
-threshold removes a band of about 0.2 degrees around the wrist singularity and
-a few millimetres around the elbow and shoulder ones. Units are m^3 because J
-has three linear rows [m/rad] and three angular rows [1/rad].
+Singularities. The measure is |det J| for six joints and the manipulability
+sqrt(det(J J^T)) (sqrt(det(J^T J)) for fewer) otherwise; it has units [m^3]
+for a 6R arm (three linear rows [m/rad]) and grows with the arm's size (as
+length^3), so an absolute cut-off means different things for different arms.
+The default test is therefore scale-free: a node is singular when its measure
+is at most ``singularity_ratio`` (default 0.05) times the arm's *reference
+value*, the median of the measure over 4,096 configurations drawn uniformly
+inside the joint limits with a fixed seed (:func:`singularity_reference`; a
+base pose does not change the measure, so it is one number per arm model).
+Reference values: 0.135 m^3 for the Table I arm, 0.014 m^3 for the UR5,
+0.031 for the Panda, 0.043 for the UR10. Near the Table I arm's wrist
+singularity |det J| falls like |sin theta5|, so 0.05 removes a band of about
+1.5 degrees around it. With the default, Example 1 loses 1 and 2 of the 815
+and 818 nodes it kept before (R1, R2) to ``singular``, Example 2 none (the nearest
+of its nodes is at 33 % of the reference). The absolute
+``singularity_threshold`` [m^3] (default 0: off) still applies when set; the
+paper's reading (remove where det J = 0) is the limit case of both at 0.
 """
 
 from __future__ import annotations
@@ -58,7 +70,13 @@ from .errors import PlannerError
 from .grid import NEIGHBOR_OFFSETS, Grid
 from .motion import certify_motions
 
-__all__ = ["REMOVAL_REASONS", "ArmCspace", "CspaceOptions", "build_cspace"]
+__all__ = [
+    "REMOVAL_REASONS",
+    "ArmCspace",
+    "CspaceOptions",
+    "build_cspace",
+    "singularity_reference",
+]
 
 Node = tuple[int, int, int]
 
@@ -73,6 +91,30 @@ _SEED_RANK = np.argsort(_SEED_RANK)
 _HALF = np.array([d for d in NEIGHBOR_OFFSETS if tuple(d) > (0, 0, 0)], dtype=int)
 
 
+#: Configurations sampled for an arm's singularity reference value.
+SINGULARITY_SAMPLES = 4096
+
+_SING_REF: dict[tuple, float] = {}
+
+
+def singularity_reference(robot: Robot, *, samples: int = SINGULARITY_SAMPLES) -> float:
+    """The arm's reference value of the singularity measure [m^3 for a 6R arm].
+
+    The median of |det J| (the manipulability for n != 6) over ``samples``
+    configurations drawn uniformly inside the joint limits (fixed seed): the
+    conditioning of a typical posture of this arm, so that a ratio to it means
+    the same for a small and a large arm. Computed once per arm description.
+    """
+    key = (str(robot.urdf_path), robot.ee_frame, samples)
+    hit = _SING_REF.get(key)
+    if hit is None:
+        rng = np.random.default_rng(20090101)
+        qs = rng.uniform(robot.lower, robot.upper, size=(samples, robot.nq))
+        _, _, jac = robot.chain.frame_jacobians(qs, robot.ee_joint, robot.ee_placement)
+        hit = _SING_REF[key] = float(np.median(singularity_measure(jac)))
+    return hit
+
+
 @dataclass(frozen=True)
 class CspaceOptions:
     """Options of the Cspace construction.
@@ -80,8 +122,10 @@ class CspaceOptions:
     Attributes:
         clearance: Smallest allowed SSV distance to obstacles and between
             links [m].
-        singularity_threshold: Nodes with |det J| (or manipulability) below
-            this are removed [m^3].
+        singularity_threshold: Nodes whose |det J| (or manipulability) is at
+            or below this are removed [m^3] (0: only exact singularities).
+        singularity_ratio: Nodes whose measure is at or below this times
+            :func:`singularity_reference` of the arm are removed [-].
         max_joint_step: Largest change of any joint along one edge [rad].
         orientation: ``"fixed"`` (hold the end-effector orientation) or
             ``"free"`` (position only).
@@ -93,7 +137,8 @@ class CspaceOptions:
     """
 
     clearance: float = 0.005
-    singularity_threshold: float = 1e-3
+    singularity_threshold: float = 0.0
+    singularity_ratio: float = 0.05
     max_joint_step: float = math.radians(30.0)
     orientation: str = "fixed"
     ik_tolerance: float = 1e-10
@@ -110,6 +155,10 @@ class CspaceOptions:
         if self.orientation not in ("fixed", "free"):
             raise PlannerError(
                 f"orientation must be 'fixed' or 'free', got {self.orientation!r}"
+            )
+        if not (math.isfinite(self.singularity_ratio) and 0 <= self.singularity_ratio < 1):
+            raise PlannerError(
+                f"singularity_ratio must be in [0, 1), got {self.singularity_ratio}"
             )
         for name in ("clearance", "singularity_threshold", "max_joint_step", "ik_tolerance"):
             v = getattr(self, name)
@@ -433,7 +482,8 @@ def build_cspace(
     bad_self = ~bad_obs & (margins[:, k:].min(axis=1, initial=np.inf) < 0)
     _, _, jac = robot.chain.frame_jacobians(q_solved, robot.ee_joint, robot.ee_placement)
     measure = singularity_measure(jac)
-    bad_sing = ~bad_obs & ~bad_self & (measure < opts.singularity_threshold)
+    cutoff = max(opts.singularity_threshold, opts.singularity_ratio * singularity_reference(robot))
+    bad_sing = ~bad_obs & ~bad_self & (measure <= cutoff)
     removed["obstacle"] = int(bad_obs.sum())
     removed["self_collision"] = int(bad_self.sum())
     removed["singular"] = int(bad_sing.sum())

@@ -90,7 +90,7 @@ def table_ii(results: Sequence[object]) -> str:
     lines.append("-" * len(lines[0]))
     for key, label, fmt in TABLE_ROWS:
         lines.append(label.ljust(label_w)
-                     + "".join(fmt.format(m[key]).rjust(col_w) for _, m in cols))
+                     + "".join(_cell(fmt, m.get(key)).rjust(col_w) for _, m in cols))
     for r in results:
         state = r.status if r.failure is None else f"{r.status}: {r.failure.message}"
         lines.append(f"{r.algorithm}: {state} after {r.episodes} episodes "
@@ -98,6 +98,11 @@ def table_ii(results: Sequence[object]) -> str:
                      f"{r.timing.get('phase1_s', 0):.3f} s, "
                      f"phase 2 {r.timing.get('phase2_s', 0):.3f} s)")
     return "\n".join(lines)
+
+
+def _cell(fmt: str, value: object) -> str:
+    """One Table II entry; ``-`` for a figure that does not apply (None)."""
+    return "-" if value is None else fmt.format(value)
 
 
 def write_text_atomic(path: Path, text: str) -> Path:

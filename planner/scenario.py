@@ -114,14 +114,18 @@ class PlannerOptions:
     Attributes:
         clearance: Smallest allowed distance between any two bodies [m].
         max_episodes: Replanning episodes before giving up.
-        singularity_threshold: Singularity cut-off [m^3] (see planner.cspace).
+        singularity_threshold: Absolute singularity cut-off on |det J| [m^3]
+            (0: off; see planner.cspace).
+        singularity_ratio: Scale-free singularity cut-off: |det J| relative
+            to the arm's reference value [-] (see planner.cspace).
         max_joint_step_deg: Largest joint change along one grid edge [deg].
         max_depth: Bisection depth of the certified motion check.
     """
 
     clearance: float = 0.005
     max_episodes: int = 100
-    singularity_threshold: float = 1e-3
+    singularity_threshold: float = 0.0
+    singularity_ratio: float = 0.05
     max_joint_step_deg: float = 30.0
     max_depth: int = 10
 
@@ -209,8 +213,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 # -- parsing ---------------------------------------------------------------------------
 _TOP = {"name", "description", "grid", "planner", "robot", "obstacle"}
 _GRID = {"resolution", "lower", "upper"}
-_PLANNER = {"clearance", "max_episodes", "singularity_threshold", "max_joint_step_deg",
-            "max_depth"}
+_PLANNER = {"clearance", "max_episodes", "singularity_threshold", "singularity_ratio",
+            "max_joint_step_deg", "max_depth"}
 _ROBOT = {"name", "arm", "ee_frame", "base_xyz", "base_rpy", "start", "goal", "start_q_deg",
           "goal_q_deg", "orientation_rpy", "orientation", "seed_q_deg",
           "collision"}
@@ -297,8 +301,9 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
     popts = PlannerOptions(
         clearance=_clearance(c, p.get("clearance", 0.005)),
         max_episodes=_int(c, p.get("max_episodes", 100), "planner.max_episodes", 1),
-        singularity_threshold=c.number(p.get("singularity_threshold", 1e-3),
+        singularity_threshold=c.number(p.get("singularity_threshold", 0.0),
                                        "planner.singularity_threshold", nonneg=True),
+        singularity_ratio=_ratio(c, p.get("singularity_ratio", 0.05)),
         max_joint_step_deg=c.number(p.get("max_joint_step_deg", 30.0),
                                     "planner.max_joint_step_deg", positive=True),
         max_depth=_int(c, p.get("max_depth", 10), "planner.max_depth", 1, 20),
@@ -320,6 +325,15 @@ def _clearance(c: _Ctx, v: Any) -> float:
     if x > 0.5:
         raise c.err("planner.clearance", f"{v!r} m is implausibly large: lengths are in metres, "
                     "not mm (a clearance of 5 mm is 0.005)")
+    return x
+
+
+def _ratio(c: _Ctx, v: Any) -> float:
+    x = c.number(v, "planner.singularity_ratio", nonneg=True)
+    if x >= 1.0:
+        raise c.err("planner.singularity_ratio", f"{v!r} must be below 1: it is |det J| relative "
+                    "to the arm's median over its joint space (0.05 removes the 5 % nearest to "
+                    "a singularity's value scale; 0 keeps all but exact singularities)")
     return x
 
 

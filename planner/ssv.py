@@ -1772,7 +1772,10 @@ def pairwise_distances(shapes_a: Sequence[Shape], shapes_b: Sequence[Shape]) -> 
             args = [f.reshape((len(f),) + (1,) + f.shape[1:]) for f in first]
             args += [f.reshape((1,) + f.shape) for f in second]
             block = func(*args)
-            assert block.shape[0] == n1
+            if block.shape[0] != n1:
+                raise GeometryError(
+                    f"batch kernel {ta}-{tb} returned {block.shape[0]} rows, expected {n1}"
+                )
             if swap:
                 block = block.T
             out[np.ix_(ia, ib)] = block

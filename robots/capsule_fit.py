@@ -624,7 +624,8 @@ def fit_capsule(geo: LinkGeometry, *, refine: bool = True) -> CapsuleFit:
         fit = _axis_fit(el, u)
         if best is None or fit.volume < best.volume * (1.0 - 1e-12):
             best = fit
-    assert best is not None
+    if best is None:  # the first candidate axis is always kept; never reached
+        raise RobotError(f"link {geo.link!r}: no capsule axis could be fitted")
     if refine:
         best = _pattern_search(el, best)
     e1, e2 = _basis(best.u)

@@ -355,7 +355,8 @@ class Robot:
                 break
         if found:  # the successful answer nearest the seed
             return min(found, key=lambda r: float(np.abs(r.q - s).sum()))
-        assert best is not None
+        if best is None:  # the first seed either succeeds or sets best; never reached
+            raise RobotError(f"robot {self.name!r}: IK was given no seed")
         return best
 
     def _ik_once(

@@ -15,8 +15,18 @@ of this size class (a 6-axis arm of 1.27 m reach and 6-16 kg payload, e.g. the
 KUKA KR 6/16 family whose upper arm is about 180 mm wide and whose wrist is
 about 120 mm wide); they are parameters here, not data from the paper.
 
+The forearm is two capsules of one radius, split at ``WRIST_HOUSING`` from the
+wrist centre (their union is the old single forearm capsule, exactly), so that
+self-collision between the flange/tool and the forearm is checked; see the
+comment at ``WRIST_HOUSING``.
+
 Usage:
     python scripts/make_six_axis_urdf.py [--tool-length 0.0] [--out urdf/six_axis_arm.urdf]
+
+The shipped files are made with::
+
+    python scripts/make_six_axis_urdf.py
+    python scripts/make_six_axis_urdf.py --tool-length 0.1 --out urdf/six_axis_arm_tool.urdf
 
 ``--tool-length`` [m] places the end-effector frame ``ee`` that far along z6
 from the wrist centre (Table I has no tool, so the default is 0: ``ee`` is the
@@ -47,8 +57,48 @@ CAPSULES = (
     ("link2", "link2_upper_arm", (0.0, 0.0, 0.0), (0.650, 0.0, 0.0), 0.090),
     ("link3", "link3_elbow", (0.0, 0.0, 0.0), (0.155, 0.0, 0.0), 0.080),
     ("link3", "link3_forearm", (0.155, 0.0, 0.0), (0.155, 0.300, 0.0), 0.070),
-    ("link4", "link4_forearm", (0.0, 0.0, 0.300), (0.0, 0.0, 0.0), 0.065),
 )
+
+#: Forearm after joint 4 (link 4): from joint 4's seat, 300 mm behind the wrist
+#: centre, to the wrist centre, along +z4 (+z4 points from the wrist back to
+#: the elbow, since d4 < 0), radius FOREARM_RADIUS. It is two capsules of that
+#: radius split WRIST_HOUSING from the wrist centre, whose union is exactly the
+#: single 300 mm capsule of before (a capsule is the union of the capsules of
+#: the pieces of its segment), so no body shrinks for obstacles or other arms:
+#:
+#: * ``link4_0`` "wrist housing", (0, 0, WRIST_HOUSING) -> wrist centre: the
+#:   fork round joint 5 that carries the flange between its arms. It contains
+#:   the wrist centre, like the flange capsule, so the two always overlap and
+#:   the planner's 95 % rule drops that pair (the joint itself keeps them apart).
+#: * ``link4_1`` "forearm proper", (0, 0, 0.300) -> (0, 0, WRIST_HOUSING).
+#:
+#: Both pieces are still checked against obstacles, other arms and the base,
+#: link 1 and link 2. The pair forearm proper / flange (link6) is real and is
+#: kept: joint 4 moves both capsules together and joint 6 turns the flange
+#: about its own axis, so their distance depends on theta5 alone. theta5 is
+#: the angle between the flange axis +z6 and +z4: at theta5 = 0 the flange or
+#: tool points straight back along the forearm (folded back; Table I's limits
+#: +-135 deg are centred there, because the flange is put along +z6), at
+#: |theta5| >= 90 deg it points away from it. With s = WRIST_HOUSING, L the link6 capsule length
+#: (max(FLANGE_LENGTH, tool length)) and r = 0.065 + 0.050 = 0.115 m, the
+#: surface distance is
+#:     s - r                               for |theta5| >= 90 deg,
+#:     s sin|theta5| - r                   while s cos|theta5| <= L,
+#:     |s z4 - L z6| - r                   otherwise,
+#: so with s = 150 mm it is 35 mm (7 times the 5 mm planning clearance) for
+#: every |theta5| >= 90 deg and 15 mm at 60 deg, and the flange or tool
+#: touches the forearm once folded within about 50 deg of it: below 49.2 deg
+#: for the 80 mm flange, 50.1 deg for the 100 mm tool (52.8 / 53.1 deg with
+#: the 5 mm clearance); at theta5 = 30 deg the distance is -25 / -34 mm, at
+#: 0 -45 / -65 mm. So about the last 50 deg before folded are forbidden,
+#: which is where wrists of this class stop too (their joint 5 turns about
+#: +-120..135 deg from straight). 150 mm = 65 + 50 mm (the two radii) + 35 mm:
+#: the forearm proper's end cap starts 85 mm behind the wrist centre, the fork
+#: fills the rest. With one forearm capsule through the wrist centre, the pair
+#: forearm / flange touched in every configuration and was never checked.
+FOREARM_RADIUS = 0.065  # [m]
+FOREARM_LENGTH = 0.300  # [m] joint 4's seat to the wrist centre (half of |d4|)
+WRIST_HOUSING = 0.150  # [m] wrist centre to the start of the forearm proper
 
 #: Wrist flange (and tool, if longer): a capsule along z6 from the wrist centre.
 FLANGE_LENGTH = 0.080  # [m]
@@ -109,7 +159,13 @@ def build_urdf(tool_length: float = 0.0) -> str:
     names["base_link"].append("base_pedestal")
     flange = ("link6", "link6_flange", (0.0, 0.0, 0.0),
               (0.0, 0.0, max(FLANGE_LENGTH, tool_length)), FLANGE_RADIUS)
-    for link, name, a, b, r in (*CAPSULES, flange):
+    forearm = (
+        ("link4", "link4_wrist_housing", (0.0, 0.0, WRIST_HOUSING), (0.0, 0.0, 0.0),
+         FOREARM_RADIUS),
+        ("link4", "link4_forearm", (0.0, 0.0, FOREARM_LENGTH), (0.0, 0.0, WRIST_HOUSING),
+         FOREARM_RADIUS),
+    )
+    for link, name, a, b, r in (*CAPSULES, *forearm, flange):
         caps[link].append(_capsule_xml(name, a, b, r))
         names[link].append(name)
     inertial = (

@@ -31,7 +31,7 @@ import pytest
 
 from planner.cli import main
 from planner.coordination import first_collision, plan, prepare_cell
-from planner.report import TABLE_ROWS
+from planner.report import TABLE_ROWS, table_ii
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).parent / "scenarios"
@@ -306,6 +306,11 @@ def deadlock() -> Run:
 
 
 @pytest.fixture(scope="module")
+def deadlock_between() -> Run:
+    return Run("deadlock_between.toml")
+
+
+@pytest.fixture(scope="module")
 def swap_replays(swap: Run) -> dict:
     """Dense replays of the phase-1 paths and of both coordinated results."""
     return {k: swap.replay_of(k) for k in ("phase1", "lpa", "astar")}
@@ -542,6 +547,72 @@ def test_deadlock_is_reported(deadlock: Run, algo: str) -> None:
     # the paths kept are the phase-1 ones, and they do collide (replay oracle)
     rep = deadlock.replay([a.path.q for a in res.arms])
     assert rep["arm_arm_bad"]
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_collision_between_steps_is_not_a_false_deadlock(deadlock_between: Run,
+                                                         algo: str) -> None:
+    """Issue 11: the first collision lies in the motion into a step of starts/goals only.
+
+    The nodes the arms move from are neither, so removing them coordinates the
+    arms (the planner used to stop with a false "deadlock" after 0 episodes).
+    """
+    run = deadlock_between
+    phase1 = [a.uncoordinated for a in run.results[algo].arms]
+    col = first_collision(run.cell.robots, phase1, run.clearance)
+    assert col is not None and col.moving  # between steps col.step - 1 and col.step
+    # the configurations at col.step itself are all starts or goals (the trap) ...
+    for a, b in col.pairs:
+        for arm in (a, b):
+            nodes = phase1[arm].nodes
+            k = min(col.step, len(nodes) - 1)
+            assert k in (0, len(nodes) - 1)
+    # ... and the independent replay sees the collision of the phase-1 paths
+    rep = run.replay([p.q for p in phase1])
+    assert rep["arm_arm_bad"]
+    res = run.results[algo]
+    assert res.status == "coordinated", res.failure
+    assert res.episodes >= 1
+    # independent dense replay (coal): the coordinated arms stay apart by the clearance
+    rep = run.replay([a.path.q for a in res.arms])
+    assert not rep["arm_arm_bad"] and not rep["arm_obstacle_bad"]
+    assert rep["arm_arm"][0] >= run.clearance - DIST_TOL
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_deadlock_message_names_what_the_configurations_are(deadlock: Run, algo: str) -> None:
+    res = deadlock.results[algo]
+    f = res.failure
+    assert f is not None and f.reason == "deadlock"
+    # every configuration the message names is, by the paths, the start or goal it says
+    named = re.findall(r"(R\d) step (\d+): (start|goal|via) \((off grid|node \[[-\d, ]+\])\)",
+                       f.message)
+    assert named, f.message
+    arms = {a.name: a for a in res.arms}
+    for robot, step, role, where in named:
+        path = arms[robot].path
+        k = min(int(step), len(path.nodes) - 1)
+        assert role == ("start" if k == 0 else "goal" if k == len(path.nodes) - 1 else "via")
+        assert role != "via"  # a deadlock is declared only when nothing else could be removed
+        node = path.nodes[k]
+        assert where == ("off grid" if node is None else f"node {list(node)}")
+    assert {r for r, *_ in named} == set(f.robots)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_table_ii_reports_no_last_episode_for_an_arm_without_one(deadlock: Run,
+                                                                 algo: str) -> None:
+    """Issue 11: "nodes searched (last episode)" is "-" (null), not phase 1's figure."""
+    res = deadlock.results[algo]
+    text = table_ii([res])
+    row = next(line for line in text.splitlines() if "(last episode)" in line)
+    for arm in res.arms:
+        assert arm.metrics["replanning_episodes"] == 0
+        assert arm.metrics["nodes_searched_last"] is None
+        assert arm.metrics["nodes_searched_phase1"] > 0
+    assert row.split()[-len(res.arms):] == ["-"] * len(res.arms)
+    doc = json.loads(json.dumps(res.to_json()))
+    assert all(r["metrics"]["nodes_searched_last"] is None for r in doc["robots"])
 
 
 def test_deadlock_cli_fails_but_writes_results(tmp_path: Path,

@@ -27,6 +27,9 @@ from planner.errors import GeometryError
 from planner.ssv import Capsule, Rectangle, Sphere
 
 I3 = np.eye(3)
+# Rounding-level tolerances below are (roundings) * EPS * (magnitude), never a
+# bare 1e-16: one ulp of 1.0 is EPS = 2.2e-16.
+EPS = float(np.finfo(np.float64).eps)
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -78,7 +81,10 @@ def test_oracle_subtracts_radii_at_50_digits() -> None:
     with mpmath.workdps(60):
         want = mpmath.sqrt(mpmath.mpf(1) / 2) - mpmath.mpf("0.375")
         assert abs(d - want) < mpmath.mpf(10) ** -45
-    assert float(d) == pytest.approx(math.sqrt(0.5) - 0.375, abs=1e-16)
+    # math.sqrt(0.5) rounds once (half an ulp of 0.71: EPS/4), the subtraction
+    # of 0.375 is exact (Sterbenz), float(d) rounds once (half an ulp of
+    # 0.33: EPS/8): 3/8 EPS in all.
+    assert float(d) == pytest.approx(math.sqrt(0.5) - 0.375, abs=EPS / 2)
 
 
 def test_oracle_rotated_plates() -> None:
@@ -88,9 +94,14 @@ def test_oracle_rotated_plates() -> None:
     plate = Rectangle([0, 0, 0], rot, [1.0, 1.0], 0.0)
     # The corner (sqrt(2), 0, 0) is 1 away from the point (sqrt(2) + 1, 0, 0).
     point = Sphere([math.sqrt(2) + 1.0, 0, 0], 0.0)
-    assert float(exact_distance(plate, point)) == pytest.approx(1.0, abs=1e-15)
+    # The float inputs are off the closed form: the corner 2 cos(pi/4) by
+    # EPS/2, the point sqrt(2) + 1 by 3/2 EPS (two roundings, the second at
+    # 2.4); float() adds EPS/2. 5/2 EPS in all.
+    assert float(exact_distance(plate, point)) == pytest.approx(1.0, abs=3 * EPS)
     above = Rectangle([0, 0, 2.0], rot.T, [0.3, 0.3], 0.0)
-    assert float(exact_distance(plate, above)) == pytest.approx(2.0, abs=1e-15)
+    # Exact: both plates lie in planes z = 0 and z = 2 exactly (third axis
+    # (0, 0, 1) with no rounding) and overlap in plan view.
+    assert float(exact_distance(plate, above)) == 2.0
 
 
 def test_oracle_agrees_with_hand_written_on_hard_cases() -> None:

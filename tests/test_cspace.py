@@ -159,7 +159,10 @@ def test_edges_respect_the_joint_step_and_are_symmetric(cspace):
             assert np.max(np.abs(d)) == 1
             assert cost == pytest.approx(cspace.grid.resolution * np.linalg.norm(d), abs=1e-12)
             assert any(n == node and c == cost for n, c in cspace.neighbors(nb))
-            assert cspace.heuristic(node, nb) <= cost + 1e-15
+            # Exact: heuristic and edge cost are both resolution * sqrt(k) for
+            # the integer squared offset k (sums of integers are exact, sqrt and
+            # the product are correctly rounded), so they are equal floats.
+            assert cspace.heuristic(node, nb) <= cost
 
 
 def test_same_cspace_whatever_the_construction_order(cspace, arm, grid, obstacles, start_q):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-import time
 from pathlib import Path
 
 import coal
@@ -33,10 +32,8 @@ def result() -> dict:
 
 
 @pytest.fixture(scope="module")
-def figures(result: dict, tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Path], float]:
-    t0 = time.perf_counter()
-    files = write_figures(result, tmp_path_factory.mktemp("figs"))
-    return files, time.perf_counter() - t0
+def figures(result: dict, tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    return write_figures(result, tmp_path_factory.mktemp("figs"))
 
 
 # -- independent references --------------------------------------------------------------
@@ -160,19 +157,21 @@ def _check_png(path: Path) -> None:
     assert white < 0.97, f"{path.name} is almost blank"
 
 
-def test_write_figures(figures: tuple[list[Path], float]) -> None:
-    files, elapsed = figures
+def test_write_figures(figures: list[Path]) -> None:
+    # No wall-clock assertion (timings belong in benchmarks): the figures
+    # written, and nothing else left in the folder.
+    files = figures
     assert [f.name for f in files] == ["path-left.png", "path-right.png", "coordination.png"]
+    assert sorted(p.name for p in files[0].parent.iterdir()) == sorted(f.name for f in files)
     for f in files:
         assert f.is_file()
         _check_png(f)
-    assert elapsed < 15.0  # ~2-4 s here; generous for a loaded CI machine
 
 
-def test_arm_colour_in_path_figure(figures: tuple[list[Path], float]) -> None:
+def test_arm_colour_in_path_figure(figures: list[Path]) -> None:
     import matplotlib.image as mpimg
 
-    (path,) = [f for f in figures[0] if f.name == "path-left.png"]
+    (path,) = [f for f in figures if f.name == "path-left.png"]
     rgb = (mpimg.imread(path)[..., :3] * 255).round().astype(int)
     blue = np.array([0x1F, 0x77, 0xB4])
     near = np.all(np.abs(rgb - blue) <= 12, axis=-1).sum()

@@ -25,6 +25,11 @@ from planner.ssv_coal import (
 
 TOL = 1e-9
 I3 = np.eye(3)
+# Rounding-level tolerances are written as (number of roundings) * EPS * (the
+# magnitude they happen at): numpy's OpenBLAS picks its kernels per CPU
+# (DYNAMIC_ARCH), so matmul, norm, det and SVD results move by a few ulps
+# from machine to machine; a bare 1e-15 is one or two ulps and not portable.
+EPS = float(np.finfo(np.float64).eps)  # one ulp of 1.0, 2.2e-16
 
 
 def rot_x(angle: float) -> np.ndarray:
@@ -172,13 +177,18 @@ def test_closed_form(x, y, expected) -> None:
 
 def test_from_block_maps_paper_block() -> None:
     block = Rectangle.from_block([0, 0, 0], I3, [0.050, 0.025, 0.005])
-    assert np.allclose(block.half_extents, [0.0225, 0.010], rtol=0.0, atol=1e-15)
-    assert block.radius == pytest.approx(0.0025, abs=1e-15)
+    # (W - T)/2: the literals W, T and the expected value carry half an ulp
+    # each and W - T rounds once (halving is exact): under 2 EPS * W.
+    assert np.allclose(block.half_extents, [0.0225, 0.010], rtol=0.0, atol=2 * EPS * 0.050)
+    # T/2: halving is exact in binary, so this is the float nearest 0.0025.
+    assert block.radius == 0.0025
     # The SSV spans exactly W x D x T along its axes.
     for axis, half in ((0, 0.025), (1, 0.0125), (2, 0.0025)):
         p = np.zeros(3)
         p[axis] = 1.0
-        assert ssv.distance(Sphere(p, 0.0), block) == pytest.approx(1.0 - half, abs=1e-15)
+        # Four roundings at magnitude 1 (the clamped offset, its square, the
+        # root, minus the radius) against one in the expected 1 - half.
+        assert ssv.distance(Sphere(p, 0.0), block) == pytest.approx(1.0 - half, abs=4 * EPS)
     with pytest.raises(GeometryError, match="must be <= min"):
         Rectangle.from_block([0, 0, 0], I3, [0.01, 0.02, 0.03])
     with pytest.raises(GeometryError, match=">= 0"):
@@ -200,7 +210,10 @@ def test_symmetry_and_rigid_invariance(pair_type: str) -> None:
     trans = rng.uniform(-3, 3, (300, 3))
     for x, y, rot, t in zip(xs, ys, rots, trans):
         d = ssv.distance(x, y)
-        assert np.isclose(ssv.distance(y, x), d, rtol=0.0, atol=1e-14)
+        # The two argument orders take different operation sequences, each a
+        # few roundings from the exact distance, at magnitudes up to
+        # max(2, d) (rectangle corners reach ~1.9 m): 8 EPS times that.
+        assert np.isclose(ssv.distance(y, x), d, rtol=0.0, atol=8 * EPS * max(2.0, abs(d)))
         moved = ssv.distance(x.transformed(rot, t), y.transformed(rot, t))
         assert np.isclose(moved, d, rtol=0.0, atol=1e-12)
 
@@ -216,11 +229,15 @@ def test_capsule_capsule_properties(coords, r0, r1) -> None:
     x = Capsule(c[0], c[1], r0)
     y = Capsule(c[2], c[3], r1)
     d = ssv.distance(x, y)
-    assert d >= -(r0 + r1) - 1e-15
+    # Exact: d = (core - r0) - r1 with core >= 0, and rounding is monotone,
+    # so d >= fl(-r0 - r1) = -(r0 + r1) holds without slack.
+    assert d >= -(r0 + r1)
     # The distance is at most that of any pair of points (e.g. the endpoints).
     ends = min(float(np.linalg.norm(p - q)) for p in c[:2] for q in c[2:])
     assert d <= ends - r0 - r1 + 1e-12
-    assert np.isclose(ssv.distance(y, x), d, rtol=0.0, atol=1e-14)
+    # Two operation orders of the clamped 2x2 solve (about a dozen roundings
+    # each) at magnitudes up to max(2, d) (coordinates within +-2 m).
+    assert np.isclose(ssv.distance(y, x), d, rtol=0.0, atol=16 * EPS * max(2.0, abs(d)))
     assert np.isclose(ssv.distance(x, y) - ssv.distance(Capsule(c[0], c[1], 0), y), -r0, atol=1e-12)
 
 
@@ -386,12 +403,14 @@ def test_degenerate_capsule_pairs() -> None:
 
 
 def test_plates_touching_and_coplanar() -> None:
+    # The answers come from a few roundings at the magnitude of the radii and
+    # gaps (0.02 m), or of the unit distance: 4 EPS times those.
     rect = Rectangle([0, 0, 0], rot_z(0.4), [0.3, 0.2], 0.01)
-    assert ssv.distance(rect, rect) == pytest.approx(-0.02, abs=1e-15)
+    assert ssv.distance(rect, rect) == pytest.approx(-0.02, abs=4 * EPS * 0.02)
     stacked = Rectangle([0.1, 0.0, 0.02], rot_z(0.4), [0.3, 0.2], 0.01)
-    assert ssv.distance(rect, stacked) == pytest.approx(0.0, abs=1e-15)
+    assert ssv.distance(rect, stacked) == pytest.approx(0.0, abs=4 * EPS * 0.02)
     point = Rectangle([0, 0, 1], I3, [0, 0], 0.0)
-    assert ssv.distance(point, PLATE) == pytest.approx(1.0, abs=1e-15)
+    assert ssv.distance(point, PLATE) == pytest.approx(1.0, abs=4 * EPS)
 
 
 # --------------------------------------------------------------------------
@@ -427,7 +446,9 @@ def test_batch_broadcasting_one_against_many() -> None:
     # (N, 1) against (1, M) gives the full matrix.
     m = ssv.capsule_capsule_batch(a[:, None], b[:, None], r[:, None], a[None], b[None], r[None])
     assert m.shape == (50, 50)
-    assert np.allclose(m, m.T, rtol=0.0, atol=1e-14)
+    # m.T swaps the argument order (another operation sequence): 8 EPS times
+    # the largest magnitude involved (coordinates up to 1 m, distances ~3 m).
+    assert np.allclose(m, m.T, rtol=0.0, atol=8 * EPS * max(2.0, float(np.abs(m).max())))
     assert m[3, 7] == ssv.distance(caps[3], caps[7])
     # Scalar-only inputs give a 0-d result.
     d0 = ssv.sphere_sphere_batch([0, 0, 0], 1.0, [3, 0, 0], 1.0)
@@ -474,7 +495,10 @@ def test_sqdist_kernels() -> None:
          [ssv.distance(f, g) for f, g in zip(flat, flat[::-1])]),
     ]
     for sq, dist in checks:
-        assert np.allclose(np.sqrt(sq), dist, rtol=0.0, atol=1e-15)
+        # Exact: distance() of zero-radius shapes is sqrt(sqdist) - 0 - 0 from
+        # the same kernel (scalar and batch paths agree bitwise, see
+        # test_batch_equals_scalar), and subtracting 0 is exact.
+        np.testing.assert_array_equal(np.sqrt(sq), dist)
 
 
 def test_batch_shape_errors() -> None:
@@ -555,7 +579,15 @@ def test_shapes_are_frozen_hashable_and_reorthonormalised() -> None:
     # Within the tolerance a rotation is accepted and replaced by the nearest one.
     rot = rot_z(0.3) + 1e-11
     r = Rectangle([0, 0, 0], rot, [1, 1], 0)
-    assert np.abs(r.rotation.T @ r.rotation - I3).max() < 1e-15
+    # U @ Vt from the SVD is orthonormal to a few ulps (LAPACK's backward
+    # error plus 3 roundings per entry of the product), and R^T R rounds 3
+    # more times per entry at magnitude 1; the library accepts <= 8 EPS as
+    # already orthonormal. The input was ~1e5 * EPS off (1e-11 per entry).
+    assert np.abs(r.rotation.T @ r.rotation - I3).max() <= 8 * EPS
+    # ... so a second construction keeps the matrix as it is (copied, not
+    # re-orthonormalised again): exact.
+    np.testing.assert_array_equal(Rectangle([0, 0, 0], r.rotation, [1, 1], 0).rotation,
+                                  r.rotation)
     assert np.abs(r.rotation - rot).max() < 1e-10
     assert len({Rectangle([0, 0, 0], I3, [1, 1], 0), Rectangle([0, 0, 0], I3, [1, 1], 0)}) == 1
     assert ssv.pair_type(Rectangle([0, 0, 0], I3, [1, 1], 0), s) == "sphere-rectangle"
@@ -571,7 +603,8 @@ def test_coal_flat_box_includes_swept_radius() -> None:
     plate = Rectangle([0, 0, 0], I3, [1.0, 0.5], 0.1)
     geom, _ = to_coal(plate)
     assert isinstance(geom, coal.Box)
-    assert np.allclose(geom.halfSide, [1.0, 0.5, 0.0], rtol=0.0, atol=0.0)
+    # Exact: the half extents are copied into coal, not computed.
+    np.testing.assert_array_equal(geom.halfSide, [1.0, 0.5, 0.0])
     assert geom.getSweptSphereRadius() == 0.1
     cases = [([0.3, 0.2, 1.0], 0.7), ([2, 0, 0], 0.7), ([2, 1.5, 1], math.sqrt(3) - 0.3)]
     for centre, expected in cases:
@@ -582,15 +615,21 @@ def test_coal_capsule_axis_mapping() -> None:
     cap = Capsule([1, 2, 3], [1, 2, 5], 0.1)
     geom, tf = to_coal(cap)
     assert geom.halfLength == pytest.approx(1.0) and geom.radius == 0.1
-    assert np.allclose(tf.getTranslation(), [1, 2, 4], rtol=0.0, atol=0.0)
+    # Exact: the midpoint 0.5 * (a + b) of small integers is exact in floats.
+    np.testing.assert_array_equal(tf.getTranslation(), [1, 2, 4])
     assert coal_distance(cap, Sphere([1, 2, 7], 0.4)) == pytest.approx(1.5, abs=1e-12)
     rng = np.random.default_rng(1)
     for _ in range(50):
         a, b = rng.normal(size=3), rng.normal(size=3)
         rot, mid, length = capsule_frame(a, b)
-        assert np.allclose(rot.T @ rot, I3, rtol=0.0, atol=1e-14)
+        # z = d/|d| is unit to ~2 ulps (norm, division), the Duff et al. basis
+        # adds ~3 roundings per entry and R^T R 3 more, all at magnitude 1.
+        assert np.allclose(rot.T @ rot, I3, rtol=0.0, atol=8 * EPS)
         assert np.linalg.det(rot) == pytest.approx(1.0)
-        assert np.allclose(mid + 0.5 * length * rot[:, 2], b, rtol=0.0, atol=1e-14)
+        # mid, |d|, z, the product and the sum: ~6 roundings at the
+        # magnitude of the end points.
+        scale = float(np.abs([a, b]).max())
+        assert np.allclose(mid + 0.5 * length * rot[:, 2], b, rtol=0.0, atol=8 * EPS * scale)
     zero = Capsule([0, 0, 0], [0, 0, 0], 0.25)
     assert coal_distance(zero, Sphere([1, 0, 0], 0.25)) == pytest.approx(0.5, abs=1e-12)
 
@@ -613,7 +652,9 @@ def test_coal_pair_reuse_and_overlap_semantics() -> None:
     q = CoalPair(through, plate)
     # coal reports the penetration depth of intersecting cores; ssv -(r_x + r_y).
     assert q.distance() == pytest.approx(-0.46, abs=1e-9)
-    assert ssv.distance(through, plate) == pytest.approx(-0.06, abs=1e-15)
+    # The cores intersect (core distance exactly 0), so this is -0.01 - 0.05:
+    # one rounding plus the literals' half ulps, under 2 EPS * 0.06.
+    assert ssv.distance(through, plate) == pytest.approx(-0.06, abs=2 * EPS * 0.06)
     far = CoalPair(Sphere([0, 0, 3], 0.5), plate)
     assert far.distance() == pytest.approx(2.45, abs=1e-12)
     assert far.distance() == pytest.approx(2.45, abs=1e-12)
@@ -650,6 +691,9 @@ def test_coal_capsule_capsule_absolute_parallel_threshold() -> None:
     length = 3e-4
     x = Capsule([-0.3 * length, 0, 0], [0.7 * length, 0, 0], 0.0)
     y = Capsule([0, -0.6 * length, 0.1 * length], [0, 0.4 * length, 0.1 * length], 0.0)
-    assert ssv.distance(x, y) == pytest.approx(0.1 * length, abs=1e-18)
-    assert float(exact_distance(x, y)) == pytest.approx(0.1 * length, abs=1e-18)
+    # The 2x2 solve rounds ~8 times at the magnitude of the coordinates (~length).
+    assert ssv.distance(x, y) == pytest.approx(0.1 * length, abs=8 * EPS * length)
+    # Exact: the segments cross in plan view, so the exact distance of these
+    # float inputs is their z offset, the float 0.1 * length itself.
+    assert float(exact_distance(x, y)) == 0.1 * length
     assert coal_distance(x, y) > 2.0 * length * 0.1  # documented coal failure

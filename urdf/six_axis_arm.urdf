@@ -42,11 +42,15 @@
   </link>
   <link name="link4">
     <inertial><mass value="1"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
-    <collision name="link4_forearm"><origin xyz="0 0 0.15" rpy="0 3.14159265359 0"/><geometry><cylinder radius="0.065" length="0.3"/></geometry></collision>
-    <visual name="link4_forearm_visual"><origin xyz="0 0 0.15" rpy="0 3.14159265359 0"/><geometry><cylinder radius="0.065" length="0.3"/></geometry><material name="orange"/></visual>
+    <collision name="link4_wrist_housing"><origin xyz="0 0 0.075" rpy="0 3.14159265359 0"/><geometry><cylinder radius="0.065" length="0.15"/></geometry></collision>
+    <visual name="link4_wrist_housing_visual"><origin xyz="0 0 0.075" rpy="0 3.14159265359 0"/><geometry><cylinder radius="0.065" length="0.15"/></geometry><material name="orange"/></visual>
+    <visual name="link4_wrist_housing_cap0"><origin xyz="0 0 0.15" rpy="0 0 0"/><geometry><sphere radius="0.065"/></geometry><material name="orange"/></visual>
+    <visual name="link4_wrist_housing_cap1"><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.065"/></geometry><material name="orange"/></visual>
+    <collision name="link4_forearm"><origin xyz="0 0 0.225" rpy="0 3.14159265359 0"/><geometry><cylinder radius="0.065" length="0.15"/></geometry></collision>
+    <visual name="link4_forearm_visual"><origin xyz="0 0 0.225" rpy="0 3.14159265359 0"/><geometry><cylinder radius="0.065" length="0.15"/></geometry><material name="orange"/></visual>
     <visual name="link4_forearm_cap0"><origin xyz="0 0 0.3" rpy="0 0 0"/><geometry><sphere radius="0.065"/></geometry><material name="orange"/></visual>
-    <visual name="link4_forearm_cap1"><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.065"/></geometry><material name="orange"/></visual>
-    <collision_checking><capsule name="link4_forearm"/></collision_checking>
+    <visual name="link4_forearm_cap1"><origin xyz="0 0 0.15" rpy="0 0 0"/><geometry><sphere radius="0.065"/></geometry><material name="orange"/></visual>
+    <collision_checking><capsule name="link4_wrist_housing"/><capsule name="link4_forearm"/></collision_checking>
   </link>
   <link name="link5">
     <inertial><mass value="1"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
