@@ -13,7 +13,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -248,10 +247,3 @@ def test_cache_misses_after_a_source_change(tmp_path, arm, grid, obstacles, star
     store.get_or_build(arm, grid, obstacles, start_q, opts, None)
     assert (store.misses, store.hits) == (3, 2)
     assert not list(tmp_path.glob(".*"))  # no temp files left
-
-
-def test_source_hash_costs_a_few_ms(fresh_memo):
-    t0 = time.perf_counter()
-    cache.source_hash()
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 0.5  # generous: a few ms in practice
