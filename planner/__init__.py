@@ -17,11 +17,12 @@ Typical use::
 
 __version__ = "0.1.0"
 
-from .coordination import ALGORITHMS, ArmPath, ArmPlan, PlanResult, plan, prepare_cell
-from .errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
-from .grid import Grid
-from .report import table_ii
-from .scenario import (
+from planner.coordination.phases import ALGORITHMS, ArmPath, ArmPlan, PlanResult, plan, prepare_cell
+from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
+from planner.results.report import table_ii
+from planner.ssv import Capsule, Rectangle, Sphere
+from planner.world.grid import Grid
+from planner.world.scenario import (
     Obstacle,
     PlannerOptions,
     RobotSpec,
@@ -29,7 +30,6 @@ from .scenario import (
     builtin_scenarios,
     load_scenario,
 )
-from .ssv import Capsule, Rectangle, Sphere
 
 __all__ = [
     "ALGORITHMS",

@@ -1,5 +1,5 @@
 """``python -m planner`` runs the ``ssvplan`` command line."""
 
-from .cli import main
+from planner.cli import main
 
 raise SystemExit(main())

@@ -8,8 +8,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import __version__
-from .errors import PlannerError
+from planner import __version__
+from planner.errors import PlannerError
 
 __all__ = ["main"]
 
@@ -45,13 +45,13 @@ def _cmd_robot(args: argparse.Namespace) -> int:
 
 
 def _cmd_crossval(args: argparse.Namespace, rest: list[str]) -> int:
-    from .crossval import main as crossval_main
+    from planner.ssv.crossval import main as crossval_main
 
     return crossval_main(rest)
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from .scenario import builtin_scenarios, load_scenario
+    from planner.world.scenario import builtin_scenarios, load_scenario
 
     for name, path in builtin_scenarios().items():
         scn = load_scenario(path)
@@ -63,11 +63,11 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .cache import CspaceCache
-    from .coordination import plan, prepare_cell
-    from .progress import Progress
-    from .report import table_ii, write_json_atomic, write_text_atomic
-    from .scenario import load_scenario
+    from planner.coordination.phases import plan, prepare_cell
+    from planner.cspace.cache import CspaceCache
+    from planner.progress import Progress
+    from planner.results.report import table_ii, write_json_atomic, write_text_atomic
+    from planner.world.scenario import load_scenario
 
     scn = load_scenario(args.scenario)
     progress = Progress(enabled=not args.quiet)
@@ -98,8 +98,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _figures(results: list, out: object) -> list:
     try:
-        from .figures import write_figures
-        from .viewer import write_html
+        from planner.output.figures import write_figures
+        from planner.output.viewer import write_html
     except ImportError:  # pragma: no cover - optional parts missing
         return []
     written = []
@@ -112,7 +112,7 @@ def _figures(results: list, out: object) -> list:
 
 
 def _cmd_view(args: argparse.Namespace, rest: list[str]) -> int:
-    from .viewer import view_main
+    from planner.output.viewer import view_main
 
     return view_main(rest)
 

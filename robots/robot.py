@@ -495,7 +495,7 @@ class Robot:
         point. It is 0 where joint j does not move capsule k, and 1 for a
         prismatic joint j. So while q moves linearly by ``dq``, no point of
         capsule k moves farther than ``|dq| @ lever_arms[:, k]`` [m]: the
-        certificate behind every interpolated motion check (``planner.motion``).
+        certificate behind every interpolated motion check (``planner.world.motion``).
         """
         model = self.model
         caps = self.capsules
@@ -608,7 +608,7 @@ class Robot:
         arm's own SRDF disables (example-robot-data ships one for UR arms and
         Panda), when it has one. Pairs that touch in every
         configuration are removed on top of this by the planner
-        (:func:`planner.collision.self_collision_pairs`), which owns distances.
+        (:func:`planner.world.bodies.self_collision_pairs`), which owns distances.
         """
         caps = self.capsules
         parents = self.model.parents

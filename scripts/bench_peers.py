@@ -14,7 +14,7 @@ script plans the same cells with
 * **ssvplan** (decoupled: A* per arm in its Cartesian-grid Cspace, then LPA*
   replanning until the lockstep replay is collision-free), timed over a few
   repetitions with a fresh Cspace each, and once more with the Cspaces read
-  from a :class:`planner.cache.CspaceCache`;
+  from a :class:`planner.cspace.cache.CspaceCache`;
 * **OMPL RRTConnect** (then ``simplifySolution``) and one asymptotically
   optimal planner (**AORRTC** by default, ``--ao bitstar`` for BIT*) in a
   ``RealVectorStateSpace`` of dimension sum(nq), bounded by the joint limits,
@@ -27,7 +27,7 @@ Collision model (the same for everybody): the arms' capsules
 (``Robot.capsules``), the cell's obstacles (spheres, capsules, rounded plates
 as ``coal.Box(2hx, 2hy, 0)`` with a swept-sphere radius), the pairs ssvplan
 checks (every capsule against every obstacle, the arm's self-collision pairs
-from :func:`planner.collision.self_collision_pairs`, every capsule of one arm
+from :func:`planner.world.bodies.self_collision_pairs`, every capsule of one arm
 against every capsule of another), each at least ``planner.clearance`` apart.
 OMPL's state validity checker evaluates them with coal, through one Pinocchio
 model of all arms (``pinocchio.computeDistances``, about 25 us per state).
@@ -82,11 +82,12 @@ _REPO = Path(__file__).resolve().parents[1]
 if str(_REPO) not in sys.path:
     sys.path.insert(0, str(_REPO))
 
-from planner.collision import pair_distances, self_collision_pairs  # noqa: E402
-from planner.coordination import plan as ssv_plan  # noqa: E402
-from planner.coordination import prepare_cell  # noqa: E402
-from planner.grid import Grid  # noqa: E402
-from planner.scenario import (  # noqa: E402
+from planner.coordination.phases import plan as ssv_plan  # noqa: E402
+from planner.coordination.phases import prepare_cell  # noqa: E402
+from planner.ssv import Capsule  # noqa: E402
+from planner.world.bodies import pair_distances, self_collision_pairs  # noqa: E402
+from planner.world.grid import Grid  # noqa: E402
+from planner.world.scenario import (  # noqa: E402
     Obstacle,
     PlannerOptions,
     RobotSpec,
@@ -94,7 +95,6 @@ from planner.scenario import (  # noqa: E402
     builtin_scenarios,
     load_scenario,
 )
-from planner.ssv import Capsule  # noqa: E402
 
 #: Stand-in for Example 1 while ``planner/scenarios/example1.toml`` is missing.
 EXAMPLE1_STANDIN = Path("/tmp/scratch/scn/t_1.5_0.3.toml")
@@ -181,7 +181,7 @@ class CellModel:
     """All arms of a prepared cell as one Pinocchio model with coal capsules.
 
     Args:
-        cell: A :class:`planner.coordination.Cell`.
+        cell: A :class:`planner.coordination.phases.Cell`.
     """
 
     def __init__(self, cell: object) -> None:
@@ -189,7 +189,7 @@ class CellModel:
         import coal
         import pinocchio as pin
 
-        from planner.ssv_coal import capsule_frame, to_coal
+        from planner.ssv.coal_backend import capsule_frame, to_coal
 
         scn = cell.scenario
         self.cell = cell
@@ -390,7 +390,7 @@ def run_ssvplan(scn: Scenario, reps: int, log) -> tuple[dict, dict, object]:
                      "time_s": t["cspace_s"] + t["phase1_s"] + t["phase2_s"], "cpu_s": cpu})
         log(f"  ssvplan rep {rep + 1}/{reps}: {res.status}, {runs[-1]['time_s']:.2f} s "
             f"(Cspace {t['cspace_s']:.2f} s, {res.episodes} episodes)")
-    from planner.cache import CspaceCache
+    from planner.cspace.cache import CspaceCache
 
     with tempfile.TemporaryDirectory(prefix="bench_peers_cache_") as tmp:
         cache = CspaceCache(Path(tmp))

@@ -41,7 +41,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner import ssv  # noqa: E402
-from planner.ssv_coal import capsule_frame, distance_request  # noqa: E402
+from planner.ssv.coal_backend import capsule_frame, distance_request  # noqa: E402
 
 TARGET_RATIO = 5.0
 
@@ -247,15 +247,15 @@ def arm_vs_arm(calls: int = 200, repeats: int = 3, seed: int = 0) -> dict[str, A
     Two arms 1.2 m apart, random configurations; one call = all body pairs of
     the two arms at one configuration pair, kinematics included:
 
-    * six-axis arms (7 capsules each, 49 pairs): planner.collision batch over
+    * six-axis arms (7 capsules each, 49 pairs): planner.world.bodies batch over
       all calls at once, vs coal per pair (capsules from the same FK);
     * UR5 arms: the URDF meshes through coal (the planner's ``"urdf"``
       collision model, 7 x 7 mesh pairs) vs the fitted capsules (8 x 8 pairs)
       through the batch path.
     """
-    from planner.collision import arm_bodies, bodies_distances
     from planner.ssv import Capsule
-    from planner.ssv_coal import to_coal
+    from planner.ssv.coal_backend import to_coal
+    from planner.world.bodies import arm_bodies, bodies_distances
     from robots import load_robot, pose_from_xyz_rpy
 
     rng = np.random.default_rng(seed)

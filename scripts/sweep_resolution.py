@@ -15,7 +15,7 @@ import json
 import time
 
 import planner
-from planner.grid import Grid
+from planner.world.grid import Grid
 
 
 def main() -> None:

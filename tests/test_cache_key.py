@@ -20,12 +20,12 @@ import pytest
 
 import planner
 import robots
-from planner import cache
-from planner.cache import CACHE_FORMAT, CspaceCache, cspace_key
-from planner.collision import Obstacles
-from planner.cspace import CspaceOptions
-from planner.grid import Grid
+from planner.cspace import cache
+from planner.cspace.build import CspaceOptions
+from planner.cspace.cache import CACHE_FORMAT, CspaceCache, cspace_key
 from planner.ssv import Sphere
+from planner.world.bodies import Obstacles
+from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
 
 SEED_Q = np.radians([180.4, 85.5, -70.1, -127.5, -84.9, -91.5])
@@ -87,8 +87,9 @@ def test_sources_come_from_the_imported_packages():
                      Path(robots.__file__).resolve().parent]
     rels = [rel for rel, _ in cache.source_files()]
     assert rels == sorted(rels) and len(set(rels)) == len(rels)
-    for needed in ["planner/cache.py", "planner/collision.py", "planner/cspace.py",
-                   "planner/grid.py", "planner/motion.py", "planner/ssv.py",
+    for needed in ["planner/cspace/cache.py", "planner/world/bodies.py",
+                   "planner/cspace/build.py", "planner/world/grid.py",
+                   "planner/world/motion.py", "planner/ssv/__init__.py",
                    "planner/scenarios/__init__.py", "robots/capsules.py", "robots/chain.py",
                    "robots/robot.py"]:
         assert needed in rels
@@ -105,7 +106,7 @@ def test_source_digest_does_not_depend_on_where_the_tree_is(tree_copy):
 def test_changed_source_file_changes_the_digest(tree_copy):
     digest = lambda: cache.source_digest(cache.source_files(tree_copy))  # noqa: E731
     base = digest()
-    target = tree_copy[0] / "cspace.py"
+    target = tree_copy[0] / "cspace" / "build.py"
     original = target.read_bytes()
     target.write_bytes(original + b"\n# a comment\n")
     edited = digest()
@@ -113,7 +114,7 @@ def test_changed_source_file_changes_the_digest(tree_copy):
     target.write_bytes(original)
     assert digest() == base
     # a new module in a sub-package counts (the tree may be reorganised)
-    sub = tree_copy[0] / "world"
+    sub = tree_copy[0] / "newstage"
     sub.mkdir()
     (sub / "__init__.py").write_text("")
     assert digest() not in {base, edited}
@@ -197,10 +198,10 @@ def test_key_is_deterministic_across_processes(key_of, tmp_path):
     script = """
 import json, math
 import numpy as np
-from planner import cache
-from planner.collision import Obstacles
-from planner.cspace import CspaceOptions
-from planner.grid import Grid
+from planner.cspace import cache
+from planner.world.bodies import Obstacles
+from planner.cspace.build import CspaceOptions
+from planner.world.grid import Grid
 from planner.ssv import Sphere
 from robots import load_robot, pose_from_xyz_rpy
 arm = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))

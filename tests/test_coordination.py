@@ -30,9 +30,9 @@ import pinocchio as pin
 import pytest
 
 from planner.cli import main
-from planner.coordination import first_collision, plan, prepare_cell
-from planner.report import TABLE_ROWS, table_ii
-from planner.scenario import load_scenario
+from planner.coordination.phases import first_collision, plan, prepare_cell
+from planner.results.report import TABLE_ROWS, table_ii
+from planner.world.scenario import load_scenario
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 #: Interpolated configurations per lockstep step in the replay (the planner

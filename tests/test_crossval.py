@@ -1,4 +1,4 @@
-"""Tests of planner.crossval: the exact oracle, the report and the command line."""
+"""Tests of planner.ssv.crossval: the exact oracle, the report and the command line."""
 
 from __future__ import annotations
 
@@ -13,8 +13,10 @@ import mpmath
 import numpy as np
 import pytest
 
-from planner import crossval, ssv
-from planner.crossval import (
+from planner import ssv
+from planner.errors import GeometryError
+from planner.ssv import Capsule, Rectangle, Sphere, crossval
+from planner.ssv.crossval import (
     PAIR_TYPES,
     CrossvalReport,
     exact_core_sqdist,
@@ -23,8 +25,6 @@ from planner.crossval import (
     main,
     run_crossval,
 )
-from planner.errors import GeometryError
-from planner.ssv import Capsule, Rectangle, Sphere
 
 I3 = np.eye(3)
 # Rounding-level tolerances below are (roundings) * EPS * (magnitude), never a
@@ -211,7 +211,7 @@ def test_main_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_python_dash_m() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "planner.crossval", "--pairs", "12", "--audit", "0", "--json"],
+        [sys.executable, "-m", "planner.ssv.crossval", "--pairs", "12", "--audit", "0", "--json"],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -11,12 +11,12 @@ import coal
 import numpy as np
 import pytest
 
-from planner.cache import CspaceCache
-from planner.collision import Obstacles, self_collision_pairs
-from planner.cspace import REMOVAL_REASONS, CspaceOptions, build_cspace
-from planner.grid import Grid
+from planner.cspace.build import REMOVAL_REASONS, CspaceOptions, build_cspace
+from planner.cspace.cache import CspaceCache
 from planner.search import astar
 from planner.ssv import Rectangle, Sphere
+from planner.world.bodies import Obstacles, self_collision_pairs
+from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
 
 SEED_Q = np.radians([180.4, 85.5, -70.1, -127.5, -84.9, -91.5])

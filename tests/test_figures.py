@@ -1,4 +1,4 @@
-"""Tests of planner.figures: PNG figures and the lockstep arm-arm distance series."""
+"""Tests of planner.output.figures: PNG figures and the lockstep arm-arm distance series."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from planner.errors import PlannerError
-from planner.figures import (
+from planner.output.figures import (
     check_result,
     ee_positions,
     load_arms,
@@ -21,7 +21,7 @@ from planner.figures import (
     segment_distances,
     write_figures,
 )
-from planner.viewer import demo_result
+from planner.output.viewer import demo_result
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -20,10 +20,11 @@ import numpy as np
 import pytest
 
 from planner.cli import main
-from planner.coordination import plan, prepare_cell
+from planner.coordination.phases import plan, prepare_cell
 from planner.errors import ScenarioError
-from planner.grid import Grid
-from planner.scenario import (
+from planner.ssv import Sphere
+from planner.world.grid import Grid
+from planner.world.scenario import (
     Obstacle,
     PlannerOptions,
     RobotSpec,
@@ -31,7 +32,6 @@ from planner.scenario import (
     builtin_scenarios,
     load_scenario,
 )
-from planner.ssv import Sphere
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 BASE = SCENARIOS / "small.toml"

@@ -14,8 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.collision import Obstacles
-from planner.cspace import (
+from planner.cspace.build import (
     REMOVAL_REASONS,
     SINGULARITY_SAMPLES,
     CspaceOptions,
@@ -23,8 +22,9 @@ from planner.cspace import (
     singularity_reference,
 )
 from planner.errors import PlannerError, ScenarioError
-from planner.grid import Grid
-from planner.scenario import load_scenario
+from planner.world.bodies import Obstacles
+from planner.world.grid import Grid
+from planner.world.scenario import load_scenario
 from robots import load_robot, pose_from_xyz_rpy
 
 URDF = Path(__file__).resolve().parents[1] / "urdf" / "six_axis_arm_tool.urdf"

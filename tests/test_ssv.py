@@ -1,4 +1,4 @@
-"""Tests of planner.ssv (shapes, distances, batch kernels) and planner.ssv_coal."""
+"""Tests of planner.ssv (shapes, distances, batch kernels) and planner.ssv.coal_backend."""
 
 from __future__ import annotations
 
@@ -11,10 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner import ssv
-from planner.crossval import PAIR_TYPES, exact_distance, generate_pairs
 from planner.errors import GeometryError
 from planner.ssv import Capsule, Rectangle, Sphere
-from planner.ssv_coal import (
+from planner.ssv.coal_backend import (
     CoalPair,
     capsule_frame,
     coal_distance,
@@ -22,6 +21,7 @@ from planner.ssv_coal import (
     distance_request,
     to_coal,
 )
+from planner.ssv.crossval import PAIR_TYPES, exact_distance, generate_pairs
 
 TOL = 1e-9
 I3 = np.eye(3)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from planner.collision import ArmBodies
 from planner.errors import PlannerError
+from planner.world.bodies import ArmBodies
 from robots import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,7 +17,7 @@ LIBRARY = sorted(p for pkg in ("planner", "robots") for p in (ROOT / pkg).rglob(
 
 def test_the_walk_finds_the_library() -> None:
     names = {p.relative_to(ROOT).as_posix() for p in LIBRARY}
-    assert "planner/coordination.py" in names and "robots/robot.py" in names
+    assert "planner/coordination/phases.py" in names and "robots/robot.py" in names
 
 
 def assert_lines(path: Path) -> list[int]:

@@ -1,4 +1,4 @@
-"""Tests of planner.viewer: the self-contained HTML replay, in headless Chromium too."""
+"""Tests of planner.output.viewer: the self-contained HTML replay, in headless Chromium too."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import viewer
 from planner.errors import PlannerError
-from planner.figures import load_arms
-from planner.viewer import demo_result, view_main, write_html, write_html_from_file
+from planner.output import viewer
+from planner.output.figures import load_arms
+from planner.output.viewer import demo_result, view_main, write_html, write_html_from_file
 
 CHROMIUM = "/usr/bin/chromium"
 BACKGROUND = (0xF3, 0xF4, 0xF6)

@@ -13,11 +13,10 @@ from collections.abc import Sequence
 import coal
 import numpy as np
 
+from planner import ssv
+from planner.errors import PlannerError
+from planner.ssv import Capsule, Rectangle, Sphere
 from robots import Robot
-
-from . import ssv
-from .errors import PlannerError
-from .ssv import Capsule, Rectangle, Sphere
 
 __all__ = [
     "BODY_MODELS",
@@ -76,7 +75,7 @@ class Obstacles:
     def coal_objects(self) -> list:
         """The obstacles as (coal geometry, transform) pairs (built once)."""
         if not hasattr(self, "_coal"):
-            from .ssv_coal import to_coal
+            from planner.ssv.coal_backend import to_coal
 
             self._coal = [to_coal(s) for s in self.shapes]
         return self._coal
@@ -371,7 +370,7 @@ def bodies_distances(a: ArmBodies, qa: np.ndarray, b: ArmBodies, qb: np.ndarray)
 def _as_coal(bodies: ArmBodies, q: np.ndarray) -> list:
     if bodies.model == "urdf":
         return bodies.place(q)
-    from .ssv_coal import to_coal
+    from planner.ssv.coal_backend import to_coal
 
     seg, radii = bodies.place(q)
     return [[to_coal(Capsule(s[0], s[1], float(r))) for s, r in zip(row, radii, strict=True)]

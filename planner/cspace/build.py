@@ -1,6 +1,6 @@
 """The collision-free Cartesian Cspace of one arm (Section 3.2 of the paper).
 
-The Cspace of an arm is the set of grid nodes (:class:`planner.grid.Grid`,
+The Cspace of an arm is the set of grid nodes (:class:`planner.world.grid.Grid`,
 shared by every arm of the cell) that its end effector reaches with a valid
 configuration, and the edges between them that it can travel.
 
@@ -30,7 +30,7 @@ Construction (deterministic, independent of any search):
 3. **Edges.** Two kept 26-neighbours are joined when no joint changes by
    more than ``max_joint_step`` between them (no IK branch flip) and the
    linearly interpolated motion is certified free of obstacles and
-   self-collision by :func:`planner.motion.certify_motions`.
+   self-collision by :func:`planner.world.motion.certify_motions`.
 
 Edge cost is the Euclidean distance between the nodes' positions [m]; the
 heuristic is the Euclidean distance to the goal, which is consistent.
@@ -63,12 +63,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.errors import PlannerError
+from planner.world.bodies import (
+    BODY_MODELS,
+    ArmBodies,
+    Obstacles,
+    arm_bodies,
+    as_bodies,
+    self_pair_masks,
+)
+from planner.world.grid import NEIGHBOR_OFFSETS, Grid
+from planner.world.motion import certify_motions
 from robots import Robot, singularity_measure
-
-from .collision import BODY_MODELS, ArmBodies, Obstacles, arm_bodies, as_bodies, self_pair_masks
-from .errors import PlannerError
-from .grid import NEIGHBOR_OFFSETS, Grid
-from .motion import certify_motions
 
 __all__ = [
     "REMOVAL_REASONS",
@@ -226,7 +232,7 @@ class ArmCspace:
         cache = self._quantised
         table = cache.get(quantum)
         if table is None:
-            from .search import quantise_cost
+            from planner.search import quantise_cost
 
             ints: dict[float, int] = {}
             table = {
@@ -341,10 +347,10 @@ def margin_rates(
     """Displacement bounds (E, B + P) [m] of the channels of :func:`node_margins`.
 
     Body channels: every joint's bound from
-    :meth:`planner.collision.ArmBodies.joint_levers` (the actual distances of
+    :meth:`planner.world.bodies.ArmBodies.joint_levers` (the actual distances of
     the enclosing capsules from the joint axes at both ends). Self-collision
     pairs: only the joints between the two bodies count
-    (:func:`planner.collision.self_pair_masks` explains why).
+    (:func:`planner.world.bodies.self_pair_masks` explains why).
     """
     bodies = as_bodies(bodies)
     pairs = bodies.self_pairs  # (P, 2) body indices

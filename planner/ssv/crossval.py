@@ -7,7 +7,7 @@ drawn, about half of them hard cases: parallel, nearly parallel (1e-13 to
 skimming/touching (gap of +-1e-12 to 1e-6 m), zero-length segments,
 degenerate rectangles, axis-aligned and millimetre-scale configurations.
 Each pair is evaluated by the vectorised batch functions of
-:mod:`planner.ssv` and by coal (:mod:`planner.ssv_coal`, one call per pair).
+:mod:`planner.ssv` and by coal (:mod:`planner.ssv.coal_backend`, one call per pair).
 
 Where the two differ by more than :data:`TOLERANCE` (1e-9 m), or their signs
 differ, the exact oracle decides which one is wrong. The oracle works on the
@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 from planner import ssv
 from planner.errors import GeometryError
 from planner.ssv import Capsule, Rectangle, Shape, Sphere
-from planner.ssv_coal import DEFAULT_GJK_TOLERANCE, CoalPair, distance_request
+from planner.ssv.coal_backend import DEFAULT_GJK_TOLERANCE, CoalPair, distance_request
 
 __all__ = [
     "PAIR_TYPES",

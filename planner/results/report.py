@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .ssv import Capsule, Rectangle, Sphere
+from planner.ssv import Capsule, Rectangle, Sphere
 
 __all__ = ["TABLE_ROWS", "result_json", "table_ii", "write_json_atomic", "write_text_atomic"]
 
@@ -41,7 +41,7 @@ def obstacle_json(name: str, shape: Sphere | Capsule | Rectangle) -> dict:
 
 
 def result_json(result: object) -> dict:
-    """The ``planner.result/1`` document of a :class:`planner.coordination.PlanResult`."""
+    """The ``planner.result/1`` document of a :class:`planner.coordination.phases.PlanResult`."""
     r = result
     scn = r.scenario
     robots = []

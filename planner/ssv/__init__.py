@@ -72,7 +72,7 @@ Algorithms (all in double precision, no iteration, no tolerance):
 
 Accuracy: every result is the distance of an actual pair of core points,
 computed from their difference vector, so it is never too small by more than
-rounding. Against the exact rational oracle of :mod:`planner.crossval` the
+rounding. Against the exact rational oracle of :mod:`planner.ssv.crossval` the
 error is a few 1e-16 m for metre-sized shapes, degenerate configurations
 included, and below ~1e-12 m for nearly parallel crossing segments at any
 angle.

@@ -42,13 +42,18 @@ from pathlib import Path
 
 import numpy as np
 
+from planner import __version__
+from planner.cspace.build import (
+    ArmCspace,
+    CspaceOptions,
+    ProgressFn,
+    build_cspace,
+    cspace_from_arrays,
+)
+from planner.results.report import obstacle_json
+from planner.world.bodies import Obstacles
+from planner.world.grid import Grid
 from robots import Robot
-
-from . import __version__
-from .collision import Obstacles
-from .cspace import ArmCspace, CspaceOptions, ProgressFn, build_cspace, cspace_from_arrays
-from .grid import Grid
-from .report import obstacle_json
 
 __all__ = [
     "CACHE_FORMAT",

@@ -6,7 +6,7 @@ the uncoordinated path R_nP_1.
 Phase 2 replays all arms at once, in lockstep: at step t every arm is at step
 ``min(t, len - 1)`` of its path (an arm that has arrived waits at its goal),
 and between steps the joints of every arm move linearly; arm-arm distances are
-checked at every step and *certified* in between (:mod:`planner.motion`), so
+checked at every step and *certified* in between (:mod:`planner.world.motion`), so
 nothing passes through anything between two checks. At the first step where
 two arms come closer than the clearance, the two configurations (grid nodes)
 are removed from the arms' Cspaces — a start or goal node, or an off-grid
@@ -27,14 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.cspace.build import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
+from planner.errors import NoPathFound, PlannerError, ScenarioError
+from planner.search import LPAStar, SearchResult, astar
+from planner.world.bodies import ArmBodies, Obstacles, arm_bodies, as_bodies, bodies_distances
+from planner.world.motion import certify_motions
+from planner.world.scenario import RobotSpec, Scenario
 from robots import Robot, RobotError, load_robot, pose_from_xyz_rpy
-
-from .collision import ArmBodies, Obstacles, arm_bodies, as_bodies, bodies_distances
-from .cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
-from .errors import NoPathFound, PlannerError, ScenarioError
-from .motion import certify_motions
-from .scenario import RobotSpec, Scenario
-from .search import LPAStar, SearchResult, astar
 
 __all__ = [
     "ALGORITHMS",
@@ -94,7 +93,7 @@ class ArmPlan:
         goal: Goal end-effector position [m].
         path: Coordinated path (the last one planned if coordination failed).
         uncoordinated: Phase-1 path.
-        metrics: Table II metrics (see :func:`planner.report.metrics_keys`).
+        metrics: Table II metrics (see :func:`planner.results.report.metrics_keys`).
     """
 
     name: str
@@ -158,7 +157,7 @@ class PlanResult:
 
     def to_json(self) -> dict:
         """The ``planner.result/1`` document."""
-        from .report import result_json
+        from planner.results.report import result_json
 
         return result_json(self)
 
@@ -470,7 +469,7 @@ def first_collision(
     """The first lockstep step at which two arms come closer than the clearance.
 
     A collision strictly between steps t-1 and t (found by the certified
-    motion check of :mod:`planner.motion`) is reported at step t. Arms given
+    motion check of :mod:`planner.world.motion`) is reported at step t. Arms given
     as :class:`robots.Robot` are checked with their capsules.
     """
     bodies = [as_bodies(b) for b in bodies]
@@ -576,7 +575,7 @@ def plan(
             algorithms can run on the same Cspaces.
         progress: ``progress(label, done, total)`` for progress bars.
         log: Called with one line per episode (``--verbose``).
-        cache: A :class:`planner.cache.CspaceCache`, or None.
+        cache: A :class:`planner.cspace.cache.CspaceCache`, or None.
 
     Returns:
         The result; ``status`` is ``"failed"`` (with ``failure``) when phase 2

@@ -17,7 +17,7 @@ Mapping (all verified with coal 3.0.3, see ``tests/test_ssv.py``):
   as a thin box) is needed. Zero half extents work too.
 
 Semantics and accuracy (measured against the exact oracle of
-:mod:`planner.crossval`):
+:mod:`planner.ssv.crossval`):
 
 * For separated shapes coal's ``min_distance`` is the SSV distance of
   :func:`planner.ssv.distance`. For overlapping shapes coal reports the

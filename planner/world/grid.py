@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import PlannerError
+from planner.errors import PlannerError
 
 __all__ = ["NEIGHBOR_OFFSETS", "Grid"]
 

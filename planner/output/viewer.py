@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import PlannerError
-from .figures import (
+from planner.errors import PlannerError
+from planner.output.figures import (
     Arm,
     _capsule_set_distance,
     check_result,
@@ -1041,7 +1041,7 @@ _JS = r"""
 """
 
 
-def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - python -m planner.viewer
+def _main(argv: Sequence[str] | None = None) -> int:  # python -m planner.output.viewer
     import sys
 
     try:

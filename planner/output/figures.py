@@ -11,7 +11,7 @@ contract in the README) and writes
   zero line and the clearance when the result has one, and below it the
   progress of each arm along its path (flat stretches are waits).
 
-The helpers shared with :mod:`planner.viewer` live here too: reading and
+The helpers shared with :mod:`planner.output.viewer` live here too: reading and
 checking a result (:func:`check_result`, :func:`read_result`), loading its arms
 (:func:`load_arms`), lockstep replay (:func:`lockstep_indices`) and a
 vectorised capsule-capsule distance (:func:`segment_distances`). matplotlib is
@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import PlannerError
+from planner.errors import PlannerError
 
 if TYPE_CHECKING:  # pragma: no cover
     from robots import Robot

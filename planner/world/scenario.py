@@ -41,9 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import GeometryError, ScenarioError
-from .grid import Grid
-from .ssv import Capsule, Rectangle, Sphere
+from planner.errors import GeometryError, ScenarioError
+from planner.ssv import Capsule, Rectangle, Sphere
+from planner.world.grid import Grid
 
 __all__ = [
     "Obstacle",
@@ -115,9 +115,9 @@ class PlannerOptions:
         clearance: Smallest allowed distance between any two bodies [m].
         max_episodes: Replanning episodes before giving up.
         singularity_threshold: Absolute singularity cut-off on |det J| [m^3]
-            (0: off; see planner.cspace).
+            (0: off; see planner.cspace.build).
         singularity_ratio: Scale-free singularity cut-off: |det J| relative
-            to the arm's reference value [-] (see planner.cspace).
+            to the arm's reference value [-] (see planner.cspace.build).
         max_joint_step_deg: Largest joint change along one grid edge [deg].
         max_depth: Bisection depth of the certified motion check.
     """
