@@ -17,9 +17,9 @@ Typical use::
 
 __version__ = "0.1.0"
 
-from planner.coordination.phases import ALGORITHMS, ArmPath, ArmPlan, PlanResult, plan, prepare_cell
+from planner.coordination.phases import ALGORITHMS, plan, prepare_cell
 from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
-from planner.results.report import table_ii
+from planner.results import ArmPath, ArmPlan, PlanResult, table_ii
 from planner.ssv import Capsule, Rectangle, Sphere
 from planner.world.grid import Grid
 from planner.world.scenario import (

@@ -65,8 +65,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from planner.coordination.phases import plan, prepare_cell
     from planner.cspace.cache import CspaceCache
+    from planner.files import write_json_atomic, write_text_atomic
     from planner.progress import Progress
-    from planner.results.report import table_ii, write_json_atomic, write_text_atomic
+    from planner.results import table_ii
     from planner.world.scenario import load_scenario
 
     scn = load_scenario(args.scenario)

@@ -26,7 +26,7 @@ import numpy as np
 
 from planner.cspace.build import build_cspace
 from planner.ssv import Rectangle, Sphere
-from planner.world.bodies import Obstacles, self_collision_pairs
+from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
 

@@ -85,7 +85,7 @@ if str(_REPO) not in sys.path:
 from planner.coordination.phases import plan as ssv_plan  # noqa: E402
 from planner.coordination.phases import prepare_cell  # noqa: E402
 from planner.ssv import Capsule  # noqa: E402
-from planner.world.bodies import pair_distances, self_collision_pairs  # noqa: E402
+from planner.world import pair_distances, self_collision_pairs  # noqa: E402
 from planner.world.grid import Grid  # noqa: E402
 from planner.world.scenario import (  # noqa: E402
     Obstacle,

@@ -255,7 +255,7 @@ def arm_vs_arm(calls: int = 200, repeats: int = 3, seed: int = 0) -> dict[str, A
     """
     from planner.ssv import Capsule
     from planner.ssv.coal_backend import to_coal
-    from planner.world.bodies import arm_bodies, bodies_distances
+    from planner.world import arm_bodies, bodies_distances
     from robots import load_robot, pose_from_xyz_rpy
 
     rng = np.random.default_rng(seed)

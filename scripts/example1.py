@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 import planner
-from planner.results.report import write_json_atomic
+from planner.files import write_json_atomic
 
 
 def run(name: str, out: Path | None) -> int:

@@ -24,7 +24,7 @@ from planner.cspace import cache
 from planner.cspace.build import CspaceOptions
 from planner.cspace.cache import CACHE_FORMAT, CspaceCache, cspace_key
 from planner.ssv import Sphere
-from planner.world.bodies import Obstacles
+from planner.world import Obstacles
 from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
 
@@ -199,7 +199,7 @@ def test_key_is_deterministic_across_processes(key_of, tmp_path):
 import json, math
 import numpy as np
 from planner.cspace import cache
-from planner.world.bodies import Obstacles
+from planner.world import Obstacles
 from planner.cspace.build import CspaceOptions
 from planner.world.grid import Grid
 from planner.ssv import Sphere

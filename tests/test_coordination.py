@@ -31,7 +31,7 @@ import pytest
 
 from planner.cli import main
 from planner.coordination.phases import first_collision, plan, prepare_cell
-from planner.results.report import TABLE_ROWS, table_ii
+from planner.results import TABLE_ROWS, table_ii
 from planner.world.scenario import load_scenario
 
 SCENARIOS = Path(__file__).parent / "scenarios"

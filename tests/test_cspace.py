@@ -15,7 +15,7 @@ from planner.cspace.build import REMOVAL_REASONS, CspaceOptions, build_cspace
 from planner.cspace.cache import CspaceCache
 from planner.search import astar
 from planner.ssv import Rectangle, Sphere
-from planner.world.bodies import Obstacles, self_collision_pairs
+from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
 

@@ -12,16 +12,14 @@ import pytest
 
 from planner.errors import PlannerError
 from planner.output.figures import (
-    check_result,
     ee_positions,
     load_arms,
-    lockstep_indices,
     lockstep_min_distance,
-    read_result,
     segment_distances,
     write_figures,
 )
 from planner.output.viewer import demo_result
+from planner.results import check_result, lockstep_indices, read_result
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

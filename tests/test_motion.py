@@ -12,7 +12,7 @@ import pytest
 
 from planner.cspace.build import check_motions, margin_rates, node_margins
 from planner.ssv import Capsule, Rectangle, Sphere
-from planner.world.bodies import Obstacles, self_collision_pairs
+from planner.world import Obstacles, self_collision_pairs
 from robots import load_robot, pose_from_xyz_rpy
 
 
@@ -98,7 +98,7 @@ SCENARIOS = __import__("pathlib").Path(__file__).parent / "scenarios"
 def test_urdf_bodies_include_the_capsule_radius_in_their_rate():
     """A box link sweeps its corner through a ball: the end points are clear, the
     middle is not, and the certificate for the URDF geometry must not pass it."""
-    from planner.world.bodies import arm_bodies
+    from planner.world import arm_bodies
 
     robot = load_robot(SCENARIOS / "post_arm.urdf", ee_frame="ee")
     bodies = arm_bodies(robot, "urdf")
@@ -115,7 +115,7 @@ def test_urdf_bodies_include_the_capsule_radius_in_their_rate():
 
 
 def test_urdf_model_certificate_sound_on_ur5():
-    from planner.world.bodies import arm_bodies
+    from planner.world import arm_bodies
 
     ur5 = load_robot("ur5")
     bodies = arm_bodies(ur5, "urdf")

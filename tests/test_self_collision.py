@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from planner.cspace.build import check_motions, node_margins
-from planner.world.bodies import Obstacles, pair_distances, self_collision_pairs
+from planner.world import Obstacles, pair_distances, self_collision_pairs
 from robots import load_robot
 
 CLEARANCE = 0.005  # [m] the examples' clearance

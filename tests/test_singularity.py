@@ -22,7 +22,7 @@ from planner.cspace.build import (
     singularity_reference,
 )
 from planner.errors import PlannerError, ScenarioError
-from planner.world.bodies import Obstacles
+from planner.world import Obstacles
 from planner.world.grid import Grid
 from planner.world.scenario import load_scenario
 from robots import load_robot, pose_from_xyz_rpy

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from planner.errors import PlannerError
-from planner.world.bodies import ArmBodies
+from planner.world import ArmBodies
 from robots import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -23,16 +23,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from planner.cspace.build import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
 from planner.errors import NoPathFound, PlannerError, ScenarioError
+from planner.results import ArmPath, ArmPlan, CoordinationFailure, PlanResult
 from planner.search import LPAStar, SearchResult, astar
-from planner.world.bodies import ArmBodies, Obstacles, arm_bodies, as_bodies, bodies_distances
+from planner.world import ArmBodies, Obstacles, arm_bodies, as_bodies, bodies_distances
 from planner.world.motion import certify_motions
-from planner.world.scenario import RobotSpec, Scenario
+from planner.world.scenario import Scenario
 from robots import Robot, RobotError, load_robot, pose_from_xyz_rpy
 
 __all__ = [
@@ -54,112 +55,6 @@ Node = tuple[int, int, int]
 #: Configurations closer than this [rad] are the same step (IK reproduces a
 #: configuration to ~1e-9 rad).
 _SAME_Q = 1e-6
-
-
-@dataclass(frozen=True)
-class ArmPath:
-    """A joint path of one arm.
-
-    Attributes:
-        q: Configurations per step, shape (T, nq) [rad]; ``q[0]`` is the start
-            configuration and ``q[-1]`` reaches the goal.
-        nodes: Grid node per step, or None for an off-grid start/goal.
-        length: End-effector path length [m] (sum of straight segments
-            between the steps' end-effector positions).
-    """
-
-    q: np.ndarray
-    nodes: tuple[Node | None, ...]
-    length: float
-
-    def to_json(self) -> dict:
-        """The ``path`` object of a result file."""
-        return {
-            "q": [[float(v) for v in row] for row in self.q],
-            "nodes": [None if n is None else list(n) for n in self.nodes],
-            "length": float(self.length),
-        }
-
-
-@dataclass(frozen=True)
-class ArmPlan:
-    """Everything one arm contributes to a result (one row group of Table II).
-
-    Attributes:
-        name: Arm name in the scenario.
-        spec: Its scenario entry.
-        robot: The arm at its base.
-        start: Start end-effector position [m].
-        goal: Goal end-effector position [m].
-        path: Coordinated path (the last one planned if coordination failed).
-        uncoordinated: Phase-1 path.
-        metrics: Table II metrics (see :func:`planner.results.report.metrics_keys`).
-    """
-
-    name: str
-    spec: RobotSpec
-    robot: Robot
-    start: np.ndarray
-    goal: np.ndarray
-    path: ArmPath
-    uncoordinated: ArmPath
-    metrics: dict
-
-
-@dataclass(frozen=True)
-class CoordinationFailure:
-    """Why phase 2 stopped without coordinated paths.
-
-    Attributes:
-        reason: ``"no_path"``, ``"max_episodes"`` or ``"deadlock"``.
-        robots: Arms involved.
-        step: Lockstep step of the last collision (None if not applicable).
-        links: Colliding capsules as ``(robot, capsule)`` names.
-        message: Human-readable explanation.
-    """
-
-    reason: str
-    robots: tuple[str, ...]
-    step: int | None
-    links: tuple[tuple[str, str], ...]
-    message: str
-
-
-@dataclass(frozen=True)
-class PlanResult:
-    """Outcome of :func:`plan` for one algorithm.
-
-    Attributes:
-        scenario: The scenario planned.
-        algorithm: ``"lpa*"`` or ``"a*"``.
-        status: ``"coordinated"`` or ``"failed"``.
-        arms: Per-arm plans in scenario order.
-        episodes: Replanning episodes run in phase 2.
-        failure: Why it failed, or None.
-        timing: Wall time per phase [s].
-        clearance: The clearance used [m].
-    """
-
-    scenario: Scenario
-    algorithm: str
-    status: str
-    arms: tuple[ArmPlan, ...]
-    episodes: int
-    failure: CoordinationFailure | None
-    timing: dict[str, float]
-    clearance: float
-    obstacles_json: list = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        """True when the paths are coordinated."""
-        return self.status == "coordinated"
-
-    def to_json(self) -> dict:
-        """The ``planner.result/1`` document."""
-        from planner.results.report import result_json
-
-        return result_json(self)
 
 
 @dataclass

@@ -64,7 +64,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.world.bodies import (
+from planner.world import (
     BODY_MODELS,
     ArmBodies,
     Obstacles,

@@ -36,7 +36,6 @@ import importlib.metadata
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -50,8 +49,8 @@ from planner.cspace.build import (
     build_cspace,
     cspace_from_arrays,
 )
-from planner.results.report import obstacle_json
-from planner.world.bodies import Obstacles
+from planner.files import atomic_path
+from planner.world import Obstacles, obstacle_json
 from planner.world.grid import Grid
 from robots import Robot
 
@@ -246,15 +245,5 @@ class CspaceCache:
         return cs
 
     def _store(self, path: Path, cs: ArmCspace) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".cspace-", suffix=".npz", dir=path.parent)
-        os.close(fd)
-        try:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **cs.to_arrays())
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **cs.to_arrays())

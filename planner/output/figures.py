@@ -21,7 +21,6 @@ viewer does not pay for it.
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,29 +29,23 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.results import check_result, clearance_of, lockstep_indices
 
 if TYPE_CHECKING:  # pragma: no cover
     from robots import Robot
 
 __all__ = [
     "ARM_COLOURS",
-    "RESULT_FORMAT",
     "Arm",
-    "check_result",
-    "clearance_of",
     "ee_positions",
     "file_stem",
     "load_arms",
-    "lockstep_indices",
     "lockstep_min_distance",
     "min_distance_series",
-    "read_result",
     "segment_distances",
     "write_figures",
 ]
 
-#: The ``format`` value of a result file.
-RESULT_FORMAT = "planner.result/1"
 
 #: Colours of the arms, in result order (matplotlib's tab10), shared with the viewer.
 ARM_COLOURS = (
@@ -72,78 +65,6 @@ _OBSTACLE_COLOUR = "#8a94a6"
 
 
 # -- reading a result -------------------------------------------------------------------
-def read_result(path: Path) -> dict[str, Any]:
-    """Read and check a result file.
-
-    Args:
-        path: A ``result-*.json`` file written by the planner.
-
-    Returns:
-        The result dictionary.
-
-    Raises:
-        PlannerError: Missing file, not JSON, or not a ``planner.result/1`` file.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise PlannerError(f"{path}: no such result file")
-    try:
-        result = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlannerError(f"{path}: not a {RESULT_FORMAT} file (cannot read JSON: {exc})") from exc
-    check_result(result, str(path))
-    return result
-
-
-def check_result(result: object, source: str = "<result>") -> None:
-    """Check the parts of a result that the figures and the viewer use.
-
-    Args:
-        result: A decoded result file.
-        source: Where it came from, for the messages.
-
-    Raises:
-        PlannerError: It is not a ``planner.result/1`` dictionary with robots.
-    """
-    if not isinstance(result, dict):
-        raise PlannerError(f"{source}: not a {RESULT_FORMAT} file (top level is not an object)")
-    fmt = result.get("format")
-    if fmt != RESULT_FORMAT:
-        raise PlannerError(f"{source}: not a {RESULT_FORMAT} file (format is {fmt!r})")
-    robots = result.get("robots")
-    if not isinstance(robots, list) or not robots:
-        raise PlannerError(f"{source}: 'robots' must be a non-empty list")
-    for i, entry in enumerate(robots):
-        if not isinstance(entry, dict):
-            raise PlannerError(f"{source}: robots[{i}] is not an object")
-        for key in ("urdf", "base"):
-            if key not in entry:
-                raise PlannerError(f"{source}: robots[{i}] has no {key!r}")
-    obstacles = result.get("obstacles", [])
-    if not isinstance(obstacles, list):
-        raise PlannerError(f"{source}: 'obstacles' must be a list")
-    for i, ob in enumerate(obstacles):
-        shape = ob.get("shape") if isinstance(ob, dict) else None
-        need = {
-            "sphere": ("center", "radius"),
-            "capsule": ("a", "b", "radius"),
-            "rectangle": ("center", "rotation", "half_extents", "radius"),
-        }.get(shape)
-        if need is None:
-            raise PlannerError(f"{source}: obstacles[{i}] has unknown shape {shape!r}")
-        missing = [k for k in need if k not in ob]
-        if missing:
-            raise PlannerError(f"{source}: obstacles[{i}] ({shape}) lacks {', '.join(missing)}")
-
-
-def clearance_of(result: dict[str, Any]) -> float | None:
-    """The clearance [m] of a result (top level or ``planner`` section), or None."""
-    for section in (result, result.get("planner")):
-        if isinstance(section, dict) and isinstance(section.get("clearance"), (int, float)):
-            return float(section["clearance"])
-    return None
-
-
 def file_stem(name: str) -> str:
     """A file-name-safe version of an arm name."""
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("._")
@@ -283,22 +204,6 @@ def ee_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
     if q.shape[0] == 0:
         return np.zeros((0, 3))
     return robot.chain.frame_poses(q, robot.ee_joint, robot.ee_placement)[1]
-
-
-def lockstep_indices(lengths: list[int], steps: int | None = None) -> np.ndarray:
-    """Step of each path at every lockstep step: ``min(t, len - 1)``.
-
-    Args:
-        lengths: Number of steps of each path (0 for no path).
-        steps: Number of lockstep steps (default the longest path).
-
-    Returns:
-        Indices, shape (T, len(lengths)); -1 for arms without a path.
-    """
-    total = max(lengths, default=0) if steps is None else steps
-    t = np.arange(total)[:, None]
-    n = np.asarray(lengths, dtype=int)[None, :]
-    return np.where(n > 0, np.minimum(t, n - 1), -1)
 
 
 # -- distances ---------------------------------------------------------------------------

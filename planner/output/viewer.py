@@ -40,12 +40,10 @@ from planner.errors import PlannerError
 from planner.output.figures import (
     Arm,
     _capsule_set_distance,
-    check_result,
-    clearance_of,
     ee_positions,
     load_arms,
-    read_result,
 )
+from planner.results import check_result, clearance_of, read_result
 
 __all__ = ["demo_result", "view_main", "write_html", "write_html_from_file"]
 

@@ -1,1 +1,45 @@
-"""world."""
+"""The world: scenarios, the grid, obstacles, arm bodies and certified motions."""
+
+from planner.world.bodies import (
+    BODY_MODELS,
+    ArmBodies,
+    arm_bodies,
+    as_bodies,
+    bodies_distances,
+    self_collision_pairs,
+    self_pair_masks,
+)
+from planner.world.capsule_distances import pair_distances
+from planner.world.grid import NEIGHBOR_OFFSETS, Grid
+from planner.world.motion import certify_motions
+from planner.world.obstacles import Obstacles, obstacle_json
+from planner.world.scenario import (
+    Obstacle,
+    PlannerOptions,
+    RobotSpec,
+    Scenario,
+    builtin_scenarios,
+    load_scenario,
+)
+
+__all__ = [
+    "BODY_MODELS",
+    "NEIGHBOR_OFFSETS",
+    "ArmBodies",
+    "Grid",
+    "Obstacle",
+    "Obstacles",
+    "PlannerOptions",
+    "RobotSpec",
+    "Scenario",
+    "arm_bodies",
+    "as_bodies",
+    "bodies_distances",
+    "builtin_scenarios",
+    "certify_motions",
+    "load_scenario",
+    "obstacle_json",
+    "pair_distances",
+    "self_collision_pairs",
+    "self_pair_masks",
+]

@@ -1,6 +1,6 @@
-"""Collision queries of a cell: arm capsules against obstacles and against capsules.
+"""The collision bodies of an arm (capsules or URDF geometry) and their distances.
 
-Everything is batched: configurations along the first axes, capsules along
+Everything is batched: configurations along the first axes, bodies along
 the last, and the SSV distance kernels of :mod:`planner.ssv` run once per
 obstacle (or once for all capsule pairs) over the whole batch.
 """
@@ -8,124 +8,25 @@ obstacle (or once for all capsule pairs) over the whole batch.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Sequence
 
 import coal
 import numpy as np
 
-from planner import ssv
 from planner.errors import PlannerError
-from planner.ssv import Capsule, Rectangle, Sphere
+from planner.ssv import Capsule
+from planner.world.capsule_distances import pair_distances
+from planner.world.obstacles import Obstacles
 from robots import Robot
 
 __all__ = [
     "BODY_MODELS",
     "ArmBodies",
-    "Obstacles",
     "arm_bodies",
     "as_bodies",
     "bodies_distances",
-    "pair_distances",
     "self_collision_pairs",
     "self_pair_masks",
 ]
-
-
-class Obstacles:
-    """The static obstacles of a cell, as SSV shapes.
-
-    Args:
-        shapes: Spheres, capsules and rectangles (world frame, metres).
-    """
-
-    def __init__(self, shapes: Sequence[Sphere | Capsule | Rectangle]) -> None:
-        """Keep the shapes."""
-        self.shapes = tuple(shapes)
-
-    def __len__(self) -> int:
-        """Number of obstacles."""
-        return len(self.shapes)
-
-    def per_obstacle(self, seg: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """SSV distances of capsules to each obstacle.
-
-        Args:
-            seg: Capsule end points, shape (..., K, 2, 3) [m].
-            radii: Capsule radii, shape (K,) [m].
-
-        Returns:
-            Distances, shape (..., K, n_obstacles) [m].
-        """
-        a, b = seg[..., 0, :], seg[..., 1, :]
-        r = np.broadcast_to(radii, a.shape[:-1])
-        out = np.empty(a.shape[:-1] + (len(self.shapes),))
-        fa, fb, fr = a.reshape(-1, 3), b.reshape(-1, 3), r.reshape(-1)
-        for i, s in enumerate(self.shapes):
-            if isinstance(s, Sphere):
-                d = ssv.capsule_sphere_batch(fa, fb, fr, s.center, s.radius)
-            elif isinstance(s, Capsule):
-                d = ssv.capsule_capsule_batch(fa, fb, fr, s.a, s.b, s.radius)
-            else:
-                d = ssv.capsule_rectangle_batch(
-                    fa, fb, fr, s.center, s.rotation, s.half_extents, s.radius
-                )
-            out[..., i] = np.asarray(d).reshape(a.shape[:-1])
-        return out
-
-    def coal_objects(self) -> list:
-        """The obstacles as (coal geometry, transform) pairs (built once)."""
-        if not hasattr(self, "_coal"):
-            from planner.ssv.coal_backend import to_coal
-
-            self._coal = [to_coal(s) for s in self.shapes]
-        return self._coal
-
-    def distances(self, seg: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """Distance of each capsule to the nearest obstacle, shape (..., K) [m].
-
-        ``inf`` when the cell has no obstacle.
-        """
-        if not self.shapes:
-            return np.full(seg.shape[:-2], np.inf)
-        return self.per_obstacle(seg, radii).min(axis=-1)
-
-
-def pair_distances(
-    seg_a: np.ndarray,
-    radii_a: np.ndarray,
-    seg_b: np.ndarray,
-    radii_b: np.ndarray,
-    pairs: np.ndarray | None = None,
-) -> np.ndarray:
-    """SSV distances between capsules of two sets (or of one arm with itself).
-
-    Args:
-        seg_a: End points (N, Ka, 2, 3) [m].
-        radii_a: Radii (Ka,) [m].
-        seg_b: End points (N, Kb, 2, 3) [m].
-        radii_b: Radii (Kb,) [m].
-        pairs: Index pairs (P, 2) into (a, b); None for all Ka x Kb pairs
-            (in row-major order).
-
-    Returns:
-        Distances, shape (N, P) [m].
-    """
-    if pairs is None:
-        ka, kb = seg_a.shape[-3], seg_b.shape[-3]
-        ii, jj = np.meshgrid(np.arange(ka), np.arange(kb), indexing="ij")
-        pairs = np.stack([ii.ravel(), jj.ravel()], axis=1)
-    if len(pairs) == 0:
-        return np.zeros(seg_a.shape[:-3] + (0,))
-    i, j = pairs[:, 0], pairs[:, 1]
-    sa, sb = seg_a[..., i, :, :], seg_b[..., j, :, :]
-    shape = sa.shape[:-2]
-    ra = np.broadcast_to(np.asarray(radii_a)[i], shape).reshape(-1)
-    rb = np.broadcast_to(np.asarray(radii_b)[j], shape).reshape(-1)
-    d = ssv.capsule_capsule_batch(
-        sa[..., 0, :].reshape(-1, 3), sa[..., 1, :].reshape(-1, 3), ra,
-        sb[..., 0, :].reshape(-1, 3), sb[..., 1, :].reshape(-1, 3), rb,
-    )
-    return np.asarray(d).reshape(shape)
 
 
 _SELF_PAIRS: dict[tuple, np.ndarray] = {}
