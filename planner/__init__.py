@@ -17,7 +17,7 @@ Typical use::
 
 __version__ = "0.1.0"
 
-from planner.coordination.phases import ALGORITHMS, plan, prepare_cell
+from planner.coordination import ALGORITHMS, plan, prepare_cell
 from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
 from planner.results import ArmPath, ArmPlan, PlanResult, table_ii
 from planner.ssv import Capsule, Rectangle, Sphere

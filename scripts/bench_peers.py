@@ -82,8 +82,8 @@ _REPO = Path(__file__).resolve().parents[1]
 if str(_REPO) not in sys.path:
     sys.path.insert(0, str(_REPO))
 
-from planner.coordination.phases import plan as ssv_plan  # noqa: E402
-from planner.coordination.phases import prepare_cell  # noqa: E402
+from planner.coordination import plan as ssv_plan  # noqa: E402
+from planner.coordination import prepare_cell  # noqa: E402
 from planner.ssv import Capsule  # noqa: E402
 from planner.world import pair_distances, self_collision_pairs  # noqa: E402
 from planner.world.grid import Grid  # noqa: E402
@@ -181,7 +181,7 @@ class CellModel:
     """All arms of a prepared cell as one Pinocchio model with coal capsules.
 
     Args:
-        cell: A :class:`planner.coordination.phases.Cell`.
+        cell: A :class:`planner.coordination.Cell`.
     """
 
     def __init__(self, cell: object) -> None:

@@ -87,7 +87,7 @@ def test_ssvplan_path_passes_dense_recheck(quick):
 
 
 def test_recheck_catches_a_collision(bench):
-    from planner.coordination.phases import prepare_cell
+    from planner.coordination import prepare_cell
 
     cell = prepare_cell(bench.ur5_pair_scenario())
     model = bench.CellModel(cell)

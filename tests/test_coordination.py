@@ -30,7 +30,7 @@ import pinocchio as pin
 import pytest
 
 from planner.cli import main
-from planner.coordination.phases import first_collision, plan, prepare_cell
+from planner.coordination import first_collision, plan, prepare_cell
 from planner.results import TABLE_ROWS, table_ii
 from planner.world.scenario import load_scenario
 

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from planner.cli import main
-from planner.coordination.phases import plan, prepare_cell
+from planner.coordination import plan, prepare_cell
 from planner.errors import ScenarioError
 from planner.ssv import Sphere
 from planner.world.grid import Grid
