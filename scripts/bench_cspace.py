@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from planner.cspace.build import build_cspace
+from planner.cspace import build_cspace
 from planner.ssv import Rectangle, Sphere
 from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid

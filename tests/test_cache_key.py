@@ -20,8 +20,7 @@ import pytest
 
 import planner
 import robots
-from planner.cspace import cache
-from planner.cspace.build import CspaceOptions
+from planner.cspace import CspaceOptions, cache
 from planner.cspace.cache import CACHE_FORMAT, CspaceCache, cspace_key
 from planner.ssv import Sphere
 from planner.world import Obstacles
@@ -200,7 +199,7 @@ import json, math
 import numpy as np
 from planner.cspace import cache
 from planner.world import Obstacles
-from planner.cspace.build import CspaceOptions
+from planner.cspace import CspaceOptions
 from planner.world.grid import Grid
 from planner.ssv import Sphere
 from robots import load_robot, pose_from_xyz_rpy

@@ -11,7 +11,7 @@ import coal
 import numpy as np
 import pytest
 
-from planner.cspace.build import REMOVAL_REASONS, CspaceOptions, build_cspace
+from planner.cspace import REMOVAL_REASONS, CspaceOptions, build_cspace
 from planner.cspace.cache import CspaceCache
 from planner.search import astar
 from planner.ssv import Rectangle, Sphere

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.cspace.build import check_motions, margin_rates, node_margins
+from planner.cspace import check_motions, margin_rates, node_margins
 from planner.ssv import Capsule, Rectangle, Sphere
 from planner.world import Obstacles, self_collision_pairs
 from robots import load_robot, pose_from_xyz_rpy

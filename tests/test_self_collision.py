@@ -19,7 +19,7 @@ import coal
 import numpy as np
 import pytest
 
-from planner.cspace.build import check_motions, node_margins
+from planner.cspace import check_motions, node_margins
 from planner.world import Obstacles, pair_distances, self_collision_pairs
 from robots import load_robot
 

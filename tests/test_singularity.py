@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.cspace.build import (
+from planner.cspace import (
     REMOVAL_REASONS,
     SINGULARITY_SAMPLES,
     CspaceOptions,

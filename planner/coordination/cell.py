@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.cspace.build import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
+from planner.cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
 from planner.errors import ScenarioError
 from planner.world import ArmBodies, Obstacles, arm_bodies, bodies_distances
 from planner.world.scenario import RobotSpec, Scenario

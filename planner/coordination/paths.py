@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.coordination.cell import CellArm
-from planner.cspace.build import check_motions
+from planner.cspace import check_motions
 from planner.results import ArmPath
 from planner.world import Obstacles
 

@@ -26,7 +26,7 @@ from collections.abc import Callable
 from planner.coordination.cell import Cell, CellArm, ProgressFn, prepare_cell
 from planner.coordination.collisions import Collision, first_collision
 from planner.coordination.paths import arm_path
-from planner.cspace.build import ArmCspace
+from planner.cspace import ArmCspace
 from planner.errors import NoPathFound, PlannerError, ScenarioError
 from planner.results import ArmPath, ArmPlan, CoordinationFailure, PlanResult, lockstep_step
 from planner.search import LPAStar, SearchResult, astar

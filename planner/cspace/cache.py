@@ -42,13 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from planner import __version__
-from planner.cspace.build import (
-    ArmCspace,
-    CspaceOptions,
-    ProgressFn,
-    build_cspace,
-    cspace_from_arrays,
-)
+from planner.cspace.build import ProgressFn, build_cspace
+from planner.cspace.graph import ArmCspace, cspace_from_arrays
+from planner.cspace.options import CspaceOptions
 from planner.files import atomic_path
 from planner.world import Obstacles, obstacle_json
 from planner.world.grid import Grid

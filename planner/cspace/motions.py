@@ -1,0 +1,89 @@
+"""Certified motions of one arm against the obstacles and itself, and their margins.
+
+A configuration's *margins* are its bodies' distances to the obstacles and its
+self-collision pairs' distances, minus the clearance; a linear joint motion is
+free when :func:`planner.world.certify_motions` proves every margin positive
+along it, from bounds on how fast each margin can change (:func:`margin_rates`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.world import ArmBodies, Obstacles, as_bodies, certify_motions, self_pair_masks
+from robots import Robot
+
+__all__ = ["check_motions", "margin_rates", "node_margins"]
+
+
+def node_margins(
+    bodies: ArmBodies | Robot, q: np.ndarray, obstacles: Obstacles, clearance: float
+) -> np.ndarray:
+    """Margins of N configurations: (N, B + P) [m].
+
+    Columns: each body against all obstacles (B), then each self-collision
+    pair (P), minus the clearance. A :class:`robots.Robot` means its capsules.
+    """
+    return as_bodies(bodies).all_distances(q, obstacles) - clearance
+
+
+def margin_rates(
+    bodies: ArmBodies | Robot,
+    q0: np.ndarray,
+    q1: np.ndarray,
+    rho0: np.ndarray | None = None,
+    rho1: np.ndarray | None = None,
+    *,
+    chunk: int = 20000,
+) -> np.ndarray:
+    """Displacement bounds (E, B + P) [m] of the channels of :func:`node_margins`.
+
+    Body channels: every joint's bound from
+    :meth:`planner.world.bodies.ArmBodies.joint_levers` (the actual distances of
+    the enclosing capsules from the joint axes at both ends). Self-collision
+    pairs: only the joints between the two bodies count
+    (:func:`planner.world.bodies.self_pair_masks` explains why).
+    """
+    bodies = as_bodies(bodies)
+    pairs = bodies.self_pairs  # (P, 2) body indices
+    masks = self_pair_masks(bodies.robot, bodies.capsule_of[pairs])  # (2, nq, P)
+    out = []
+    for lo in range(0, q0.shape[0], chunk):
+        sl = slice(lo, lo + chunk)
+        c = bodies.joint_levers(q0[sl], q1[sl], None if rho0 is None else rho0[sl],
+                                None if rho1 is None else rho1[sl])  # (e, nq, B)
+        caps = c.sum(axis=1)
+        pair = (np.einsum("ejp,jp->ep", c[:, :, pairs[:, 0]], masks[0])
+                + np.einsum("ejp,jp->ep", c[:, :, pairs[:, 1]], masks[1]))
+        out.append(np.concatenate([caps, pair], axis=1))
+    if not out:
+        return np.zeros((0, len(bodies) + len(pairs)))
+    return np.concatenate(out, axis=0)
+
+
+def check_motions(
+    bodies: ArmBodies | Robot,
+    q0: np.ndarray,
+    q1: np.ndarray,
+    obstacles: Obstacles,
+    clearance: float,
+    *,
+    margin0: np.ndarray | None = None,
+    margin1: np.ndarray | None = None,
+    rho0: np.ndarray | None = None,
+    rho1: np.ndarray | None = None,
+    max_depth: int = 10,
+) -> np.ndarray:
+    """Which linear joint motions q0[e] -> q1[e] are free of obstacles and self-collision."""
+    bodies = as_bodies(bodies)
+    q0 = np.atleast_2d(q0)
+    q1 = np.atleast_2d(q1)
+    m0 = node_margins(bodies, q0, obstacles, clearance) if margin0 is None else margin0
+    m1 = node_margins(bodies, q1, obstacles, clearance) if margin1 is None else margin1
+    dq = q1 - q0
+
+    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
+
+    rate = margin_rates(bodies, q0, q1, rho0, rho1)
+    return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
