@@ -63,7 +63,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from planner.coordination.phases import plan, prepare_cell
+    from planner.coordination import plan, prepare_cell
     from planner.cspace.cache import CspaceCache
     from planner.files import write_json_atomic, write_text_atomic
     from planner.progress import Progress
@@ -112,6 +112,24 @@ def _figures(results: list, out: object) -> list:
     return written
 
 
+def _cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    from planner.files import write_text_atomic
+    from planner.results.schema import result_schema
+
+    text = json.dumps(result_schema(), indent=2) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        path = write_text_atomic(args.out, text)
+    except OSError as exc:
+        raise PlannerError(f"{args.out}: cannot write the schema ({exc})") from exc
+    print(f"wrote {path}")
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace, rest: list[str]) -> int:
     from planner.output.viewer import view_main
 
@@ -147,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--verbose", action="store_true", help="log each replanning episode")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("schema", help="print the JSON Schema of the result files "
+                       "(planner.result/1)")
+    p.add_argument("--out", metavar="FILE", help="write the schema to FILE instead")
+    p.set_defaults(func=_cmd_schema)
     p = sub.add_parser("view", help="export (and open) the animated 3-D view of a result file",
                        add_help=False)
     p.set_defaults(func=_cmd_view, passthrough=True)

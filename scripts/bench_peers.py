@@ -35,7 +35,7 @@ model of all arms (``pinocchio.computeDistances``, about 25 us per state).
 Dense independent re-check of every returned path: linear interpolation in
 the composite joint space with, per segment, ``max(200, ceil(B / 1 mm))``
 samples, where B bounds how far any point of any capsule moves along the
-segment (``sum_j |dq_j| * Robot.lever_arms[j, k]``, a certified bound), so
+segment (``sum_j |dq_j| * MotionBounds.lever_arms[j, k]``, a certified bound), so
 between two samples no body moves by more than 1 mm; the distances are
 computed with coal, and the worst sample is cross-checked with the exact SSV
 kernels of :mod:`planner.ssv`. ssvplan's composite path is the lockstep
@@ -85,7 +85,7 @@ if str(_REPO) not in sys.path:
 from planner.coordination import plan as ssv_plan  # noqa: E402
 from planner.coordination import prepare_cell  # noqa: E402
 from planner.ssv import Capsule  # noqa: E402
-from planner.world import pair_distances, self_collision_pairs  # noqa: E402
+from planner.world import motion_bounds, pair_distances, self_collision_pairs  # noqa: E402
 from planner.world.grid import Grid  # noqa: E402
 from planner.world.scenario import (  # noqa: E402
     Obstacle,
@@ -254,7 +254,7 @@ class CellModel:
                                for a, b in v] for k, v in kinds.items()}
         self.pair_counts = {k: len(v) for k, v in kinds.items()}
         self.n_pairs = len(pairs)
-        self.levers = [r.lever_arms for r in self.robots]
+        self.levers = [motion_bounds(r).lever_arms for r in self.robots]
 
     def _geometry(self, geom: object, pairs: list[tuple[int, int]]) -> tuple[object, object]:
         """A copy of ``geom`` with exactly ``pairs`` and signed, tight distance requests."""

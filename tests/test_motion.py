@@ -12,7 +12,7 @@ import pytest
 
 from planner.cspace import check_motions, margin_rates, node_margins
 from planner.ssv import Capsule, Rectangle, Sphere
-from planner.world import Obstacles, self_collision_pairs
+from planner.world import Obstacles, motion_bounds, self_collision_pairs
 from robots import load_robot, pose_from_xyz_rpy
 
 
@@ -26,8 +26,9 @@ def test_lever_bounds_hold(arm):
     q0 = rng.uniform(arm.lower, arm.upper, size=(300, arm.nq))
     dq = rng.normal(0, 0.15, size=q0.shape)
     q1 = q0 + dq
-    c = arm.motion_levers(arm.axis_distances(q0), arm.axis_distances(q1), dq).sum(axis=1)
-    coarse = np.abs(dq) @ arm.lever_arms
+    mb = motion_bounds(arm)
+    c = mb.motion_levers(mb.axis_distances(q0), mb.axis_distances(q1), dq).sum(axis=1)
+    coarse = np.abs(dq) @ mb.lever_arms
     assert np.all(c <= coarse + 1e-12)  # the refined bound is never looser
     s0, _ = arm.capsules_in_world(q0)
     for s in np.linspace(0.0, 1.0, 41)[1:]:

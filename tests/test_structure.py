@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from planner.errors import PlannerError
-from planner.world import ArmBodies
+from planner.world import arm_bodies
 from robots import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,4 +39,4 @@ def test_the_assert_check_can_fail(tmp_path: Path) -> None:
 
 def test_unknown_collision_model_is_a_planner_error() -> None:
     with pytest.raises(PlannerError, match="capsules"):
-        ArmBodies(load_robot("six_axis_arm"), "meshes")
+        arm_bodies(load_robot("six_axis_arm"), "meshes")

@@ -7,7 +7,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.results import ArmPath, lockstep_rows
-from planner.world import ArmBodies, as_bodies, bodies_distances, certify_motions
+from planner.world import (
+    ArmBodies,
+    as_bodies,
+    bodies_distances,
+    certify_motions,
+    motion_bounds,
+)
 from robots import Robot
 
 __all__ = ["Collision", "first_collision"]
@@ -77,8 +83,8 @@ def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.n
         t_idx = np.arange(1, first)
         q0a, q1a, q0b, q1b = qa[t_idx - 1], qa[t_idx], qb[t_idx - 1], qb[t_idx]
         # the transitions are consecutive lockstep rows: axis distances once per row
-        rho_a = ba.robot.axis_distances(qa[:first])
-        rho_b = bb.robot.axis_distances(qb[:first])
+        rho_a = motion_bounds(ba.robot).axis_distances(qa[:first])
+        rho_b = motion_bounds(bb.robot).axis_distances(qb[:first])
         la = ba.joint_levers(q0a, q1a, rho_a[:-1], rho_a[1:]).sum(axis=1)
         lb = bb.joint_levers(q0b, q1b, rho_b[:-1], rho_b[1:]).sum(axis=1)
         rate = (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)

@@ -65,7 +65,7 @@ import numpy as np
 from planner.cspace.graph import REMOVAL_REASONS, ArmCspace, NodeStatus, assemble
 from planner.cspace.motions import check_motions, node_margins
 from planner.cspace.options import CspaceOptions
-from planner.world import Obstacles, arm_bodies
+from planner.world import Obstacles, arm_bodies, motion_bounds
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
 
@@ -251,7 +251,7 @@ def build_cspace(
     small = np.max(np.abs(dq), axis=1) <= opts.max_joint_step
     rejected = {"joint_step": int((~small).sum()), "motion": 0}
     src, dst = src[small], dst[small]
-    rho = robot.axis_distances(kept_q)
+    rho = motion_bounds(robot).axis_distances(kept_q)
     free = check_motions(
         bodies, kept_q[src], kept_q[dst], obstacles, opts.clearance,
         margin0=kept_m[src], margin1=kept_m[dst], rho0=rho[src], rho1=rho[dst],

@@ -11,12 +11,14 @@ from planner.results.model import (
     CoordinationFailure,
     PlanResult,
 )
+from planner.results.schema import SCHEMA_ID, result_schema
 from planner.results.table import TABLE_ROWS, table_ii
 
 __all__ = [
     "FAILURE_REASONS",
     "METRIC_KEYS",
     "RESULT_FORMAT",
+    "SCHEMA_ID",
     "TABLE_ROWS",
     "ArmPath",
     "ArmPlan",
@@ -29,5 +31,6 @@ __all__ = [
     "lockstep_step",
     "read_result",
     "result_json",
+    "result_schema",
     "table_ii",
 ]

@@ -3,6 +3,8 @@
 from planner.world.bodies import (
     BODY_MODELS,
     ArmBodies,
+    CapsuleBodies,
+    MeshBodies,
     arm_bodies,
     as_bodies,
     bodies_distances,
@@ -12,6 +14,7 @@ from planner.world.bodies import (
 from planner.world.capsule_distances import pair_distances
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from planner.world.motion import certify_motions
+from planner.world.motion_bound import MotionBounds, motion_bounds
 from planner.world.obstacles import Obstacles, obstacle_json
 from planner.world.scenario import (
     Obstacle,
@@ -26,6 +29,9 @@ __all__ = [
     "BODY_MODELS",
     "NEIGHBOR_OFFSETS",
     "ArmBodies",
+    "CapsuleBodies",
+    "MeshBodies",
+    "MotionBounds",
     "Grid",
     "Obstacle",
     "Obstacles",
@@ -38,6 +44,7 @@ __all__ = [
     "builtin_scenarios",
     "certify_motions",
     "load_scenario",
+    "motion_bounds",
     "obstacle_json",
     "pair_distances",
     "self_collision_pairs",

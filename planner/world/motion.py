@@ -7,7 +7,8 @@ one arm (self-collision), or a pair of capsules of two arms. Its *margin* is
 that distance minus the clearance [m].
 
 While the joints move by ``dq``, no point of capsule k moves farther than
-``|dq| @ lever_arms[:, k]`` (see :attr:`robots.Robot.lever_arms`), and an SSV
+``|dq| @ lever_arms[:, k]`` (see
+:attr:`planner.world.motion_bound.MotionBounds.lever_arms`), and an SSV
 distance changes no faster than the points of its two shapes move. So on a
 sub-interval ``[s0, s1]`` of the motion, with ``rate_c`` the sum of the two
 shapes' displacement bounds over the whole motion, every intermediate

@@ -43,6 +43,7 @@ import numpy as np
 
 from planner.errors import GeometryError, ScenarioError
 from planner.ssv import Capsule, Rectangle, Sphere
+from planner.world.bodies import BODY_MODELS
 from planner.world.grid import Grid
 
 __all__ = [
@@ -357,8 +358,9 @@ def _robot(c: _Ctx, r: Any, fld: str) -> RobotSpec:
     if ee is not None and (not isinstance(ee, str) or not ee):
         raise c.err(f"{fld}.ee_frame", "must be a non-empty frame name")
     collision = r.get("collision", "capsules")
-    if collision not in ("capsules", "urdf"):
-        raise c.err(f"{fld}.collision", f"must be 'capsules' or 'urdf', got {collision!r}")
+    if collision not in BODY_MODELS:
+        raise c.err(f"{fld}.collision",
+                    f"must be one of {', '.join(map(repr, BODY_MODELS))}, got {collision!r}")
     orient = r.get("orientation", "fixed")
     if orient not in ("fixed", "free"):
         raise c.err(f"{fld}.orientation", f"must be 'fixed' or 'free', got {orient!r}")

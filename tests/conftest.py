@@ -1,0 +1,51 @@
+"""Shared test setup.
+
+Result schema check: every ``planner.result/1`` document that a test
+produces is validated against the published JSON Schema
+(``planner/results/schema.json``), so the schema and the producer cannot drift
+apart. The session fixture below wraps
+:func:`planner.results.document.result_json`, which ``PlanResult.to_json``
+(and through it ``ssvplan run``, the figures and the view) imports lazily at
+each call, so the wrapper sees every document made in the test process (the
+re-export ``planner.results.result_json`` is wrapped too; a subprocess is not
+covered). A violation, or a document that is not strict JSON (NaN, numpy
+types), fails the test that produced it through ``pytest.fail``, which an
+``except Exception`` in the code under test does not swallow, with the schema
+errors in the message.
+"""
+
+from __future__ import annotations
+
+import json
+
+import jsonschema
+import pytest
+
+import planner.results
+import planner.results.document
+from planner.results.schema import result_schema
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _results_match_the_schema():
+    """Validate every document :func:`result_json` returns, for the whole session."""
+    produce = planner.results.document.result_json
+    validator = jsonschema.Draft202012Validator(result_schema())
+
+    def checked_result_json(result):
+        doc = produce(result)
+        errors = sorted(validator.iter_errors(doc),
+                        key=lambda e: [str(p) for p in e.absolute_path])
+        if errors:
+            pytest.fail("the result document violates planner/results/schema.json:\n"
+                        + "\n".join(f"  {e.json_path}: {e.message[:300]}" for e in errors[:10]))
+        try:  # what a strict JSON parser reads back: no NaN/inf, JSON types only
+            json.dumps(doc, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            pytest.fail(f"the result document is not strict JSON: {exc}")
+        return doc
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(planner.results.document, "result_json", checked_result_json)
+        mp.setattr(planner.results, "result_json", checked_result_json)
+        yield
