@@ -15,8 +15,7 @@ Typical use::
     result.to_json()
 """
 
-__version__ = "0.1.0"
-
+from planner._version import __version__ as __version__
 from planner.coordination import ALGORITHMS, plan, prepare_cell
 from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
 from planner.results import ArmPath, ArmPlan, PlanResult, table_ii

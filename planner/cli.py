@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from planner import __version__
+from planner._version import __version__
 from planner.errors import PlannerError
 
 __all__ = ["main"]

@@ -2,7 +2,14 @@
 
 from .capsules import LinkCapsule
 from .chain import BatchIK, Chain
-from .errors import FrameNotFound, RobotError, UnknownRobot, UnsupportedJoint, URDFError
+from .errors import (
+    FrameNotFound,
+    MeshError,
+    RobotError,
+    UnknownRobot,
+    UnsupportedJoint,
+    URDFError,
+)
 from .registry import builtin_names, known_names
 from .robot import IKResult, Robot, load_robot, pose_from_xyz_rpy, singularity_measure
 
@@ -12,6 +19,7 @@ __all__ = [
     "FrameNotFound",
     "IKResult",
     "LinkCapsule",
+    "MeshError",
     "Robot",
     "RobotError",
     "URDFError",

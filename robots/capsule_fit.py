@@ -59,12 +59,11 @@ import numpy as np
 import pinocchio as pin
 
 from .capsules import LinkCapsule
-from .errors import RobotError
+from .errors import MeshError, RobotError
 
 __all__ = [
     "CapsuleFit",
     "LinkGeometry",
-    "MeshError",
     "capsule_volume",
     "fit_capsule",
     "fit_capsules",
@@ -80,21 +79,6 @@ _GRID = np.concatenate([[0.0], np.geomspace(1e-6, 1.0, 40)])
 _FINE = np.linspace(0.0, 1.0, 41)
 #: A circle normal counts as parallel to the axis below this |n x u|.
 _PARALLEL = 1e-12
-
-
-class MeshError(RobotError):
-    """A collision mesh cannot be read (missing file or no vertices).
-
-    Attributes:
-        path: The mesh file.
-        link: The link it belongs to.
-    """
-
-    def __init__(self, path: str, link: str, reason: str) -> None:
-        """Store the file, the link and the reason."""
-        self.path = path
-        self.link = link
-        super().__init__(f"collision mesh {path!r} of link {link!r}: {reason}")
 
 
 @dataclass

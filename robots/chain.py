@@ -20,10 +20,16 @@ import pinocchio as pin
 
 from .errors import UnsupportedJoint
 
-__all__ = ["BatchIK", "Chain"]
+__all__ = ["SUPPORTED_JOINTS", "BatchIK", "Chain"]
 
 _REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
 _PRISMATIC = {"JointModelPX": (1, 0, 0), "JointModelPY": (0, 1, 0), "JointModelPZ": (0, 0, 1)}
+
+#: Pinocchio joint models the kinematics handle (fixed-axis and unaligned revolute and
+#: prismatic joints); any other movable joint before the end effector is refused.
+SUPPORTED_JOINTS = frozenset(
+    {*_REVOLUTE, *_PRISMATIC, "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
+)
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ from collections.abc import Iterable
 
 __all__ = [
     "FrameNotFound",
+    "MeshError",
     "RobotError",
     "UnknownRobot",
     "UnsupportedJoint",
@@ -89,3 +90,18 @@ class UnsupportedJoint(RobotError):
             f"robot {robot!r}: joint {joint!r} is of type {kind}; the planner handles "
             "revolute (bounded), prismatic and fixed joints only"
         )
+
+
+class MeshError(RobotError):
+    """A collision mesh cannot be read (missing file or no vertices).
+
+    Attributes:
+        path: The mesh file.
+        link: The link it belongs to.
+    """
+
+    def __init__(self, path: str, link: str, reason: str) -> None:
+        """Store the file, the link and the reason."""
+        self.path = path
+        self.link = link
+        super().__init__(f"collision mesh {path!r} of link {link!r}: {reason}")

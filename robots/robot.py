@@ -12,22 +12,12 @@ import numpy as np
 import pinocchio as pin
 
 from .capsules import LinkCapsule
-from .chain import Chain
+from .chain import SUPPORTED_JOINTS, Chain
 from .errors import FrameNotFound, RobotError, UnsupportedJoint, URDFError
 from .registry import RobotSource, resolve
 
 __all__ = ["IKResult", "Robot", "load_robot", "pose_from_xyz_rpy"]
 
-_SUPPORTED = {
-    "JointModelRX",
-    "JointModelRY",
-    "JointModelRZ",
-    "JointModelRevoluteUnaligned",
-    "JointModelPX",
-    "JointModelPY",
-    "JointModelPZ",
-    "JointModelPrismaticUnaligned",
-}
 
 
 def singularity_measure(jac: np.ndarray) -> np.ndarray:
@@ -96,7 +86,7 @@ class _Description:
             fid = model.getFrameId(ee)
         for j in range(1, model.njoints):
             kind = model.joints[j].shortname()
-            if kind not in _SUPPORTED:
+            if kind not in SUPPORTED_JOINTS:
                 raise UnsupportedJoint(model.names[j], kind, source.name)
         if model.njoints <= 1:
             raise RobotError(f"robot {source.name!r}: no movable joint before frame {ee!r}")
@@ -483,121 +473,6 @@ class Robot:
             (g.name, g.geometry, self.base @ gdata.oMg[i].homogeneous)
             for i, g in enumerate(self.geometry_model.geometryObjects)
         ]
-
-    @cached_property
-    def lever_arms(self) -> np.ndarray:
-        """Bounds on how fast each capsule moves per unit joint motion, (nq, K).
-
-        ``lever_arms[j, k]`` bounds the distance from joint j's axis to any
-        point of capsule k's core segment, in every configuration: the sum of
-        the joint-to-joint offsets along the chain from j to the capsule's
-        joint (prismatic travel included at its largest), plus the farther end
-        point. It is 0 where joint j does not move capsule k, and 1 for a
-        prismatic joint j. So while q moves linearly by ``dq``, no point of
-        capsule k moves farther than ``|dq| @ lever_arms[:, k]`` [m]: the
-        certificate behind every interpolated motion check (``planner.world.motion``).
-        """
-        model = self.model
-        caps = self.capsules
-        out = np.zeros((self.nq, len(caps)))
-        offset = [float(np.linalg.norm(model.jointPlacements[j].translation))
-                  for j in range(model.njoints)]
-        travel = [0.0] * model.njoints
-        for j in range(1, model.njoints):
-            if not self.chain.revolute[j]:
-                iq = model.joints[j].idx_q
-                travel[j] = float(max(abs(self.model.lowerPositionLimit[iq]),
-                                      abs(self.model.upperPositionLimit[iq])))
-        for k, cap in enumerate(caps):
-            tip = float(max(np.linalg.norm(cap.a), np.linalg.norm(cap.b)))
-            reach = tip + travel[cap.joint]
-            j = cap.joint
-            while j > 0:
-                iq = model.joints[j].idx_q
-                out[iq, k] = reach if self.chain.revolute[j] else 1.0
-                reach += offset[j] + travel[model.parents[j]]
-                j = model.parents[j]
-        out.setflags(write=False)
-        return out
-
-    def axis_distances(self, q: np.ndarray) -> np.ndarray:
-        """Distance from each joint axis to the farthest point of each capsule.
-
-        Args:
-            q: Configurations (N, nq).
-
-        Returns:
-            (N, nq, K) [m]: for revolute joint j the largest distance of capsule
-            k's core segment from the axis line of j (a convex function along
-            the segment, so attained at an end point); 1 for prismatic joints;
-            0 where joint j does not move capsule k.
-        """
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        joints, a, b, _ = self._capsule_arrays
-        rot, pos = self.chain.joint_poses(q)
-        seg, _ = self.capsules_in_world(q)  # (N, K, 2, 3)
-        out = np.zeros((q.shape[0], self.nq, len(joints)))
-        moves = self.lever_arms > 0  # (nq, K)
-        model = self.model
-        for j in range(1, model.njoints):
-            iq = model.joints[j].idx_q
-            if not moves[iq].any():
-                continue
-            if not self.chain.revolute[j]:
-                out[:, iq, moves[iq]] = 1.0
-                continue
-            u = np.einsum("nij,j->ni", rot[:, j], self.chain.axes[j])  # (N, 3)
-            rel = seg - pos[:, j][:, None, None, :]  # (N, K, 2, 3)
-            along = np.einsum("nkei,ni->nke", rel, u)
-            perp2 = np.einsum("nkei,nkei->nke", rel, rel) - along**2
-            dist = np.sqrt(np.maximum(perp2, 0.0)).max(axis=2)  # (N, K)
-            out[:, iq] = np.where(moves[iq], dist, 0.0)
-        return out
-
-    @cached_property
-    def _after(self) -> np.ndarray:
-        """after[j, j'] is True when joint j' lies strictly between joint j and the tip."""
-        model = self.model
-        after = np.zeros((self.nq, self.nq), dtype=bool)
-        for jp in range(1, model.njoints):
-            j = model.parents[jp]
-            while j > 0:
-                after[model.joints[j].idx_q, model.joints[jp].idx_q] = True
-                j = model.parents[j]
-        return after
-
-    def motion_levers(self, rho0: np.ndarray, rho1: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Per-joint bounds on how far each capsule moves during linear joint motions.
-
-        For the motion q0 -> q0 + dq, the distance of capsule k from joint j's
-        axis at any point of the motion is at most ``(rho0 + rho1) / 2 + X / 2``
-        where ``rho0``, ``rho1`` are that distance at both ends
-        (:meth:`axis_distances`) and ``X = sum over joints j' after j of
-        |dq_j'| lever_arms[j', k]`` bounds how much the joints beyond j can
-        change it; :attr:`lever_arms` bounds it too, and the smaller bound is
-        used. So joint j moves capsule k by at most ``|dq_j|`` times that.
-
-        Args:
-            rho0: :meth:`axis_distances` at the start configurations, (E, nq, K).
-            rho1: The same at the end configurations, (E, nq, K).
-            dq: Joint changes (E, nq).
-
-        Returns:
-            (E, nq, K) [m]; summing over joints bounds each capsule's motion.
-        """
-        adq = np.abs(dq)
-        lever = self.lever_arms  # (nq, K)
-        # X[e, j, k] = sum_j' after[j, j'] |dq_j'| lever[j', k]
-        w = self._after.T[:, :, None] * lever[:, None, :]  # w[l, j, k]
-        x = (adq @ w.reshape(self.nq, -1)).reshape(adq.shape[0], self.nq, -1)
-        prismatic = np.zeros(self.nq, dtype=bool)
-        for j in range(1, self.model.njoints):
-            prismatic[self.model.joints[j].idx_q] = not self.chain.revolute[j]
-        # both the refined distance and the configuration-free lever bound hold
-        c = adq[:, :, None] * np.minimum(0.5 * (rho0 + rho1) + 0.5 * x, lever[None])
-        if prismatic.any():
-            c[:, prismatic] = adq[:, prismatic, None] * (lever[prismatic] > 0)
-        return c
 
     @cached_property
     def self_pair_candidates(self) -> np.ndarray:

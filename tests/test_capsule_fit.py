@@ -11,10 +11,9 @@ import pinocchio as pin
 import pytest
 import trimesh
 
-from robots import load_robot
+from robots import MeshError, load_robot
 from robots.capsule_fit import (
     LinkGeometry,
-    MeshError,
     capsule_volume,
     fit_capsule,
     fit_capsules,

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import __version__
+from planner._version import __version__
 from planner.cspace.build import ProgressFn, build_cspace
 from planner.cspace.graph import ArmCspace, cspace_from_arrays
 from planner.cspace.options import CspaceOptions
