@@ -351,47 +351,31 @@ class Robot:
 
     def _ik_once(
         self, position: object, rotation: np.ndarray | None, seed: np.ndarray,
-        tolerance: float, max_iterations: int, damping: float = 1e-6, max_step: float = 0.3,
+        tolerance: float, max_iterations: int,
     ) -> IKResult:
-        """One damped-least-squares run with Pinocchio.
+        """One damped-least-squares run: :meth:`robots.chain.Chain.ik` for one target.
 
-        The same iteration as :meth:`robots.chain.Chain.ik`, which does it for
-        many targets at once.
+        There is one DLS implementation (the batched one the Cspace uses); the
+        result is checked with Pinocchio's forward kinematics, which is
+        independent of it, so a wrong answer is never reported as success.
         """
-        model, data, fid = self.model, self.data, self._d.ee_fid
-        rb, tb = self.base[:3, :3], self.base[:3, 3]
-        p_target = rb.T @ (np.asarray(position, dtype=float).reshape(3) - tb)
-        r_target = None if rotation is None else rb.T @ rotation
-        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-        q = np.clip(np.asarray(seed, dtype=float), lo, hi)
-        m = 3 if r_target is None else 6
-        eye = np.eye(m) * damping**2
-        history: list[float] = []
-        e_p = e_r = 0.0
-        it = 0
-        for it in range(1, max_iterations + 1):  # noqa: B007
-            jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-            pose = pin.updateFramePlacement(model, data, fid)
-            err_p = p_target - pose.translation
-            e_p = float(np.linalg.norm(err_p))
-            if r_target is None:
-                err, jm, e_r = err_p, jac[:3], 0.0
-            else:
-                err_r = pin.log3(r_target @ pose.rotation.T)
-                e_r = float(np.linalg.norm(err_r))
-                err, jm = np.concatenate([err_p, err_r]), jac
-            if e_p <= tolerance and e_r <= tolerance:
-                break
-            history.append(e_p + e_r)
-            if len(history) > 8 and history[-1] > 0.5 * history[-9]:
-                break  # stalled: out of reach or stuck on a limit
-            dq = jm.T @ np.linalg.solve(jm @ jm.T + eye, err)
-            biggest = float(np.max(np.abs(dq)))
-            if biggest > max_step:
-                dq *= max_step / biggest
-            q = np.clip(q + dq, lo, hi)
-        ok = e_p <= tolerance and e_r <= tolerance
-        return IKResult(q.copy(), ok, e_p, e_r, it)
+        target = np.asarray(position, dtype=float).reshape(3)
+        res = self.chain.ik(
+            self._d.ee_joint, self._d.ee_placement, target[None],
+            np.asarray(seed, dtype=float)[None], target_rotation=rotation,
+            tolerance=tolerance, max_iterations=max_iterations,
+        )
+        q = res.q[0].copy()
+        # the residuals by Pinocchio: independent of the batched kinematics; twice the
+        # tolerance leaves room for the two FKs' rounding (~1e-16 m) near convergence
+        pose = self.ee_pose(q)
+        e_p = float(np.linalg.norm(pose[:3, 3] - target))
+        e_r = 0.0
+        if rotation is not None:
+            rot = np.asarray(rotation, dtype=float)
+            e_r = float(np.linalg.norm(pin.log3(rot @ pose[:3, :3].T)))
+        ok = bool(res.success[0]) and e_p <= 2 * tolerance and e_r <= 2 * tolerance
+        return IKResult(q, ok, e_p, e_r, res.iterations)
 
     @property
     def ee_joint(self) -> int:
