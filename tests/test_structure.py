@@ -132,3 +132,4 @@ def test_the_layer_check_can_fail() -> None:
     assert layer_violations(ROOT / "robots" / "upward.py", "import planner.world\n") == [
         "robots/upward.py:1 imports planner.world (robots never imports planner)"
     ]
+

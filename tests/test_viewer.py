@@ -12,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from demo_result import demo_result
+from viewer_js import NODE_MISSING, check_script, node_command
 
 from planner.errors import PlannerError
 from planner.output import viewer
-from planner.output.figures import load_arms
-from planner.output.viewer import demo_result, view_main, write_html, write_html_from_file
+from planner.output.replay import load_arms
+from planner.output.viewer import view_main, write_html, write_html_from_file
 
 CHROMIUM = "/usr/bin/chromium"
 BACKGROUND = (0xF3, 0xF4, 0xF6)
@@ -124,6 +126,121 @@ def test_write_html_from_file_and_cli(result: dict, tmp_path: Path, monkeypatch)
         write_html_from_file(tmp_path / "garbage.json", tmp_path / "g.html")
 
 
+def test_interrupted_write_keeps_the_old_page(result: dict, tmp_path: Path, monkeypatch) -> None:
+    """Issue 15: an interrupt leaves the previous page whole (and no temporary file)."""
+    import planner.files
+
+    target = write_html(result, tmp_path / "view.html")
+    old = target.read_bytes()
+    other = copy.deepcopy(result)
+    other["scenario"] = "another scenario"
+
+    def interrupted(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(planner.files.os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_html(other, target)
+    assert [p.name for p in tmp_path.iterdir()] == ["view.html"]
+    assert target.read_bytes() == old
+
+
+# -- the page's files ----------------------------------------------------------------------
+ASSETS = ("viewer.html", "viewer.css", "viewer.js")
+
+
+def test_page_files_are_shipped_and_well_formed() -> None:
+    import fnmatch
+    import tomllib
+    from importlib import resources
+
+    root = Path(__file__).resolve().parents[1]
+    project = tomllib.loads((root / "pyproject.toml").read_text())
+    globs = project["tool"]["setuptools"]["package-data"]["planner.output"]
+    for name in ASSETS:
+        assert resources.files("planner.output").joinpath(name).is_file(), name
+        assert any(fnmatch.fnmatch(name, g) for g in globs), f"{name} is not package data"
+    template = viewer._asset("viewer.html")
+    for slot in ("@@TITLE@@", "@@CSS@@", "@@DATA@@", "@@JS@@"):
+        assert template.count(slot) == 1, slot
+    for name, closing in (("viewer.css", "</style"), ("viewer.js", "</script")):
+        text = viewer._asset(name).lower()
+        assert closing not in text and "<!--" not in text and "@@" not in text, name
+
+
+def test_page_is_built_from_the_shipped_files(page: Path) -> None:
+    text = page.read_text(encoding="utf-8")
+    css, js = viewer._asset("viewer.css"), viewer._asset("viewer.js")
+    assert text.count(css) == 1 and text.count(js) == 1
+    assert "@@" not in text.replace(json.dumps(_embedded(page)["scenario"]), "")
+
+
+def test_slot_names_in_the_data_are_not_expanded(result: dict, tmp_path: Path) -> None:
+    odd = copy.deepcopy(result)
+    odd["scenario"] = "@@JS@@ & @@CSS@@ </script>"
+    text = write_html(odd, tmp_path / "odd.html").read_text(encoding="utf-8")
+    assert text.count(viewer._asset("viewer.js")) == 1
+    assert text.count(viewer._asset("viewer.css")) == 1
+    assert _embedded(tmp_path / "odd.html")["scenario"] == odd["scenario"]
+    assert "<title>ssvplan: @@JS@@ &amp; @@CSS@@ &lt;/script&gt;</title>" in text
+
+
+# -- the JavaScript's syntax (Node.js) -------------------------------------------------------
+def _need_node() -> None:
+    if node_command():
+        return
+    if os.environ.get("CI"):
+        pytest.fail(f"{NODE_MISSING}; in CI it must be there")
+    pytest.skip(NODE_MISSING)
+
+
+def _inline_scripts(text: str) -> list[str]:
+    """The JavaScript of every ``<script>`` element without a type (what a browser runs)."""
+    return re.findall(r"<script>(.*?)</script>", text, re.S)
+
+
+def test_viewer_js_compiles() -> None:
+    _need_node()
+    error = check_script(viewer._asset("viewer.js"), "viewer.js")
+    assert error is None, error
+
+
+def test_page_scripts_compile(page: Path) -> None:
+    _need_node()
+    text = page.read_text(encoding="utf-8")
+    scripts = _inline_scripts(text)
+    assert len(scripts) == 2  # the error hook in viewer.html, then viewer.js
+    assert len(re.findall(r"<script\b", text)) == 3  # and the JSON data
+    for i, source in enumerate(scripts):
+        error = check_script(source, f"{page.name}:script{i}")
+        assert error is None, error
+
+
+@pytest.mark.parametrize(
+    "breakage",
+    ["last closing brace dropped", "stray token", "top-level return", "unterminated string"],
+)
+def test_js_check_rejects_broken_code(breakage: str) -> None:
+    """The negative control: the check does reject broken JavaScript."""
+    _need_node()
+    js = viewer._asset("viewer.js")
+    broken = {
+        "last closing brace dropped": js[: js.rindex("}")] + js[js.rindex("}") + 1 :],
+        "stray token": js.replace("function draw() {", "function draw() { var = ;", 1),
+        "top-level return": "return 1;\n",  # valid in a CommonJS module, not in a <script>
+        "unterminated string": "var s = 'abc;\n",
+    }[breakage]
+    assert broken != js
+    error = check_script(broken, "broken.js")
+    assert error is not None and "SyntaxError" in error, error
+
+
+def test_js_check_accepts_valid_code() -> None:
+    _need_node()
+    assert check_script("(function () { 'use strict'; var a = [1, 2].map(function (x) "
+                        "{ return x * 2; }); window.x = a; })();\n") is None
+
+
 # -- in a browser ------------------------------------------------------------------------
 def _chromium() -> str:
     if os.path.exists(CHROMIUM):
@@ -219,8 +336,15 @@ def test_uncoordinated_replay_shows_the_collision(page: Path, tmp_path: Path) ->
 
 
 def test_javascript_error_is_detected(result: dict, tmp_path: Path, monkeypatch) -> None:
-    monkeypatch.setattr(viewer, "_JS", viewer._JS.replace("buildLegend();\n", "noSuchFn();\n", 1))
+    real = viewer._asset
+    js = real("viewer.js")
+    assert js.count("buildLegend();\n") == 1  # the start-up call
+    broken_js = js.replace("buildLegend();\n", "noSuchFn();\n")
+    monkeypatch.setattr(
+        viewer, "_asset", lambda name: broken_js if name == "viewer.js" else real(name)
+    )
     broken = write_html(result, tmp_path / "broken.html")
+    assert "noSuchFn();" in broken.read_text()
     proc = _run_chromium(["--dump-dom"], tmp_path, broken.as_uri())
     title = _title(proc.stdout)
     assert "SSVPLAN-JS-ERROR" in title and "noSuchFn" in title

@@ -6,314 +6,63 @@ contract in the README) and writes
 * ``path-<robot>.png`` per arm: a 3-D plot of the end-effector path with and
   without coordination among the obstacles, with the arm drawn as capsules at
   its start and goal (the other arms in grey at their start);
-* ``coordination.png``: the minimum arm-arm distance per lockstep step before
-  (the uncoordinated paths replayed together) and after coordination, with a
-  zero line and the clearance when the result has one, and below it the
-  progress of each arm along its path (flat stretches are waits).
+* ``coordination.png``: the minimum arm-arm distance along the lockstep motion
+  (:data:`COORDINATION_SAMPLES` samples per step, linear joint interpolation
+  between the steps) before (the uncoordinated paths replayed together) and
+  after coordination, with a zero line and the clearance when the result has
+  one, and below it the progress of each arm along its path (flat stretches
+  are waits).
 
-The helpers shared with :mod:`planner.output.viewer` live here too: reading and
-checking a result (:func:`check_result`, :func:`read_result`), loading its arms
-(:func:`load_arms`), lockstep replay (:func:`lockstep_indices`) and a
-vectorised capsule-capsule distance (:func:`segment_distances`). matplotlib is
-imported only inside :func:`write_figures` (with the ``Agg`` backend), so the
-viewer does not pay for it.
+Every figure is written atomically (:func:`planner.files.atomic_path`): an
+interrupted run never leaves a truncated PNG under its final name. The arms,
+the lockstep motion and the arm-arm distances come from
+:mod:`planner.output.replay` (re-exported here). matplotlib is imported only
+inside :func:`write_figures` (with the ``Agg`` backend), so the viewer does
+not pay for it.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.files import atomic_path
+from planner.output.replay import (
+    ARM_COLOURS,
+    Arm,
+    ee_positions,
+    load_arms,
+    lockstep_min_distance,
+    min_distance_series,
+)
 from planner.results import check_result, clearance_of, lockstep_indices
-
-if TYPE_CHECKING:  # pragma: no cover
-    from robots import Robot
 
 __all__ = [
     "ARM_COLOURS",
+    "COORDINATION_SAMPLES",
     "Arm",
     "ee_positions",
     "file_stem",
     "load_arms",
     "lockstep_min_distance",
     "min_distance_series",
-    "segment_distances",
     "write_figures",
 ]
 
-
-#: Colours of the arms, in result order (matplotlib's tab10), shared with the viewer.
-ARM_COLOURS = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#9467bd",
-    "#d62728",
-    "#17becf",
-    "#8c564b",
-    "#e377c2",
-    "#bcbd22",
-    "#7f7f7f",
-)
+#: Samples per lockstep step of the distance curves of ``coordination.png``.
+COORDINATION_SAMPLES = 16
 
 _OBSTACLE_COLOUR = "#8a94a6"
 
 
-# -- reading a result -------------------------------------------------------------------
+# -- file names --------------------------------------------------------------------------
 def file_stem(name: str) -> str:
     """A file-name-safe version of an arm name."""
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("._")
     return stem or "robot"
-
-
-# -- arms --------------------------------------------------------------------------------
-@dataclass
-class Arm:
-    """One arm of a result, loaded.
-
-    Attributes:
-        name: Name of the arm in the scenario.
-        robot: The loaded robot at its base pose.
-        colour: Drawing colour (hex).
-        path: Coordinated path, shape (S, nq) [rad] (S may be 0 when planning failed).
-        uncoordinated: Uncoordinated path, shape (U, nq) [rad].
-        start: Start end-effector position [m], or None.
-        goal: Goal end-effector position [m], or None.
-        entry: The arm's entry in the result.
-    """
-
-    name: str
-    robot: Robot
-    colour: str
-    path: np.ndarray
-    uncoordinated: np.ndarray
-    start: np.ndarray | None
-    goal: np.ndarray | None
-    entry: dict[str, Any]
-
-    def steps(self, which: str) -> np.ndarray:
-        """The ``"path"`` or ``"uncoordinated"`` configurations, (S, nq) [rad]."""
-        return self.path if which == "path" else self.uncoordinated
-
-
-def _load_robot(entry: dict[str, Any], index: int) -> Robot:
-    """Load the arm of one result entry, tolerating a moved built-in URDF."""
-    from robots import RobotError, builtin_names, known_names, load_robot
-    from robots.registry import resolve
-
-    urdf = str(entry["urdf"])
-    base = np.asarray(entry["base"], dtype=float)
-    ee = entry.get("ee_frame")
-    label = f"robots[{index}] ({entry.get('name', '?')})"
-    if base.shape != (4, 4):
-        raise PlannerError(f"{label}: base must be 4 x 4, got shape {base.shape}")
-    try:
-        return load_robot(urdf, base=base, ee_frame=ee)
-    except RobotError as exc:
-        first = exc
-    # The file moved (result from another machine): a built-in arm of the same name.
-    for name in (entry.get("arm"), Path(urdf).stem):
-        if isinstance(name, str) and name in builtin_names():
-            try:
-                return load_robot(name, base=base, ee_frame=ee)
-            except RobotError:
-                pass
-    # example-robot-data URDFs need their package folders, which load_robot takes
-    # only through the robot's name: the entry's "arm" if it is one, else the
-    # name whose URDF is this file.
-    arm = entry.get("arm")
-    if isinstance(arm, str) and arm in known_names():
-        try:
-            return load_robot(arm, base=base, ee_frame=ee)
-        except RobotError:
-            pass
-    if Path(urdf).is_file() and entry.get("package_dirs"):
-        for name in known_names():
-            if name in builtin_names():
-                continue
-            try:
-                if str(resolve(name).urdf) == str(Path(urdf).resolve()):
-                    return load_robot(name, base=base, ee_frame=ee)
-            except RobotError:
-                continue
-            except Exception:  # noqa: BLE001 - a broken loader entry is not ours to report
-                continue
-    raise PlannerError(f"{label}: cannot load the arm from {urdf}: {first}") from first
-
-
-def _path_array(entry: dict[str, Any], key: str, nq: int, label: str) -> np.ndarray:
-    """The configurations of ``entry[key]["q"]`` as (S, nq), empty if absent."""
-    section = entry.get(key)
-    q = section.get("q") if isinstance(section, dict) else None
-    if not q:
-        return np.zeros((0, nq))
-    arr = np.asarray(q, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != nq:
-        raise PlannerError(f"{label}: {key}.q must be a list of {nq}-value configurations")
-    if not np.all(np.isfinite(arr)):
-        raise PlannerError(f"{label}: {key}.q has non-finite values")
-    return arr
-
-
-def _point(value: object) -> np.ndarray | None:
-    if value is None:
-        return None
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    return arr if arr.shape == (3,) and np.all(np.isfinite(arr)) else None
-
-
-def load_arms(result: dict[str, Any]) -> list[Arm]:
-    """Load every arm of a result with its paths.
-
-    Args:
-        result: A checked ``planner.result/1`` dictionary.
-
-    Returns:
-        The arms, in result order, coloured by :data:`ARM_COLOURS`.
-
-    Raises:
-        PlannerError: An arm cannot be loaded or a path has the wrong shape.
-    """
-    arms = []
-    for i, entry in enumerate(result["robots"]):
-        robot = _load_robot(entry, i)
-        label = f"robots[{i}] ({entry.get('name', '?')})"
-        arms.append(
-            Arm(
-                name=str(entry.get("name", f"arm{i}")),
-                robot=robot,
-                colour=ARM_COLOURS[i % len(ARM_COLOURS)],
-                path=_path_array(entry, "path", robot.nq, label),
-                uncoordinated=_path_array(entry, "uncoordinated", robot.nq, label),
-                start=_point(entry.get("start")),
-                goal=_point(entry.get("goal")),
-                entry=entry,
-            )
-        )
-    return arms
-
-
-def ee_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """End-effector positions of N configurations, (N, nq) -> (N, 3) [m]."""
-    q = np.asarray(q, dtype=float).reshape(-1, robot.nq)
-    if q.shape[0] == 0:
-        return np.zeros((0, 3))
-    return robot.chain.frame_poses(q, robot.ee_joint, robot.ee_placement)[1]
-
-
-# -- distances ---------------------------------------------------------------------------
-def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Distances between segments [p0, p1] and [q0, q1], broadcast over leading axes.
-
-    The closest-point computation of Ericson (Real-Time Collision Detection,
-    5.1.9), vectorised; degenerate segments (points) and parallel segments are
-    handled.
-
-    Args:
-        p0: First end points of the first segments, shape (..., 3) [m].
-        p1: Second end points of the first segments, (..., 3) [m].
-        q0: First end points of the second segments, (..., 3) [m].
-        q1: Second end points of the second segments, (..., 3) [m].
-
-    Returns:
-        Distances, shape of the broadcast leading axes [m].
-    """
-    eps = 1e-18
-    d1 = p1 - p0
-    d2 = q1 - q0
-    r = p0 - q0
-    a = np.einsum("...i,...i->...", d1, d1)
-    e = np.einsum("...i,...i->...", d2, d2)
-    f = np.einsum("...i,...i->...", d2, r)
-    c = np.einsum("...i,...i->...", d1, r)
-    b = np.einsum("...i,...i->...", d1, d2)
-    a_small = a <= eps
-    e_small = e <= eps
-    sa = np.where(a_small, 1.0, a)
-    se = np.where(e_small, 1.0, e)
-    denom = a * e - b * b
-    par = denom <= 1e-12 * a * e
-    s = np.where(par, 0.0, np.clip((b * f - c * e) / np.where(par, 1.0, denom), 0.0, 1.0))
-    t = (b * s + f) / se
-    s = np.where(
-        t < 0.0,
-        np.clip(-c / sa, 0.0, 1.0),
-        np.where(t > 1.0, np.clip((b - c) / sa, 0.0, 1.0), s),
-    )
-    t = np.clip(t, 0.0, 1.0)
-    s = np.where(a_small, 0.0, np.where(e_small, np.clip(-c / sa, 0.0, 1.0), s))
-    t = np.where(e_small, 0.0, np.where(a_small, np.clip(f / se, 0.0, 1.0), t))
-    diff = (p0 + d1 * s[..., None]) - (q0 + d2 * t[..., None])
-    return np.sqrt(np.einsum("...i,...i->...", diff, diff))
-
-
-def _capsule_set_distance(
-    seg_a: np.ndarray, r_a: np.ndarray, seg_b: np.ndarray, r_b: np.ndarray
-) -> np.ndarray:
-    """Minimum capsule-capsule distance between two arms per step.
-
-    Args:
-        seg_a: Capsules of arm A, (T, KA, 2, 3) [m].
-        r_a: Their radii, (KA,) [m].
-        seg_b: Capsules of arm B, (T, KB, 2, 3) [m].
-        r_b: Their radii, (KB,) [m].
-
-    Returns:
-        Signed surface distance (negative: penetration), shape (T,) [m].
-    """
-    pa0, pa1 = seg_a[:, :, None, 0], seg_a[:, :, None, 1]
-    pb0, pb1 = seg_b[:, None, :, 0], seg_b[:, None, :, 1]
-    d = segment_distances(pa0, pa1, pb0, pb1) - r_a[None, :, None] - r_b[None, None, :]
-    return d.reshape(d.shape[0], -1).min(axis=1)
-
-
-def min_distance_series(arms: list[Arm], which: str = "path") -> np.ndarray:
-    """Minimum arm-arm distance at every lockstep step of loaded arms.
-
-    Args:
-        arms: Arms from :func:`load_arms`.
-        which: ``"path"`` (coordinated) or ``"uncoordinated"``.
-
-    Returns:
-        Distances, shape (T,) [m] with T the longest path; empty with fewer
-        than two arms that have a path.
-    """
-    paths = [arm.steps(which) for arm in arms]
-    idx = lockstep_indices([len(p) for p in paths])
-    have = [i for i, p in enumerate(paths) if len(p)]
-    if len(have) < 2:
-        return np.zeros(0)
-    caps = {}
-    for i in have:
-        seg, rad = arms[i].robot.capsules_in_world(paths[i][idx[:, i]])
-        caps[i] = (seg, np.asarray(rad, dtype=float))
-    out = np.full(idx.shape[0], np.inf)
-    for n, i in enumerate(have):
-        for j in have[n + 1 :]:
-            d = _capsule_set_distance(caps[i][0], caps[i][1], caps[j][0], caps[j][1])
-            out = np.minimum(out, d)
-    return out
-
-
-def lockstep_min_distance(result: dict[str, Any], which: str = "path") -> np.ndarray:
-    """Minimum arm-arm capsule distance per lockstep step of a result.
-
-    At lockstep step t every arm is at step ``min(t, len - 1)`` of its path.
-
-    Args:
-        result: A ``planner.result/1`` dictionary.
-        which: ``"path"`` (after coordination) or ``"uncoordinated"`` (before).
-
-    Returns:
-        Signed distances, shape (T,) [m] (negative where capsules overlap).
-    """
-    check_result(result)
-    return min_distance_series(load_arms(result), which)
 
 
 # -- geometry for drawing ----------------------------------------------------------------
@@ -440,6 +189,17 @@ def _set_equal_3d(ax: Any, points: np.ndarray) -> None:
     ax.set_box_aspect((1.0, 1.0, 1.0))
 
 
+def _save(fig: Any, out: Path) -> None:
+    """Write a figure as a PNG file atomically, then close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
+
+
 def _path_figure(result: dict[str, Any], arms: list[Arm], k: int, out: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
@@ -562,17 +322,20 @@ def _path_figure(result: dict[str, Any], arms: list[Arm], k: int, out: Path) -> 
     )
     ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    _save(fig, out)
 
 
 def _progress(arm: Arm, which: str, total: int) -> np.ndarray:
-    """Fraction of the joint-space path length done at every lockstep step [%]."""
+    """Fraction of the joint-space path length done at every lockstep step [%].
+
+    Joint interpolation between the steps makes this fraction linear between
+    them, so the line through the steps is the progress along the motion.
+    """
     q = arm.steps(which)
     if len(q) == 0:
         return np.full(total, np.nan)
     done = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
-    idx = np.minimum(np.arange(total), len(q) - 1)
+    idx = lockstep_indices([len(q)], total)[:, 0]
     return 100.0 * done[idx] / done[-1] if done[-1] > 0 else np.full(total, 100.0)
 
 
@@ -580,8 +343,9 @@ def _coordination_figure(result: dict[str, Any], arms: list[Arm], out: Path) -> 
     import matplotlib.pyplot as plt
 
     mm = 1e3
-    before = min_distance_series(arms, "uncoordinated")
-    after = min_distance_series(arms, "path")
+    k = COORDINATION_SAMPLES
+    before = min_distance_series(arms, "uncoordinated", k)
+    after = min_distance_series(arms, "path", k)
     clearance = clearance_of(result)
     after_label = "after coordination"
     if result.get("status") == "failed":
@@ -596,14 +360,14 @@ def _coordination_figure(result: dict[str, Any], arms: list[Arm], out: Path) -> 
         ):
             if not series.size:
                 continue
-            t = np.arange(series.size)
+            t = np.arange(series.size) / k  # lockstep time [steps]
             ax.plot(
                 t,
                 series * mm,
                 style,
                 color=colour,
                 lw=2.0,
-                label=f"{label}: min {series.min() * mm:.0f} mm",
+                label=f"{label}: min {series.min() * mm:.0f} mm along the motion",
             )
             ax.fill_between(t, series * mm, 0.0, where=series < 0, color=colour, alpha=0.18, lw=0)
         ax.axhline(0.0, color="black", lw=1.0, label="contact (0 mm)")
@@ -629,10 +393,11 @@ def _coordination_figure(result: dict[str, Any], arms: list[Arm], out: Path) -> 
             va="center",
             transform=ax.transAxes,
         )
-    ax.set_ylabel("min arm-arm distance [mm]")
+    ax.set_ylabel("min arm-arm distance\nalong the motion [mm]")
     ax.grid(True, alpha=0.3)
     ax.set_title(
-        f"Coordination over time: minimum arm-arm capsule distance\n{_title_bits(result)}",
+        "Coordination: minimum arm-arm capsule distance along the motion "
+        f"({k} samples per step)\n{_title_bits(result)}",
         fontsize=11,
     )
     total = max([len(a.path) for a in arms] + [len(a.uncoordinated) for a in arms] + [1])
@@ -651,13 +416,12 @@ def _coordination_figure(result: dict[str, Any], arms: list[Arm], out: Path) -> 
                     label=f"{arm.name} ({label})",
                 )
     ax2.set_ylabel("progress (joint-space) [%]")
-    ax2.set_xlabel("lockstep step")
+    ax2.set_xlabel("lockstep step (joint interpolation between steps)")
     ax2.set_ylim(-3, 103)
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="lower right", fontsize=8, ncol=2, framealpha=0.9)
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    _save(fig, out)
 
 
 def write_figures(result: dict[str, Any], out_dir: Path) -> list[Path]:
@@ -666,6 +430,9 @@ def write_figures(result: dict[str, Any], out_dir: Path) -> list[Path]:
     Args:
         result: A ``planner.result/1`` dictionary.
         out_dir: Folder for the figures (created if missing).
+
+    Each file is written atomically: an interrupted call leaves either the
+    previous file or none under the final name, never a truncated one.
 
     Returns:
         The files written: ``path-<robot>.png`` per arm, then ``coordination.png``.
