@@ -1,4 +1,4 @@
-"""Shared test setup.
+"""Shared test setup: the schema check of every result, and fixtures used by several files.
 
 Result schema check: every ``planner.result/1`` document that a test
 produces is validated against the published JSON Schema
@@ -19,11 +19,29 @@ from __future__ import annotations
 import json
 
 import jsonschema
+import numpy as np
 import pytest
+from cells import R1_SEED_Q, R1_START
 
 import planner.results
 import planner.results.document
 from planner.results.schema import result_schema
+from robots import load_robot, pose_from_xyz_rpy
+
+
+@pytest.fixture(scope="session")
+def r1_arm():
+    """The Table I arm with its 100 mm tool at Example 1's R1 base (turned about x by pi)."""
+    return load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [np.pi, 0, 0]))
+
+
+@pytest.fixture(scope="session")
+def r1_start_q(r1_arm):
+    """R1's start configuration of Example 1 [rad]."""
+    res = r1_arm.ik(R1_START, seed=R1_SEED_Q, restarts=0)
+    if not res.success:
+        pytest.fail(f"IK of Example 1's R1 start failed: {res}")
+    return res.q
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -8,7 +8,6 @@ key, and the hit/miss counters of a real :class:`CspaceCache`.
 import importlib
 import importlib.metadata
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -17,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import R1_SEED_Q  # noqa: E402 (Example 1, R1)
+from conftest import R1_START as START
 
 import planner
 import robots
@@ -25,22 +26,6 @@ from planner.cspace.cache import CACHE_FORMAT, CspaceCache, cspace_key
 from planner.ssv import Sphere
 from planner.world import Obstacles
 from planner.world.grid import Grid
-from robots import load_robot, pose_from_xyz_rpy
-
-SEED_Q = np.radians([180.4, 85.5, -70.1, -127.5, -84.9, -91.5])
-START = np.array([-0.403946, 0.0760782, 1.27503])
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))
-
-
-@pytest.fixture(scope="module")
-def start_q(arm):
-    res = arm.ik(START, seed=SEED_Q, restarts=0)
-    assert res.success
-    return res.q
 
 
 @pytest.fixture(scope="module")
@@ -55,10 +40,10 @@ def obstacles():
 
 
 @pytest.fixture
-def key_of(arm, grid, obstacles, start_q):
+def key_of(r1_arm, grid, obstacles, r1_start_q):
     opts = CspaceOptions()
-    rotation = arm.ee_pose(start_q)[:3, :3]
-    return lambda: cspace_key(arm, grid, obstacles, start_q, opts, rotation)
+    rotation = r1_arm.ee_pose(r1_start_q)[:3, :3]
+    return lambda: cspace_key(r1_arm, grid, obstacles, r1_start_q, opts, rotation)
 
 
 @pytest.fixture
@@ -182,15 +167,15 @@ def test_library_versions_are_the_installed_ones():
     assert v["coal"] == importlib.metadata.version("coal")
 
 
-def test_key_keeps_the_format_and_is_stable(key_of, arm, grid, obstacles, start_q):
+def test_key_keeps_the_format_and_is_stable(key_of, r1_arm, grid, obstacles, r1_start_q):
     assert CACHE_FORMAT == "cspace/3"
     a, b = key_of(), key_of()
     assert a == b and len(a) == 64 and int(a, 16) >= 0
     # the existing inputs still count
     moved = Obstacles([Sphere([-0.2, 0.3, 1.0], 0.03)])
     opts = CspaceOptions()
-    rotation = arm.ee_pose(start_q)[:3, :3]
-    assert cspace_key(arm, grid, moved, start_q, opts, rotation) != a
+    rotation = r1_arm.ee_pose(r1_start_q)[:3, :3]
+    assert cspace_key(r1_arm, grid, moved, r1_start_q, opts, rotation) != a
 
 
 def test_key_is_deterministic_across_processes(key_of, tmp_path):
@@ -203,14 +188,14 @@ from planner.cspace import CspaceOptions
 from planner.world.grid import Grid
 from planner.ssv import Sphere
 from robots import load_robot, pose_from_xyz_rpy
-arm = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))
+r1_arm = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))
 start = np.array(%r)
-q = arm.ik(start, seed=np.array(%r), restarts=0).q
+q = r1_arm.ik(start, seed=np.array(%r), restarts=0).q
 grid = Grid(tuple(start - 0.06), tuple(start + 0.06), 0.06)
 obs = Obstacles([Sphere([-0.2, 0.3, 1.0], 0.025)])
-key = cache.cspace_key(arm, grid, obs, q, CspaceOptions(), arm.ee_pose(q)[:3, :3])
+key = cache.cspace_key(r1_arm, grid, obs, q, CspaceOptions(), r1_arm.ee_pose(q)[:3, :3])
 print(json.dumps({"key": key, "source": cache.source_hash()}))
-""" % (START.tolist(), SEED_Q.tolist())
+""" % (START.tolist(), R1_SEED_Q.tolist())
     # the child imports the very packages this process runs
     same_code = os.pathsep.join(dict.fromkeys(str(r.parent) for r in cache.package_roots()))
     before = cache.source_digest(cache.source_files())
@@ -225,25 +210,25 @@ print(json.dumps({"key": key, "source": cache.source_hash()}))
         assert other["source"] in {before, after}
 
 
-def test_cache_misses_after_a_source_change(tmp_path, arm, grid, obstacles, start_q,
+def test_cache_misses_after_a_source_change(tmp_path, r1_arm, grid, obstacles, r1_start_q,
                                             monkeypatch):
     store = CspaceCache(tmp_path)
     opts = CspaceOptions()
-    a = store.get_or_build(arm, grid, obstacles, start_q, opts, None)
-    b = store.get_or_build(arm, grid, obstacles, start_q, opts, None)
+    a = store.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, None)
+    b = store.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, None)
     assert (store.misses, store.hits) == (1, 1)
     assert a.edges == b.edges and len(a) > 0
     real = cache.source_hash()
     monkeypatch.setattr(cache, "source_hash", lambda: "f" * 64)  # edited code
-    c = store.get_or_build(arm, grid, obstacles, start_q, opts, None)
+    c = store.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, None)
     assert (store.misses, store.hits) == (2, 1)
     assert c.edges == a.edges
     assert len(list(tmp_path.glob("cspace-*.npz"))) == 2
     monkeypatch.setattr(cache, "source_hash", lambda: real)  # the code restored
-    store.get_or_build(arm, grid, obstacles, start_q, opts, None)
+    store.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, None)
     assert (store.misses, store.hits) == (2, 2)
     versions = dict(cache.library_versions(), coal="0.0.1")
     monkeypatch.setattr(cache, "library_versions", lambda: versions)  # another coal
-    store.get_or_build(arm, grid, obstacles, start_q, opts, None)
+    store.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, None)
     assert (store.misses, store.hits) == (3, 2)
     assert not list(tmp_path.glob(".*"))  # no temp files left

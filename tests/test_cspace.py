@@ -1,11 +1,10 @@
-"""The collision-free Cartesian Cspace of one arm.
+"""The collision-free Cartesian Cspace of one r1_arm.
 
 Oracles: forward kinematics (Pinocchio, not the batched kernels that built
 the Cspace), coal distances between the capsules and obstacles, |det J| from
 Pinocchio, and a rebuild in another evaluation order.
 """
 
-import math
 
 import coal
 import numpy as np
@@ -17,15 +16,7 @@ from planner.search import astar
 from planner.ssv import Rectangle, Sphere
 from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid
-from robots import load_robot, pose_from_xyz_rpy
-
-SEED_Q = np.radians([180.4, 85.5, -70.1, -127.5, -84.9, -91.5])
-START = np.array([-0.403946, 0.0760782, 1.27503])
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))
+from robots import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -40,15 +31,8 @@ def grid():
 
 
 @pytest.fixture(scope="module")
-def start_q(arm):
-    res = arm.ik(START, seed=SEED_Q, restarts=0)
-    assert res.success
-    return res.q
-
-
-@pytest.fixture(scope="module")
-def cspace(arm, grid, obstacles, start_q):
-    return build_cspace(arm, grid, obstacles, start_q)
+def cspace(r1_arm, grid, obstacles, r1_start_q):
+    return build_cspace(r1_arm, grid, obstacles, r1_start_q)
 
 
 def coal_capsule(seg, radius):
@@ -92,28 +76,28 @@ def test_counts_add_up(cspace, grid):
     assert np.sum(st == 0) == len(cspace)
     for i, reason in enumerate(REMOVAL_REASONS, start=1):
         assert np.sum(st == i) == cspace.removed[reason]
-    assert cspace.removed["obstacle"] > 0  # the obstacles are in the arm's way
+    assert cspace.removed["obstacle"] > 0  # the obstacles are in the r1_arm's way
 
 
-def test_kept_nodes_reproduce_their_grid_points_within_limits(cspace, arm, grid):
+def test_kept_nodes_reproduce_their_grid_points_within_limits(cspace, r1_arm, grid):
     for node, q in zip(cspace.nodes, cspace.q, strict=True):
-        assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
-        assert np.linalg.norm(arm.ee_position(q) - grid.position(node)) <= 1e-6
+        assert np.all(q >= r1_arm.lower) and np.all(q <= r1_arm.upper)
+        assert np.linalg.norm(r1_arm.ee_position(q) - grid.position(node)) <= 1e-6
 
 
-def test_fixed_orientation_is_held(cspace, arm, start_q):
-    r0 = arm.ee_pose(start_q)[:3, :3]
+def test_fixed_orientation_is_held(cspace, r1_arm, r1_start_q):
+    r0 = r1_arm.ee_pose(r1_start_q)[:3, :3]
     for q in cspace.q[::7]:
-        assert np.linalg.norm(arm.ee_pose(q)[:3, :3] - r0) <= 1e-6
+        assert np.linalg.norm(r1_arm.ee_pose(q)[:3, :3] - r0) <= 1e-6
 
 
-def test_no_kept_node_collides_by_coal(cspace, arm, obstacles):
+def test_no_kept_node_collides_by_coal(cspace, r1_arm, obstacles):
     clearance = cspace.options.clearance
     obs = [coal_obstacle(s) for s in obstacles.shapes]
-    pairs = self_collision_pairs(arm)
+    pairs = self_collision_pairs(r1_arm)
     worst = np.inf
     for q in cspace.q[::3]:
-        seg, radii = arm.capsules_in_world(q)
+        seg, radii = r1_arm.capsules_in_world(q)
         caps = [coal_capsule(seg[k], radii[k]) for k in range(len(radii))]
         for g, t in caps:
             for go, to in obs:
@@ -123,13 +107,13 @@ def test_no_kept_node_collides_by_coal(cspace, arm, obstacles):
     assert worst >= clearance - 1e-7
 
 
-def test_obstacle_removals_really_collide(cspace, arm, obstacles, grid):
+def test_obstacle_removals_really_collide(cspace, r1_arm, obstacles, grid):
     obs = [coal_obstacle(s) for s in obstacles.shapes]
     st = np.asarray(cspace.status)[cspace.removed_flat]
     hit = cspace.removed_q[st == 1 + REMOVAL_REASONS.index("obstacle")]
     assert len(hit) > 0
     for q in hit[::5]:
-        seg, radii = arm.capsules_in_world(q)
+        seg, radii = r1_arm.capsules_in_world(q)
         d = min(
             coal_distance(*coal_capsule(seg[k], radii[k]), go, to)
             for k in range(len(radii)) for go, to in obs
@@ -137,17 +121,17 @@ def test_obstacle_removals_really_collide(cspace, arm, obstacles, grid):
         assert d < cspace.options.clearance + 1e-7
 
 
-def test_singular_nodes_have_small_determinant(arm, grid, start_q):
+def test_singular_nodes_have_small_determinant(r1_arm, grid, r1_start_q):
     # a loose threshold makes some nodes singular; they must really be below it
     opts = CspaceOptions(singularity_threshold=0.02)
-    cs = build_cspace(arm, grid, Obstacles([]), start_q, options=opts)
+    cs = build_cspace(r1_arm, grid, Obstacles([]), r1_start_q, options=opts)
     st = np.asarray(cs.status)[cs.removed_flat]
     sing = cs.removed_q[st == 1 + REMOVAL_REASONS.index("singular")]
     assert len(sing) > 0
     for q in sing:
-        assert abs(arm.jacobian_det(q)) < 0.02
+        assert abs(r1_arm.jacobian_det(q)) < 0.02
     for q in cs.q[::5]:
-        assert abs(arm.jacobian_det(q)) >= 0.02
+        assert abs(r1_arm.jacobian_det(q)) >= 0.02
 
 
 def test_edges_respect_the_joint_step_and_are_symmetric(cspace):
@@ -165,8 +149,8 @@ def test_edges_respect_the_joint_step_and_are_symmetric(cspace):
             assert cspace.heuristic(node, nb) <= cost
 
 
-def test_same_cspace_whatever_the_construction_order(cspace, arm, grid, obstacles, start_q):
-    other = build_cspace(arm, grid, obstacles, start_q, order_seed=7)
+def test_same_cspace_whatever_the_construction_order(cspace, r1_arm, grid, obstacles, r1_start_q):
+    other = build_cspace(r1_arm, grid, obstacles, r1_start_q, order_seed=7)
     assert len(other) == len(cspace)
     order_a = np.lexsort(cspace.nodes.T)
     order_b = np.lexsort(other.nodes.T)
@@ -176,8 +160,8 @@ def test_same_cspace_whatever_the_construction_order(cspace, arm, grid, obstacle
     assert other.removed == cspace.removed
 
 
-def test_search_runs_on_the_cspace(cspace, arm, grid):
-    start = tuple(int(v) for v in grid.near(arm.ee_position(cspace.start_q))[0])
+def test_search_runs_on_the_cspace(cspace, r1_arm, grid):
+    start = tuple(int(v) for v in grid.near(r1_arm.ee_position(cspace.start_q))[0])
     assert start in cspace
     seen, todo = {start}, [start]
     while todo:
@@ -195,11 +179,11 @@ def test_search_runs_on_the_cspace(cspace, arm, grid):
     assert res.cost >= cspace.heuristic(start, goal) - 1e-12
 
 
-def test_cache_round_trip_and_invalidation(tmp_path, arm, grid, obstacles, start_q, cspace):
+def test_cache_round_trip_and_invalidation(tmp_path, r1_arm, grid, obstacles, r1_start_q, cspace):
     cache = CspaceCache(tmp_path)
     opts = cspace.options
-    a = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
-    b = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    a = cache.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, cspace.rotation)
+    b = cache.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, cspace.rotation)
     assert (cache.misses, cache.hits) == (1, 1)
     np.testing.assert_array_equal(a.nodes, b.nodes)
     np.testing.assert_array_equal(a.q, b.q)
@@ -207,7 +191,7 @@ def test_cache_round_trip_and_invalidation(tmp_path, arm, grid, obstacles, start
     node = tuple(int(v) for v in a.nodes[0])
     assert a.neighbors(node) == b.neighbors(node)
     moved = Obstacles(list(obstacles.shapes[:-1]) + [Sphere([0.0, 0.3, 1.0], 0.03)])
-    c = cache.get_or_build(arm, grid, moved, start_q, opts, cspace.rotation)
+    c = cache.get_or_build(r1_arm, grid, moved, r1_start_q, opts, cspace.rotation)
     assert cache.misses == 2
     assert c.removed != a.removed or not np.array_equal(c.nodes, a.nodes)
     assert len(list(tmp_path.glob("*.npz"))) == 2
@@ -248,18 +232,18 @@ def test_urdf_collision_model_on_ur5():
         assert d >= mesh.options.clearance - 1e-7
 
 
-def test_corrupt_or_unwritable_cache_never_costs_the_plan(tmp_path, arm, grid, obstacles,
-                                                           start_q, cspace, capsys):
+def test_corrupt_or_unwritable_cache_never_costs_the_plan(tmp_path, r1_arm, grid, obstacles,
+                                                           r1_start_q, cspace, capsys):
     cache = CspaceCache(tmp_path)
     opts = cspace.options
-    a = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    a = cache.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, cspace.rotation)
     (entry,) = tmp_path.glob("*.npz")
     entry.write_bytes(b"not a zip file")
-    b = cache.get_or_build(arm, grid, obstacles, start_q, opts, cspace.rotation)
+    b = cache.get_or_build(r1_arm, grid, obstacles, r1_start_q, opts, cspace.rotation)
     assert cache.misses == 2 and b.edges == a.edges
     blocked = tmp_path / "file"
     blocked.write_text("x")
-    c = CspaceCache(blocked / "sub").get_or_build(arm, grid, obstacles, start_q, opts,
+    c = CspaceCache(blocked / "sub").get_or_build(r1_arm, grid, obstacles, r1_start_q, opts,
                                                    cspace.rotation)
     assert c.edges == a.edges
     assert "cache not written" in capsys.readouterr().err
