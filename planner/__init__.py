@@ -15,20 +15,40 @@ Typical use::
     result.to_json()
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from planner._version import __version__ as __version__
-from planner.coordination import ALGORITHMS, plan, prepare_cell
-from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
-from planner.results import ArmPath, ArmPlan, PlanResult, table_ii
-from planner.ssv import Capsule, Rectangle, Sphere
-from planner.world.grid import Grid
-from planner.world.scenario import (
-    Obstacle,
-    PlannerOptions,
-    RobotSpec,
-    Scenario,
-    builtin_scenarios,
-    load_scenario,
-)
+
+#: Public names and the module that defines each. They are imported on first use
+#: (PEP 562), so ``import planner`` and the ``ssvplan`` command start at once and
+#: an interrupt is handled by the command from its first moment.
+_EXPORTS = {
+    "ALGORITHMS": "planner.coordination",
+    "plan": "planner.coordination",
+    "prepare_cell": "planner.coordination",
+    "GeometryError": "planner.errors",
+    "NoPathFound": "planner.errors",
+    "PlannerError": "planner.errors",
+    "ScenarioError": "planner.errors",
+    "SearchError": "planner.errors",
+    "ArmPath": "planner.results",
+    "ArmPlan": "planner.results",
+    "PlanResult": "planner.results",
+    "table_ii": "planner.results",
+    "Capsule": "planner.ssv",
+    "Rectangle": "planner.ssv",
+    "Sphere": "planner.ssv",
+    "Grid": "planner.world.grid",
+    "Obstacle": "planner.world.scenario",
+    "PlannerOptions": "planner.world.scenario",
+    "RobotSpec": "planner.world.scenario",
+    "Scenario": "planner.world.scenario",
+    "builtin_scenarios": "planner.world.scenario",
+    "load_scenario": "planner.world.scenario",
+}
 
 __all__ = [
     "ALGORITHMS",
@@ -54,3 +74,34 @@ __all__ = [
     "prepare_cell",
     "table_ii",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's module on first use."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planner' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    """The public names, for completion."""
+    return sorted(set(globals()) | set(_EXPORTS))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from planner.coordination import ALGORITHMS, plan, prepare_cell
+    from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
+    from planner.results import ArmPath, ArmPlan, PlanResult, table_ii
+    from planner.ssv import Capsule, Rectangle, Sphere
+    from planner.world.grid import Grid
+    from planner.world.scenario import (
+        Obstacle,
+        PlannerOptions,
+        RobotSpec,
+        Scenario,
+        builtin_scenarios,
+        load_scenario,
+    )

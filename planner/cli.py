@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 from collections.abc import Sequence
-
-import numpy as np
 
 from planner._version import __version__
 from planner.errors import PlannerError
@@ -15,6 +15,8 @@ __all__ = ["main"]
 
 
 def _robot_table(name: str, ee_frame: str | None, ssv: bool) -> str:
+    import numpy as np
+
     from robots import load_robot
 
     robot = load_robot(name, ee_frame=ee_frame)
@@ -66,10 +68,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from planner.coordination import plan, prepare_cell
     from planner.cspace.cache import CspaceCache
     from planner.files import write_json_atomic, write_text_atomic
+    from planner.output.out_dir import OutDir, check_out_dir
     from planner.progress import Progress
     from planner.results import table_ii
     from planner.world.scenario import load_scenario
 
+    out = check_out_dir(args.out) if args.out else None  # bad output is bad input: first
     scn = load_scenario(args.scenario)
     progress = Progress(enabled=not args.quiet)
     log = (lambda line: print(line, file=sys.stderr)) if args.verbose else None
@@ -80,36 +84,42 @@ def _cmd_run(args: argparse.Namespace) -> int:
         results = [plan(scn, a, cell=cell, progress=progress, log=log) for a in algos]
     finally:
         progress.close()
-    out = Path(args.out) if args.out else None
     text = table_ii(results)
     print(text)
     if out is not None:
-        written = []
+        od = _RUN.out = OutDir(out)
         for a, res in zip(algos, results, strict=True):
-            written.append(write_json_atomic(out / f"result-{a}.json", res.to_json()))
-        written.append(write_text_atomic(out / "table2.txt", text + "\n"))
+            od.wrote(write_json_atomic(od.path(f"result-{a}.json"), res.to_json()))
+        od.wrote(write_text_atomic(od.path("table2.txt"), text + "\n"))
         if not args.no_figures:
-            written += _figures(results, out)
-        print("wrote " + ", ".join(str(p) for p in written))
+            _figures(results, od)
+        od.finish()
+        print("wrote " + ", ".join(str(p) for p in od.written))
     bad = [r for r in results if not r.ok]
     for r in bad:
         print(f"ssvplan: {r.algorithm}: coordination failed: {r.failure.message}", file=sys.stderr)
     return 1 if bad else 0
 
 
-def _figures(results: list, out: object) -> list:
-    try:
-        from planner.output.figures import write_figures
-        from planner.output.viewer import write_html
-    except ImportError:  # pragma: no cover - optional parts missing
-        return []
-    written = []
-    res = results[0]
-    data = res.to_json()
-    sub = out / "figures"
-    written += write_figures(data, sub)
-    written.append(write_html(data, out / "view.html"))
-    return written
+def _figures(results: list, od: object) -> None:
+    from planner.output.figures import figure_names, write_figures
+    from planner.output.viewer import write_html
+
+    data = results[0].to_json()
+    for name in figure_names([r["name"] for r in data["robots"]]):
+        od.path(f"figures/{name}")
+    for path in write_figures(data, od.root / "figures"):
+        od.wrote(path)
+    od.wrote(write_html(data, od.path("view.html")))
+
+
+class _RunState:
+    """What the running command has written, for the line printed on an interrupt."""
+
+    out: object | None = None
+
+
+_RUN = _RunState()
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -182,7 +192,37 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``ssvplan``; return the exit status."""
+    """Run ``ssvplan``; return the exit status.
+
+    Exit status: 0 done; 1 coordination failed (results written); 2 bad input
+    (one line on stderr, nothing written); 130 interrupted (Ctrl-C: one line
+    saying which complete files were kept); 141 stdout closed early (a pipe).
+    """
+    _RUN.out = None
+    previous = signal.getsignal(signal.SIGINT)
+    interrupted = _Interrupt()
+    try:
+        signal.signal(signal.SIGINT, interrupted)
+    except ValueError:  # not the main thread: keep Python's default handler
+        previous = None
+    try:
+        return _main(argv)
+    except BaseException as exc:  # noqa: BLE001 - every interrupt ends the same way
+        if interrupted.hit or _caused_by(exc, KeyboardInterrupt):
+            print(f"ssvplan: interrupted; {_kept()}", file=sys.stderr)
+            return 130
+        if _caused_by(exc, BrokenPipeError):
+            # the reader went away (ssvplan robot ... | head): stop quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return 141
+        raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args, rest = parser.parse_known_args(argv)
@@ -194,17 +234,53 @@ def main(argv: Sequence[str] | None = None) -> int:
             return args.func(args, rest)
         if rest:
             parser.error(f"unrecognized arguments: {' '.join(rest)}")
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler of main()
+        return status
     except PlannerError as exc:
         print(f"ssvplan: error: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:  # noqa: BLE001 - robots errors are reported the same way
+    except Exception as exc:
         from robots import RobotError
 
         if isinstance(exc, RobotError):
             print(f"ssvplan: error: {exc}", file=sys.stderr)
             return 2
         raise
+
+
+class _Interrupt:
+    """SIGINT handler: remember the interrupt, then raise KeyboardInterrupt as Python does.
+
+    Remembering it matters because an interrupt that lands inside library code
+    (matplotlib's class creation, say) can surface as another exception type.
+    """
+
+    def __init__(self) -> None:
+        self.hit = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.hit = True
+        raise KeyboardInterrupt
+
+
+def _caused_by(exc: BaseException | None, kind: type[BaseException]) -> bool:
+    """Whether ``exc`` or anything in its cause/context chain is a ``kind``."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _kept() -> str:
+    od = _RUN.out
+    if od is None or not od.written:
+        return "no output file was written"
+    names = ", ".join(p.name for p in od.written)
+    return f"kept {len(od.written)} complete files in {od.root} ({names})"
 
 
 if __name__ == "__main__":

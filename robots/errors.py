@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterable
 
 __all__ = [
@@ -23,20 +24,25 @@ class UnknownRobot(RobotError, KeyError):
 
     Attributes:
         name: The name that was asked for.
-        known: The valid names.
+        known: Every name that is accepted.
+        arms: The accepted names that are arms ssvplan plans (a kinematic
+            chain with a known end-effector frame), listed in the message.
     """
 
-    def __init__(self, name: str, known: Iterable[str]) -> None:
+    def __init__(self, name: str, known: Iterable[str], arms: Iterable[str] = ()) -> None:
         """Store the name and the valid choices."""
         self.name = name
         self.known = tuple(sorted(known))
+        self.arms = tuple(sorted(arms)) or self.known
         super().__init__(name)
 
     def __str__(self) -> str:
-        """Say what is valid."""
+        """Say what is valid, and the closest names."""
+        close = difflib.get_close_matches(self.name, self.known, n=3, cutoff=0.5)
+        hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
         return (
-            f"unknown robot {self.name!r}: not a URDF file and not a known name; "
-            f"known names: {', '.join(self.known)}"
+            f"unknown robot {self.name!r}{hint}: not a URDF file and not a known name; "
+            f"arms: {', '.join(self.arms)} (or a path to a .urdf file)"
         )
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .errors import UnknownRobot
 
-__all__ = ["RobotSource", "builtin_names", "known_names", "resolve"]
+__all__ = ["RobotSource", "arm_names", "builtin_names", "known_names", "resolve"]
 
 #: Built-in arms: name -> (URDF file in ``urdf/``, default end-effector frame).
 BUILTIN = {
@@ -84,6 +84,16 @@ def _erd_package_dirs() -> tuple[str, ...]:
     return (str(root.resolve().parent.parent), str(root.resolve()))
 
 
+def arm_names() -> tuple[str, ...]:
+    """The arms ssvplan plans by name: built-in ones and example-robot-data's arms.
+
+    example-robot-data also ships hands, humanoids and quadrupeds; they load by
+    name too, but only these arms have a known end-effector frame (:data:`ERD_EE`).
+    """
+    erd = set(_erd_names())
+    return builtin_names() + tuple(sorted(n for n in ERD_EE if n in erd))
+
+
 def known_names() -> tuple[str, ...]:
     """Every name :func:`resolve` accepts (built-in and example-robot-data)."""
     return builtin_names() + _erd_names()
@@ -132,4 +142,4 @@ def resolve(name_or_path: str | os.PathLike, *, relative_to: Path | None = None)
         # a URDF of a built-in or example-robot-data arm keeps its usual ee frame
         ee = next((e for n, (f, e) in BUILTIN.items() if _urdf_dir() / f == path), None)
         return RobotSource(path.stem, path, tuple(dirs), ee)
-    raise UnknownRobot(text, builtin_names() + erd)
+    raise UnknownRobot(text, builtin_names() + erd, arm_names())

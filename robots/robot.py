@@ -14,6 +14,7 @@ import pinocchio as pin
 from .capsules import LinkCapsule
 from .chain import SUPPORTED_JOINTS, Chain
 from .errors import FrameNotFound, RobotError, UnsupportedJoint, URDFError
+from .native_stderr import captured_stderr
 from .registry import RobotSource, resolve
 
 __all__ = ["IKResult", "Robot", "load_robot", "pose_from_xyz_rpy"]
@@ -65,14 +66,22 @@ class _Description:
     """What is shared by every instance of one URDF: models, capsules, pairs."""
 
     def __init__(self, source: RobotSource, ee_frame: str | None) -> None:
+        if source.urdf.is_dir():
+            raise URDFError(source.urdf, "is a folder, not a URDF file")
         if not source.urdf.is_file():
             raise URDFError(source.urdf, "no such file")
         try:
-            model, geom, _ = pin.buildModelsFromUrdf(
-                str(source.urdf), list(source.package_dirs)
-            )
+            with captured_stderr() as noise:
+                model, geom, _ = pin.buildModelsFromUrdf(
+                    str(source.urdf), list(source.package_dirs)
+                )
         except (RuntimeError, ValueError, OSError) as exc:
-            raise URDFError(source.urdf, f"cannot be read by Pinocchio: {exc}") from exc
+            said = noise.summary()
+            raise URDFError(
+                source.urdf,
+                "cannot be read by Pinocchio: " + " ".join(str(exc).split())
+                + (f" (the URDF parser said: {said})" if said else ""),
+            ) from exc
         self.source = source
         frames = [f.name for f in model.frames]
         ee = ee_frame or source.ee_frame or model.frames[len(model.frames) - 1].name

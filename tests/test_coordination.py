@@ -727,7 +727,9 @@ def test_cli_run_both_writes_the_contract(tmp_path: Path, swap: Run,
     assert "No. of replanning episodes" in printed
     names = sorted(p.name for p in out.iterdir())
     assert "result-lpa.json" in names and "result-astar.json" in names
-    assert not [n for n in names if n.startswith(".") or n.endswith(".tmp")], names
+    # no temporary file is left; the one hidden file is the run's manifest (issue 15)
+    assert not [n for n in names if n.endswith(".tmp") or ".tmp." in n], names
+    assert [n for n in names if n.startswith(".")] == [".ssvplan-manifest.json"]
     assert not (out / "figures").exists() and not (out / "view.html").exists()
     toml = swap.toml
     for algo, label in (("lpa", "lpa*"), ("astar", "a*")):

@@ -133,3 +133,16 @@ def test_the_layer_check_can_fail() -> None:
         "robots/upward.py:1 imports planner.world (robots never imports planner)"
     ]
 
+
+
+def test_the_lazy_public_api_is_complete() -> None:
+    import importlib
+
+    import planner
+
+    assert sorted(planner._EXPORTS) == sorted(planner.__all__)
+    for name in planner.__all__:
+        module = importlib.import_module(planner._EXPORTS[name])
+        assert getattr(planner, name) is getattr(module, name)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        planner.nope  # noqa: B018

@@ -7,7 +7,9 @@
 2. :func:`_collision_bodies`: the arms' collision bodies, and no obstacle
    overlapping a base;
 3. :func:`_start_configurations`: the start configurations (given, or by IK),
-   collision-free and apart from each other;
+   collision-free and apart from each other; then :func:`_check_goals`: every
+   goal inside the grid and reachable (and, given as joints, collision-free
+   and apart), all before the first Cspace is built;
 4. :func:`_build_cspaces`: one Cspace per arm (from the disk cache when one
    is given);
 5. :func:`_connect_ends`: the goal configurations, and the grid nodes that
@@ -147,6 +149,7 @@ def prepare_cell(
     robots = _load_arms(scn)
     bodies = _collision_bodies(scn, robots, obstacles)
     start_q, rotations = _start_configurations(scn, robots, bodies, obstacles)
+    _check_goals(scn, robots, bodies, obstacles, start_q, rotations)
     t1 = time.perf_counter()
     cspaces = _build_cspaces(scn, robots, obstacles, start_q, rotations, progress, cache)
     t2 = time.perf_counter()
@@ -261,6 +264,50 @@ def _start_by_ik(scn: Scenario, fld: str, spec: RobotSpec, robot: Robot,
                    + (", with the given orientation_rpy" if rot is not None else "")
                    + ")")
     return res.q
+
+
+def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
+                 obstacles: Obstacles, start_q: list[np.ndarray],
+                 rotations: list[np.ndarray | None]) -> None:
+    """What can be known of every goal before any Cspace is built.
+
+    A goal position must lie inside the grid and be reachable (IK from the
+    start configuration, then from pseudo-random seeds); a goal given in
+    joints must also be collision-free, and such goals apart from each other.
+    The configuration the plan uses is solved again after the Cspace exists,
+    seeded on the Cspace's own IK branch (:func:`_goal_by_ik`).
+    """
+    clearance = scn.planner.clearance
+    joint_goals: dict[int, np.ndarray] = {}
+    for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
+        fld = f"robot[{i}]"
+        if spec.goal_q is not None:
+            qg = np.asarray(spec.goal_q, dtype=float)
+            gpos = robot.ee_position(qg)
+            joint_goals[i] = qg
+        elif spec.goal is None:  # the scenario loader demands one of the two
+            raise _err(scn, f"{fld}.goal", "missing (give goal or goal_q_deg)")
+        else:
+            gpos = np.asarray(spec.goal, dtype=float)
+        if not scn.grid.inside(gpos):
+            raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
+                       f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
+        if spec.goal_q is not None:
+            m = node_margins(bodies[i], qg, obstacles, clearance)[0]
+            if m.min() < 0:
+                raise _err(scn, f"{fld}.goal_q_deg", _collision_text(bodies[i], m))
+            continue
+        res = robot.ik(gpos, rotation=rotations[i], seed=start_q[i], restarts=8)
+        if not res.success:
+            raise _err(scn, f"{fld}.goal",
+                       f"{list(spec.goal)} is unreachable for {spec.arm!r} at this base"
+                       f" (IK residual {res.position_error * 1e3:.1f} mm"
+                       + (", with the fixed end-effector orientation"
+                          if rotations[i] is not None else "") + ")")
+    if len(joint_goals) > 1:
+        idx = sorted(joint_goals)
+        _check_arms_apart(scn, [bodies[i] for i in idx], [joint_goals[i] for i in idx],
+                          clearance, "goal", [scn.robots[i].name for i in idx], idx)
 
 
 # -- stage 4: Cspaces ------------------------------------------------------------------
@@ -385,12 +432,15 @@ def _collision_text(bodies: ArmBodies, margins: np.ndarray) -> str:
 
 
 def _check_arms_apart(scn: Scenario, bodies: list[ArmBodies], qs: list[np.ndarray],
-                      clearance: float, end: str) -> None:
+                      clearance: float, end: str, names: list[str] | None = None,
+                      index: list[int] | None = None) -> None:
+    names = [r.name for r in scn.robots] if names is None else names
+    index = list(range(len(bodies))) if index is None else index
     for a in range(len(bodies)):
         for b in range(a + 1, len(bodies)):
             d = bodies_distances(bodies[a], qs[a][None], bodies[b], qs[b][None])
             if d.min() < clearance:
-                raise _err(scn, f"robot[{b}].{end}",
-                           f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at "
+                raise _err(scn, f"robot[{index[b]}].{end}",
+                           f"arms {names[a]!r} and {names[b]!r} overlap at "
                            f"their {end} configurations (distance {d.min() * 1e3:.1f} mm < "
                            f"clearance {clearance * 1e3:.1f} mm)")

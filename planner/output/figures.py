@@ -45,6 +45,7 @@ __all__ = [
     "COORDINATION_SAMPLES",
     "Arm",
     "ee_positions",
+    "figure_names",
     "file_stem",
     "load_arms",
     "lockstep_min_distance",
@@ -448,16 +449,25 @@ def write_figures(result: dict[str, Any], out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    used: set[str] = set()
-    for k, arm in enumerate(arms):
-        stem = file_stem(arm.name)
-        if stem in used:
-            stem = f"{stem}-{k}"
-        used.add(stem)
-        path = out_dir / f"path-{stem}.png"
+    *paths, coordination = figure_names([arm.name for arm in arms])
+    for k, name in enumerate(paths):
+        path = out_dir / name
         _path_figure(result, arms, k, path)
         written.append(path)
-    path = out_dir / "coordination.png"
+    path = out_dir / coordination
     _coordination_figure(result, arms, path)
     written.append(path)
     return written
+
+
+def figure_names(arm_names: list[str]) -> list[str]:
+    """The file names :func:`write_figures` uses: ``path-<arm>.png`` each, ``coordination.png``."""
+    names: list[str] = []
+    used: set[str] = set()
+    for k, name in enumerate(arm_names):
+        stem = file_stem(name)
+        if stem in used:
+            stem = f"{stem}-{k}"
+        used.add(stem)
+        names.append(f"path-{stem}.png")
+    return names + ["coordination.png"]
