@@ -18,7 +18,7 @@ Typical use::
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from planner._version import __version__ as __version__
 
@@ -90,18 +90,3 @@ def __dir__() -> list[str]:
     """The public names, for completion."""
     return sorted(set(globals()) | set(_EXPORTS))
 
-
-if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
-    from planner.coordination import ALGORITHMS, plan, prepare_cell
-    from planner.errors import GeometryError, NoPathFound, PlannerError, ScenarioError, SearchError
-    from planner.results import ArmPath, ArmPlan, PlanResult, table_ii
-    from planner.ssv import Capsule, Rectangle, Sphere
-    from planner.world.grid import Grid
-    from planner.world.scenario import (
-        Obstacle,
-        PlannerOptions,
-        RobotSpec,
-        Scenario,
-        builtin_scenarios,
-        load_scenario,
-    )

@@ -65,6 +65,11 @@ class CellArm:
     goal_node: Node
 
 
+def _per_arm(name: str, doc: str) -> property:
+    """A read-only view of one :class:`CellArm` field across the arms, as a tuple."""
+    return property(lambda self: tuple(getattr(a, name) for a in self.arms), doc=doc)
+
+
 @dataclass(frozen=True)
 class Cell:
     """The prepared cell: every arm with its Cspace and end configurations.
@@ -81,40 +86,13 @@ class Cell:
     obstacles: Obstacles
     timing: dict[str, float]
 
-    @property
-    def robots(self) -> tuple[Robot, ...]:
-        """The arms at their bases."""
-        return tuple(a.robot for a in self.arms)
-
-    @property
-    def bodies(self) -> tuple[ArmBodies, ...]:
-        """The arms' collision bodies."""
-        return tuple(a.bodies for a in self.arms)
-
-    @property
-    def cspaces(self) -> tuple[ArmCspace, ...]:
-        """The arms' Cspaces."""
-        return tuple(a.cspace for a in self.arms)
-
-    @property
-    def start_q(self) -> tuple[np.ndarray, ...]:
-        """The start configurations [rad]."""
-        return tuple(a.start_q for a in self.arms)
-
-    @property
-    def goal_q(self) -> tuple[np.ndarray, ...]:
-        """The goal configurations [rad]."""
-        return tuple(a.goal_q for a in self.arms)
-
-    @property
-    def start_node(self) -> tuple[Node, ...]:
-        """The grid nodes joined to the starts."""
-        return tuple(a.start_node for a in self.arms)
-
-    @property
-    def goal_node(self) -> tuple[Node, ...]:
-        """The grid nodes joined to the goals."""
-        return tuple(a.goal_node for a in self.arms)
+    robots = _per_arm("robot", "The arms at their bases.")
+    bodies = _per_arm("bodies", "The arms' collision bodies.")
+    cspaces = _per_arm("cspace", "The arms' Cspaces.")
+    start_q = _per_arm("start_q", "The start configurations [rad].")
+    goal_q = _per_arm("goal_q", "The goal configurations [rad].")
+    start_node = _per_arm("start_node", "The grid nodes joined to the starts.")
+    goal_node = _per_arm("goal_node", "The grid nodes joined to the goals.")
 
 
 def _err(scn: Scenario, fld: str, msg: str) -> ScenarioError:
