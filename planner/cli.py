@@ -81,7 +81,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     algos = ["lpa", "astar"] if args.algorithm == "both" else [args.algorithm]
     try:
         cell = prepare_cell(scn, progress=progress, cache=cache)
-        results = [plan(scn, a, cell=cell, progress=progress, log=log) for a in algos]
+        results = [plan(scn, a, cell=cell, progress=progress, log=log,
+                        coordination=args.coordination) for a in algos]
     finally:
         progress.close()
     text = table_ii(results)
@@ -166,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--algorithm", choices=["lpa", "astar", "both"], default="lpa",
                    help="phase-2 replanning: LPA* (incremental), A* from scratch, or both")
+    p.add_argument("--coordination", choices=["paper", "schedule", "auto"], default=None,
+                   help="paper: remove and replan (lockstep); schedule: arms wait along their "
+                   "paths; auto: paper, then schedule (default: the scenario's, else auto)")
     p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
                    "figures and view.html here")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and HTML view")
@@ -205,8 +209,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, interrupted)
     except ValueError:  # not the main thread: keep Python's default handler
         previous = None
+    hook = sys.unraisablehook
+    sys.unraisablehook = interrupted.unraisable
     try:
-        return _main(argv)
+        status = _main(argv)
+        if interrupted.hit:  # swallowed where Python cannot raise (a weakref callback)
+            print(f"ssvplan: interrupted; {_kept()}", file=sys.stderr)
+            return 130
+        return status
     except BaseException as exc:  # noqa: BLE001 - every interrupt ends the same way
         if interrupted.hit or _caused_by(exc, KeyboardInterrupt):
             print(f"ssvplan: interrupted; {_kept()}", file=sys.stderr)
@@ -218,6 +228,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 141
         raise
     finally:
+        if not interrupted.hit:  # after an interrupt, stay quiet through interpreter shutdown
+            sys.unraisablehook = hook
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
 
@@ -262,6 +274,13 @@ class _Interrupt:
     def __call__(self, signum: int, frame: object) -> None:
         self.hit = True
         raise KeyboardInterrupt
+
+    def unraisable(self, info: object) -> None:
+        """An interrupt raised where Python can only print it ("Exception ignored in"): quiet."""
+        if isinstance(getattr(info, "exc_value", None), KeyboardInterrupt):
+            self.hit = True
+            return
+        sys.__unraisablehook__(info)
 
 
 def _caused_by(exc: BaseException | None, kind: type[BaseException]) -> bool:

@@ -158,9 +158,9 @@ def test_sigint_gives_130_one_line_and_only_complete_files(tmp_path, delay) -> N
     if rc == 0:  # finished before the signal: nothing to check but the files
         assert (out / "view.html").is_file()
     else:
-        assert rc == 130, err
+        assert rc == 130, f"exit {rc}: {err}"
         lines = [ln for ln in err.splitlines() if ln.strip()]
-        assert len(lines) == 1 and lines[0].startswith("ssvplan: interrupted;"), err
+        assert len(lines) == 1 and lines[0].startswith("ssvplan: interrupted;"), repr(err)
     if out.exists():
         for p in out.rglob("*"):
             if p.is_file():

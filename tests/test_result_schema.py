@@ -106,10 +106,22 @@ def test_failed_result_validates(failed: planner.PlanResult) -> None:
     assert violations(as_file(doc)) == []
 
 
+def test_coordination_keys_are_described(documents: dict) -> None:
+    doc = as_file(documents["example1", "lpa"])
+    assert doc["coordination"] == "paper" and doc["makespan_ticks"] >= 1
+    for bad in ({"coordination": "lockstep"}, {"makespan_ticks": -1},
+                {"dependencies": [{"robot": "R2", "depart": 1}]}):
+        broken = {**doc, **bad}
+        assert violations(broken), bad
+    row = doc["robots"][0]["path"]
+    broken = as_file(doc)
+    broken["robots"][0]["path"] = {**row, "tick_waypoint": [-1]}
+    assert violations(broken)
+
+
 def test_keys_added_by_later_formats_are_allowed(documents: dict) -> None:
     doc = as_file(documents["example1", "lpa"])
-    doc["coordination"] = "lockstep"
-    doc["makespan_ticks"] = 42
+    doc["cycle_time_s"] = 4.2
     doc["robots"][0]["trajectory"] = {"t": [0.0, 0.1], "q": doc["robots"][0]["path"]["q"][:2]}
     doc["robots"][0]["dependencies"] = []
     doc["robots"][1]["metrics"]["waits"] = 3

@@ -367,7 +367,7 @@ def test_scenario_in_code_plans_like_toml() -> None:
         name="small",
         description="coarse two-arm swap with one ball",
         grid=Grid((0.4, -0.3, 0.8), (1.1, 0.3, 1.2), 0.1),
-        planner=PlannerOptions(clearance=0.005, max_episodes=30),
+        planner=PlannerOptions(clearance=0.005, max_episodes=30, coordination="paper"),
         robots=(
             RobotSpec(name="R1", arm="six_axis_arm_tool", base_xyz=(0.0, 0.0, 0.0),
                       base_rpy=(pi, 0.0, 0.0), orientation_rpy=(0.0, pi / 2, 0.0),

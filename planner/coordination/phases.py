@@ -26,11 +26,12 @@ from collections.abc import Callable
 from planner.coordination.cell import Cell, CellArm, ProgressFn, prepare_cell
 from planner.coordination.collisions import Collision, first_collision
 from planner.coordination.paths import arm_path
+from planner.coordination.timing import lockstep_dependencies, schedule_method
 from planner.cspace import ArmCspace
 from planner.errors import NoPathFound, PlannerError, ScenarioError
 from planner.results import ArmPath, ArmPlan, CoordinationFailure, PlanResult, lockstep_step
 from planner.search import LPAStar, SearchResult, astar
-from planner.world.scenario import Scenario
+from planner.world.scenario import AUTO_PAPER_EPISODES, COORDINATION_METHODS, Scenario
 
 __all__ = ["ALGORITHMS", "plan"]
 
@@ -80,6 +81,7 @@ def plan(
     progress: ProgressFn | None = None,
     log: Callable[[str], None] | None = None,
     cache: object | None = None,
+    coordination: str | None = None,
 ) -> PlanResult:
     """Plan coordinated paths for every arm of a scenario.
 
@@ -92,6 +94,9 @@ def plan(
         progress: ``progress(label, done, total)`` for progress bars.
         log: Called with one line per episode (``--verbose``).
         cache: A :class:`planner.cspace.cache.CspaceCache`, or None.
+        coordination: ``"paper"``, ``"schedule"`` or ``"auto"``; None: the
+            scenario's ``[planner] coordination`` (see
+            :class:`planner.world.scenario.PlannerOptions`).
 
     Returns:
         The result; ``status`` is ``"failed"`` (with ``failure``) when phase 2
@@ -103,6 +108,10 @@ def plan(
     """
     if algorithm not in ALGORITHMS:
         raise PlannerError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+    method = scenario.planner.coordination if coordination is None else coordination
+    if method not in COORDINATION_METHODS:
+        raise PlannerError(f"unknown coordination {method!r}; valid: "
+                           f"{', '.join(COORDINATION_METHODS)}")
     if cell is None:
         cell = prepare_cell(scenario, progress=progress, cache=cache)
     elif not _same_cell(cell.scenario, scenario):
@@ -114,11 +123,27 @@ def plan(
     t0 = time.perf_counter()
     planners, phase1 = _phase1(scn, cell, algorithm)
     t1 = time.perf_counter()
-    paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log)
+    timed = None
+    used = "paper"
+    if method in ("paper", "auto"):
+        cap = scn.planner.max_episodes if method == "paper" else min(
+            scn.planner.max_episodes, AUTO_PAPER_EPISODES)
+        paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap)
+        if failure is None:
+            timed = lockstep_dependencies(scn, cell, paths)
+    if method == "schedule" or (method == "auto" and failure is not None):
+        if method == "auto":  # start again from the phase-1 paths, nothing removed
+            if log is not None:
+                log(f"auto: the paper's method failed ({failure.reason}); scheduling instead")
+            planners, phase1 = _phase1(scn, cell, algorithm)
+        used = "schedule"
+        timed, paths, episodes, failure = schedule_method(scn, cell, planners, phase1,
+                                                          progress, log)
     t2 = time.perf_counter()
+    final = list(timed.paths) if timed is not None else paths
     arms = tuple(
         _arm_plan(arm, planner, path, alone)
-        for arm, planner, path, alone in zip(cell.arms, planners, paths, phase1, strict=True)
+        for arm, planner, path, alone in zip(cell.arms, planners, final, phase1, strict=True)
     )
     timing = dict(cell.timing)
     timing.update({"phase1_s": t1 - t0, "phase2_s": t2 - t1})
@@ -126,7 +151,11 @@ def plan(
         scenario=scn, algorithm=ALGORITHMS[algorithm],
         status="coordinated" if failure is None else "failed",
         arms=arms, episodes=episodes, failure=failure, timing=timing,
-        clearance=scn.planner.clearance,
+        clearance=scn.planner.clearance, coordination=used,
+        makespan_ticks=timed.makespan_ticks if timed else max(len(p.q) for p in final) - 1,
+        dependencies=timed.dependencies if timed else (),
+        nominal_satisfies_dependencies=timed.nominal_satisfies_dependencies if timed else False,
+        delay_robust=timed.delay_robust if timed else False,
     )
 
 
@@ -151,7 +180,7 @@ def _phase1(scn: Scenario, cell: Cell,
 
 def _phase2(
     scn: Scenario, cell: Cell, planners: list[_Replanner], phase1: list[ArmPath],
-    progress: ProgressFn | None, log: Callable[[str], None] | None,
+    progress: ProgressFn | None, log: Callable[[str], None] | None, max_episodes: int,
 ) -> tuple[list[ArmPath], int, CoordinationFailure | None]:
     """Phase 2: lockstep replay; remove colliding configurations and replan until clear.
 
@@ -177,7 +206,7 @@ def _phase2(
                          (names[b], cell.arms[b].bodies.names[kb]))
         )
         involved = tuple(sorted({names[a] for p in col.pairs for a in p}))
-        if episodes >= scn.planner.max_episodes:
+        if episodes >= max_episodes:
             return paths, episodes, CoordinationFailure(
                 "max_episodes", involved, col.step, links,
                 f"still colliding after {episodes} replanning episodes (max_episodes) at step "
@@ -200,7 +229,7 @@ def _phase2(
                 + ", ".join(f"{names[a]}-{names[b]}" for a, b in col.pairs)
                 + "; removing " + ", ".join(f"{names[i]}{list(nd)}" for i, nd in to_block.items()))
         if progress is not None:
-            progress("replanning", episodes, scn.planner.max_episodes)
+            progress("replanning", episodes, max_episodes)
         for arm, node in sorted(to_block.items()):
             planners[arm].block(node)
             planners[arm].episodes += 1
@@ -219,6 +248,7 @@ def _arm_plan(arm: CellArm, rp: _Replanner, path: ArmPath, alone: ArmPath) -> Ar
     """One arm's share of the result, with its Table II metrics."""
     metrics = {
         "replanning_episodes": rp.episodes,
+        "ticks_waited": path.ticks_waited,
         "cspace_nodes": len(arm.cspace),
         "cspace_nodes_final": len(arm.cspace) - len(rp.blocked),
         "removed_nodes": len(rp.blocked),

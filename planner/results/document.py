@@ -45,6 +45,11 @@ def result_json(result: PlanResult) -> dict:
         "obstacles": [obstacle_json(o.name, o.shape) for o in scn.obstacles],
         "robots": robots,
         "timing": {k: float(v) for k, v in r.timing.items()},
+        "coordination": r.coordination,
+        "makespan_ticks": int(r.makespan_ticks),
+        "dependencies": [dict(d) for d in r.dependencies],
+        "nominal_satisfies_dependencies": bool(r.nominal_satisfies_dependencies),
+        "delay_robust": bool(r.delay_robust),
     }
     if r.failure is not None:
         f = r.failure

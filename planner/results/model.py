@@ -25,6 +25,7 @@ RESULT_FORMAT = "planner.result/1"
 #: The per-arm ``metrics`` of a result (Table II and what it is computed from).
 METRIC_KEYS = (
     "replanning_episodes",
+    "ticks_waited",
     "cspace_nodes",
     "cspace_nodes_final",
     "removed_nodes",
@@ -37,26 +38,51 @@ METRIC_KEYS = (
 )
 
 #: Why coordination can fail (``failure.reason``).
-FAILURE_REASONS = ("no_path", "max_episodes", "deadlock")
+FAILURE_REASONS = ("no_path", "max_episodes", "deadlock", "no_schedule")
 
 Node = tuple[int, int, int]
 
 
 @dataclass(frozen=True)
 class ArmPath:
-    """A joint path of one arm.
+    """A joint path of one arm, and when the arm is where along it.
 
     Attributes:
-        q: Configurations per step, shape (T, nq) [rad]; ``q[0]`` is the start
-            configuration and ``q[-1]`` reaches the goal.
-        nodes: Grid node per step, or None for an off-grid start/goal.
+        q: Configurations per tick, shape (T, nq) [rad]; ``q[0]`` is the start
+            configuration and ``q[-1]`` reaches the goal. A wait repeats a row.
+        nodes: Grid node per row of ``q``, or None for an off-grid start/goal.
         length: End-effector path length [m] (sum of straight segments
-            between the steps' end-effector positions).
+            between the rows' end-effector positions; waits add nothing).
+        tick_waypoint: Per row of ``q``, the index of its waypoint (the
+            arm's distinct configurations in order): non-decreasing by 0 or 1.
+            None: every row is a waypoint of its own (no wait), as in the
+            paper's lockstep.
     """
 
     q: np.ndarray
     nodes: tuple[Node | None, ...]
     length: float
+    tick_waypoint: tuple[int, ...] | None = None
+
+    @property
+    def waypoint_index(self) -> tuple[int, ...]:
+        """Per row of :attr:`q`, the index of its waypoint."""
+        if self.tick_waypoint is None:
+            return tuple(range(len(self.q)))
+        return self.tick_waypoint
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        """The arm's distinct configurations in order, (W, nq) [rad]."""
+        idx = self.waypoint_index
+        first = [t for t in range(len(idx)) if t == 0 or idx[t] != idx[t - 1]]
+        return np.asarray(self.q)[first]
+
+    @property
+    def ticks_waited(self) -> int:
+        """Rows that repeat the previous waypoint before the arm reaches its goal."""
+        idx = self.waypoint_index
+        return sum(1 for t in range(1, len(idx)) if idx[t] == idx[t - 1])
 
     def to_json(self) -> dict:
         """The ``path`` object of a result file."""
@@ -64,6 +90,8 @@ class ArmPath:
             "q": [[float(v) for v in row] for row in self.q],
             "nodes": [None if n is None else list(n) for n in self.nodes],
             "length": float(self.length),
+            "waypoints": [[float(v) for v in row] for row in self.waypoints],
+            "tick_waypoint": list(self.waypoint_index),
         }
 
 
@@ -124,6 +152,24 @@ class PlanResult:
         failure: Why it failed, or None.
         timing: Wall time per phase [s].
         clearance: The clearance used [m].
+        coordination: The method that produced the paths and their timing:
+            ``"paper"`` (phase 2, lockstep) or ``"schedule"`` (phase-1 paths
+            timed in coordination space, replanned where they block).
+        makespan_ticks: Ticks until every arm is at its goal (the nominal
+            schedule: rows of ``path.q`` minus one, the longest arm).
+        dependencies: Delay-robust synchronisation points, each
+            ``{"robot": B, "depart": j, "after": {"robot": A, "reached": i}}``:
+            B may leave its waypoint j (towards j + 1) only once A has reached
+            its waypoint i. Any execution that keeps them, at any speeds and
+            with any pauses, stays clear.
+        nominal_satisfies_dependencies: Whether the nominal schedule (the rows
+            of ``path.q``) keeps every dependency (the paper's lockstep can
+            slip through a notch of a critical section, which a dependency
+            cannot express; it is then False, and the dependencies' own
+            nominal schedule differs).
+        delay_robust: Whether keeping the dependencies makes any execution safe.
+            False when no deadlock-free dependencies exist for the paths: the
+            nominal schedule is then safe only when every arm keeps it.
     """
 
     scenario: Scenario
@@ -134,6 +180,11 @@ class PlanResult:
     failure: CoordinationFailure | None
     timing: dict[str, float]
     clearance: float
+    coordination: str = "paper"
+    makespan_ticks: int = 0
+    dependencies: tuple[dict, ...] = ()
+    nominal_satisfies_dependencies: bool = True
+    delay_robust: bool = True
 
     @property
     def ok(self) -> bool:

@@ -11,6 +11,7 @@ __all__ = ["TABLE_ROWS", "table_ii"]
 #: Table II rows: (metric key, label, format).
 TABLE_ROWS = (
     ("replanning_episodes", "No. of replanning episodes", "{:d}"),
+    ("ticks_waited", "No. of ticks waited", "{:d}"),
     ("cspace_nodes", "Total nodes in Cspace", "{:d}"),
     ("nodes_searched_last", "No. of nodes searched (last episode)", "{:d}"),
     ("nodes_searched_total", "No. of nodes searched (all episodes)", "{:d}"),
@@ -35,7 +36,10 @@ def table_ii(results: Sequence[PlanResult]) -> str:
                      + "".join(_cell(fmt, m.get(key)).rjust(col_w) for _, m in cols))
     for r in results:
         state = r.status if r.failure is None else f"{r.status}: {r.failure.message}"
-        lines.append(f"{r.algorithm}: {state} after {r.episodes} episodes "
+        robust = "" if r.delay_robust or not r.ok else ", not delay-robust"
+        lines.append(f"{r.algorithm}: {state} ({r.coordination}, makespan {r.makespan_ticks} "
+                     f"ticks, {len(r.dependencies)} dependencies{robust}) after {r.episodes} "
+                     "episodes "
                      f"(Cspace {r.timing.get('cspace_s', 0):.2f} s, phase 1 "
                      f"{r.timing.get('phase1_s', 0):.3f} s, "
                      f"phase 2 {r.timing.get('phase2_s', 0):.3f} s)")

@@ -47,6 +47,8 @@ from planner.world.bodies import BODY_MODELS
 from planner.world.grid import Grid
 
 __all__ = [
+    "AUTO_PAPER_EPISODES",
+    "COORDINATION_METHODS",
     "Obstacle",
     "PlannerOptions",
     "RobotSpec",
@@ -121,6 +123,12 @@ class PlannerOptions:
             to the arm's reference value [-] (see planner.cspace.build).
         max_joint_step_deg: Largest joint change along one grid edge [deg].
         max_depth: Bisection depth of the certified motion check.
+        coordination: How the arms are coordinated (:data:`COORDINATION_METHODS`):
+            ``"paper"`` (phase 2 of the paper: remove and replan, lockstep),
+            ``"schedule"`` (the phase-1 paths timed in coordination space, arms
+            waiting; replanned where the paths block each other) or ``"auto"``
+            (the paper's method with at most :data:`AUTO_PAPER_EPISODES`
+            episodes, then ``"schedule"``).
     """
 
     clearance: float = 0.005
@@ -129,6 +137,7 @@ class PlannerOptions:
     singularity_ratio: float = 0.05
     max_joint_step_deg: float = 30.0
     max_depth: int = 10
+    coordination: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -215,7 +224,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 _TOP = {"name", "description", "grid", "planner", "robot", "obstacle"}
 _GRID = {"resolution", "lower", "upper"}
 _PLANNER = {"clearance", "max_episodes", "singularity_threshold", "singularity_ratio",
-            "max_joint_step_deg", "max_depth"}
+            "max_joint_step_deg", "max_depth", "coordination"}
+
+#: Values of ``[planner] coordination`` (and ``ssvplan run --coordination``).
+COORDINATION_METHODS = ("paper", "schedule", "auto")
+
+#: Episodes the ``"auto"`` method gives the paper's phase 2 before it schedules instead:
+#: a cell the paper's method solves needs few (Examples 1 and 2: 5 and 10), one it
+#: cannot solve would otherwise spend ``max_episodes`` replanning before failing.
+AUTO_PAPER_EPISODES = 20
 _ROBOT = {"name", "arm", "ee_frame", "base_xyz", "base_rpy", "start", "goal", "start_q_deg",
           "goal_q_deg", "orientation_rpy", "orientation", "seed_q_deg",
           "collision"}
@@ -308,6 +325,8 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
         max_joint_step_deg=c.number(p.get("max_joint_step_deg", 30.0),
                                     "planner.max_joint_step_deg", positive=True),
         max_depth=_int(c, p.get("max_depth", 10), "planner.max_depth", 1, 20),
+        coordination=_choice(c, p.get("coordination", "auto"), "planner.coordination",
+                             COORDINATION_METHODS),
     )
     robots_raw = data.get("robot")
     if not isinstance(robots_raw, list) or not robots_raw:
@@ -327,6 +346,12 @@ def _clearance(c: _Ctx, v: Any) -> float:
         raise c.err("planner.clearance", f"{v!r} m is implausibly large: lengths are in metres, "
                     "not mm (a clearance of 5 mm is 0.005)")
     return x
+
+
+def _choice(c: _Ctx, v: Any, fld: str, valid: tuple[str, ...]) -> str:
+    if v not in valid:
+        raise c.err(fld, f"must be one of {', '.join(map(repr, valid))}, got {v!r}")
+    return str(v)
 
 
 def _ratio(c: _Ctx, v: Any) -> float:
