@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from planner._version import __version__
 from planner.errors import PlannerError
 
-__all__ = ["main"]
+__all__ = ["entry", "main"]
 
 
 def _robot_table(name: str, ee_frame: str | None, ssv: bool) -> str:
@@ -42,6 +42,12 @@ def _robot_table(name: str, ee_frame: str | None, ssv: bool) -> str:
 
 
 def _cmd_robot(args: argparse.Namespace) -> int:
+    if args.srdf:
+        from planner.world import self_collision_srdf
+        from robots import load_robot
+
+        print(self_collision_srdf(load_robot(args.robot, ee_frame=args.ee_frame)))
+        return 0
     print(_robot_table(args.robot, args.ee_frame, args.ssv))
     return 0
 
@@ -160,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("robot", metavar="NAME_OR_URDF")
     p.add_argument("--ee-frame", default=None, help="end-effector frame (default: the arm's)")
     p.add_argument("--ssv", action="store_true", help="show the capsule (SSV) model only")
+    p.add_argument("--srdf", action="store_true", help="print the self-collision pairs that "
+                   "are not checked, as SRDF <disable_collisions> entries (with the reasons)")
     p.set_defaults(func=_cmd_robot)
     p = sub.add_parser("scenarios", help="list the scenarios that ship with ssvplan")
     p.set_defaults(func=_cmd_scenarios)
@@ -302,5 +310,16 @@ def _kept() -> str:
     return f"kept {len(od.written)} complete files in {od.root} ({names})"
 
 
+def entry() -> None:
+    """The ``ssvplan`` program: :func:`main`, then exit with its status.
+
+    Once :func:`main` has returned, the run is over: a Ctrl-C that lands during
+    interpreter shutdown is ignored instead of killing the process by signal.
+    """
+    status = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise SystemExit(status)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    entry()

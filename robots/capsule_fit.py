@@ -1,4 +1,4 @@
-"""Fit one conservative, small capsule to the collision geometry of each link.
+"""Fit conservative, small capsules (one, or two) to the collision geometry of each link.
 
 Method
 ------
@@ -44,6 +44,26 @@ made 1e-10 m larger, so rounding never puts a vertex outside.
 
 A link made of one cylinder with a sphere of the same radius at each end of
 its axis (``panda_collision.urdf``) therefore becomes exactly that capsule.
+
+Two capsules
+------------
+One capsule fits a link badly when its mesh is two bodies at an angle (the
+UR10 upper arm: the shoulder housing across the tube). :func:`fit_two_capsules`
+splits the link's mesh *triangles* in two groups (a triangle lies in a
+capsule exactly when its three corners do, so each capsule holds whole
+triangles and the two hold every triangle; long triangles are first halved,
+which covers them exactly, so that a cut can pass through them): the best of
+a few cuts across the one capsule's axis, improved by reassigning each
+triangle to the capsule it overshoots less and refitting, a few times. The
+link keeps two capsules when they have at most :data:`SPLIT_GAIN` of the
+volume of one. Links with primitives (boxes, cylinders, ...), which are
+solids, and stubby links keep one capsule. The two capsules hold the mesh
+*surface*, which is what coal's mesh distances measure.
+
+Every fitted capsule also records the corners of a convex polytope holding
+its part of the geometry (:attr:`robots.capsules.LinkCapsule.hull`), a
+tighter and still cheap bound between the capsule and the meshes (None for
+curved primitives, or a flat part).
 """
 
 from __future__ import annotations
@@ -62,11 +82,13 @@ from .capsules import LinkCapsule
 from .errors import MeshError, RobotError
 
 __all__ = [
+    "SPLIT_GAIN",
     "CapsuleFit",
     "LinkGeometry",
     "capsule_volume",
     "fit_capsule",
     "fit_capsules",
+    "fit_two_capsules",
     "link_geometries",
 ]
 
@@ -79,6 +101,16 @@ _GRID = np.concatenate([[0.0], np.geomspace(1e-6, 1.0, 40)])
 _FINE = np.linspace(0.0, 1.0, 41)
 #: A circle normal counts as parallel to the axis below this |n x u|.
 _PARALLEL = 1e-12
+#: A link gets two capsules when together they have at most this share of the
+#: volume of its one capsule.
+SPLIT_GAIN = 0.7
+#: Rounds of reassigning triangles between the two capsules.
+_SPLIT_ROUNDS = 8
+#: Before a split, triangles are halved down to this share of the link's size.
+_SUBDIVIDE = 0.1
+#: A split is refined only when the scan along the one capsule's axis finds
+#: two capsules within this share of its volume.
+_SPLIT_HOPE = 0.9
 
 
 @dataclass
@@ -99,6 +131,11 @@ class LinkGeometry:
         circle_radii: Their radii, (k,) [m].
         axes: Preferred axis directions (cylinder, capsule and joint axes), unit.
         names: Names of the collision objects merged into this link.
+        mesh_points: Every mesh vertex (not only the hull's), (v, 3) [m].
+        mesh_triangles: The mesh triangles, (t, 3) indices into ``mesh_points``
+            (a vertex on no triangle is a triangle of three equal corners).
+        meshes_only: True when every object is a mesh (two capsules may then
+            share the triangles); a primitive is a solid and stays whole.
     """
 
     link: str
@@ -111,11 +148,19 @@ class LinkGeometry:
     circle_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
     axes: list[np.ndarray] = field(default_factory=list)
     names: list[str] = field(default_factory=list)
+    mesh_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    mesh_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
+    meshes_only: bool = True
 
     @property
     def empty(self) -> bool:
         """True when there is nothing to enclose."""
         return not (len(self.points) or len(self.ball_radii) or len(self.circle_radii))
+
+    @property
+    def polytope(self) -> bool:
+        """True when the elements are all points (no balls, no circles)."""
+        return not (len(self.ball_radii) or len(self.circle_radii))
 
 
 @dataclass(frozen=True)
@@ -155,13 +200,15 @@ def _transform(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return pts @ m[:3, :3].T + m[:3, 3]
 
 
-def _mesh_vertices(g: pin.GeometryObject, link: str) -> np.ndarray:
-    """Vertices of a mesh object in its own frame, scaled [m]."""
+def _mesh_data(g: pin.GeometryObject, link: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (scaled [m], own frame) and triangles (t, 3) of a mesh object."""
     shape = g.geometry
     getter = getattr(shape, "vertices", None)
     if getter is not None and getattr(shape, "num_vertices", 0) > 0:
         # Pinocchio applies meshScale when it builds the BVH.
-        return np.asarray(getter(), dtype=float).reshape(-1, 3)
+        verts = np.asarray(getter(), dtype=float).reshape(-1, 3)
+        tris = [shape.tri_indices(i) for i in range(int(getattr(shape, "num_tris", 0)))]
+        return verts, np.array([[t[0], t[1], t[2]] for t in tris], dtype=int).reshape(-1, 3)
     path = g.meshPath
     if not path or not os.path.isfile(path):
         raise MeshError(path, link, "no such file (and the geometry holds no vertices)")
@@ -174,12 +221,29 @@ def _mesh_vertices(g: pin.GeometryObject, link: str) -> np.ndarray:
     verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float).reshape(-1, 3)
     if len(verts) == 0:
         raise MeshError(path, link, "has no vertices")
-    return verts * np.asarray(g.meshScale, dtype=float).reshape(1, 3)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=int).reshape(-1, 3)
+    return verts * np.asarray(g.meshScale, dtype=float).reshape(1, 3), faces
 
 
 def _box_corners(half: np.ndarray) -> np.ndarray:
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
     return signs * np.asarray(half, dtype=float).reshape(1, 3)
+
+
+def _solid_hull(pts: np.ndarray) -> np.ndarray | None:
+    """The corners of the convex hull of ``pts``, or None when it is flat (or fails)."""
+    if len(pts) < 4:
+        return None
+    try:
+        from scipy.spatial import ConvexHull
+
+        hull = ConvexHull(pts)
+    except Exception:  # flat or degenerate point set (Qhull error), or no scipy
+        return None
+    size = float(np.ptp(pts, axis=0).max())
+    if not hull.volume > 1e-12 * size**3:
+        return None
+    return pts[hull.vertices]
 
 
 def _hull_points(pts: np.ndarray) -> np.ndarray:
@@ -221,7 +285,12 @@ def _add_object(geo: LinkGeometry, g: pin.GeometryObject) -> None:
     elif isinstance(s, coal.Box):
         pts.append(_transform(m, _box_corners(np.asarray(s.halfSide))))
     elif isinstance(s, coal.BVHModelBase):
-        pts.append(_transform(m, _hull_points(_mesh_vertices(g, geo.link))))
+        verts, tris = _mesh_data(g, geo.link)
+        pts.append(_transform(m, _hull_points(verts)))
+        loose = np.setdiff1d(np.arange(len(verts)), tris.reshape(-1))
+        tris = np.vstack([tris, np.repeat(loose[:, None], 3, axis=1)]) + len(geo.mesh_points)
+        geo.mesh_points = np.vstack([geo.mesh_points, _transform(m, verts)])
+        geo.mesh_triangles = np.vstack([geo.mesh_triangles, tris])
     elif isinstance(s, coal.ConvexBase):
         pts.append(_transform(m, np.asarray(s.points(), dtype=float).reshape(-1, 3)))
     elif isinstance(s, (coal.Plane, coal.Halfspace)):
@@ -240,6 +309,8 @@ def _add_object(geo: LinkGeometry, g: pin.GeometryObject) -> None:
             )
         corners = 0.5 * (lo + hi) + _box_corners(0.5 * (hi - lo))
         pts.append(_transform(m, corners))
+    if not isinstance(s, coal.BVHModelBase):
+        geo.meshes_only = False
     if pts:
         geo.points = np.vstack([geo.points, *pts])
     if balls:
@@ -620,7 +691,7 @@ def fit_capsule(geo: LinkGeometry, *, refine: bool = True) -> CapsuleFit:
     check = [_seg_dist(geo.points, pa, pb)]
     if len(geo.ball_radii):
         check.append(_seg_dist(geo.ball_centres, pa, pb) + geo.ball_radii)
-    r = max(r, *[float(c.max()) for c in check if len(c)]) + SLACK
+    r = max([r, *(float(c.max()) for c in check if len(c))]) + SLACK
     return CapsuleFit(pa, pb, r)
 
 
@@ -651,17 +722,143 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
 
 
-def fit_capsules(model: pin.Model, geometry_model: pin.GeometryModel) -> tuple[LinkCapsule, ...]:
-    """One conservative capsule per link with collision geometry.
+def _unit(v: np.ndarray) -> np.ndarray | None:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 0 else None
+
+
+def fit_two_capsules(
+    geo: LinkGeometry, one: CapsuleFit | None = None
+) -> tuple[CapsuleFit, CapsuleFit, np.ndarray, np.ndarray] | None:
+    """Two capsules that together hold every mesh triangle of ``geo``, if they pay.
+
+    Args:
+        geo: A link's elements; only meshes (``geo.meshes_only``) are split.
+        one: Its one-capsule fit (computed if not given).
+
+    Returns:
+        The two capsules and the corners of the triangles each holds (n, 3)
+        [m] (long triangles are halved first, so a triangle may be shared),
+        or None when the link keeps one capsule: not meshes only, too few
+        triangles, ``one`` shorter than its diameter, or the two would have
+        more than :data:`SPLIT_GAIN` of the volume of ``one``.
+    """
+    if not geo.meshes_only or len(geo.mesh_triangles) < 8:
+        return None
+    one = fit_capsule(geo) if one is None else one
+    if one.length < 2.0 * one.radius:  # stubby: two cuts across it gain little
+        return None
+    pts, tris = _subdivide(geo.mesh_points, geo.mesh_triangles,
+                           _SUBDIVIDE * (one.length + 2.0 * one.radius))
+    u = _unit(one.b - one.a)
+    if u is None:  # a sphere: nothing to cut across
+        return None
+    axes = [*geo.axes, u]
+
+    hulls: dict[bytes, np.ndarray] = {}
+
+    def part(mask: np.ndarray) -> np.ndarray:
+        key = np.packbits(mask).tobytes()
+        if key not in hulls:
+            hulls[key] = _hull_points(pts[np.unique(tris[mask])])
+        return hulls[key]
+
+    def fit(mask: np.ndarray, refine: bool = False) -> CapsuleFit:
+        return fit_capsule(LinkGeometry(geo.link, geo.joint, points=part(mask), axes=axes),
+                           refine=refine)
+
+    def along(mask: np.ndarray) -> float:
+        # both parts with the one capsule's axis: an upper bound of their fits
+        return sum(_axis_fit(_elements(LinkGeometry(geo.link, geo.joint, points=part(m))),
+                             u).volume for m in (mask, ~mask))
+
+    # cut across the axis: a coarse scan of the triangle centres, then finer
+    s = pts[tris].mean(axis=1) @ u
+    scan: dict[float, float] = {}
+
+    def cut(share: float) -> np.ndarray:
+        return s <= np.quantile(s, share)
+
+    for share in np.linspace(0.1, 0.9, 9):
+        mask = cut(share)
+        if mask.any() and not mask.all():
+            scan[float(share)] = along(mask)
+    if not scan:
+        return None
+    mid = min(scan, key=scan.__getitem__)
+    for share in (mid - 0.05, mid + 0.05):
+        mask = cut(share)
+        if 0.0 < share < 1.0 and mask.any() and not mask.all():
+            scan[float(share)] = along(mask)
+    share = min(scan, key=scan.__getitem__)
+    if scan[share] > _SPLIT_HOPE * one.volume:
+        return None
+    mask = cut(share)
+    fa, fb = fit(mask), fit(~mask)
+    vol = fa.volume + fb.volume
+    for _ in range(_SPLIT_ROUNDS):
+        # each triangle to the capsule it overshoots less (0: inside)
+        over_a = (_seg_dist(pts, fa.a, fa.b) - fa.radius)[tris].max(axis=1)
+        over_b = (_seg_dist(pts, fb.a, fb.b) - fb.radius)[tris].max(axis=1)
+        new = over_a <= over_b
+        if new.all() or not new.any() or np.array_equal(new, mask):
+            break
+        ga, gb = fit(new), fit(~new)
+        if ga.volume + gb.volume >= vol:
+            break
+        vol, mask, fa, fb = ga.volume + gb.volume, new, ga, gb
+    fa, fb = fit(mask, refine=True), fit(~mask, refine=True)
+    if fa.volume + fb.volume > SPLIT_GAIN * one.volume:
+        return None
+    # the capsule nearer the joint origin first
+    if np.linalg.norm(fb.a + fb.b) < np.linalg.norm(fa.a + fa.b):
+        fa, fb, mask = fb, fa, ~mask
+    return fa, fb, pts[np.unique(tris[mask])], pts[np.unique(tris[~mask])]
+
+
+def _subdivide(pts: np.ndarray, tris: np.ndarray, longest: float) -> tuple[np.ndarray, np.ndarray]:
+    """Halve triangles across their longest edge until no edge is longer than ``longest``.
+
+    The halves cover their triangle exactly, so capsules holding every half
+    hold the mesh. Returns the vertices (the old ones first) and triangles.
+    """
+    pts, tris = np.asarray(pts, dtype=float), np.asarray(tris, dtype=int)
+    done = []
+    for _ in range(30):
+        corner = pts[tris]  # (t, 3, 3)
+        edge = np.linalg.norm(corner[:, [1, 2, 0]] - corner, axis=2)  # edge k: k -> k+1
+        k = np.argmax(edge, axis=1)
+        long = edge[np.arange(len(tris)), k] > longest
+        done.append(tris[~long])
+        tris, k = tris[long], k[long]
+        if not len(tris):
+            break
+        rows = np.arange(len(tris))
+        a, b, c = tris[rows, k], tris[rows, (k + 1) % 3], tris[rows, (k + 2) % 3]
+        mid = len(pts) + rows
+        pts = np.vstack([pts, 0.5 * (pts[a] + pts[b])])
+        tris = np.vstack([np.stack([a, mid, c], axis=1), np.stack([mid, b, c], axis=1)])
+    return pts, np.vstack(done + [tris])
+
+
+def fit_capsules(
+    model: pin.Model, geometry_model: pin.GeometryModel, *, split: bool = True
+) -> tuple[LinkCapsule, ...]:
+    """Conservative capsules for every link with collision geometry: one, or two.
 
     Args:
         model: The Pinocchio model.
         geometry_model: Its collision geometry (meshes and/or primitives).
+        split: Try two capsules for mesh links (:func:`fit_two_capsules`).
 
     Returns:
-        Capsules named ``<link>_fit`` with ``source="fit"``, end points in the
-        frame of the carrying joint [m], in the order the links first appear
-        in ``geometry_model``. Links without collision objects get none.
+        Capsules with ``source="fit"``, end points in the frame of the
+        carrying joint [m], in the order the links first appear in
+        ``geometry_model``: ``<link>_fit``, or ``<link>_fit_0`` and
+        ``<link>_fit_1`` for a link with two. Each records the corners of a
+        convex polytope holding its part of the geometry
+        (:attr:`robots.capsules.LinkCapsule.hull`; None with curved
+        primitives). Links without collision objects get none.
 
     Raises:
         MeshError: A mesh file is missing or unreadable.
@@ -670,7 +867,14 @@ def fit_capsules(model: pin.Model, geometry_model: pin.GeometryModel) -> tuple[L
     out = []
     for geo in link_geometries(model, geometry_model):
         fit = fit_capsule(geo)
-        out.append(
-            LinkCapsule(f"{geo.link}_fit", geo.link, geo.joint, fit.a, fit.b, fit.radius, "fit")
-        )
+        two = fit_two_capsules(geo, fit) if split else None
+        if two is None:
+            hull = _solid_hull(geo.points) if geo.polytope else None
+            out.append(LinkCapsule(f"{geo.link}_fit", geo.link, geo.joint, fit.a, fit.b,
+                                   fit.radius, "fit", hull))
+            continue
+        for k, (f, part) in enumerate(((two[0], two[2]), (two[1], two[3]))):
+            hull = _solid_hull(part)
+            out.append(LinkCapsule(f"{geo.link}_fit_{k}", geo.link, geo.joint, f.a, f.b,
+                                   f.radius, "fit", hull))
     return tuple(out)

@@ -13,7 +13,9 @@ import trimesh
 
 from robots import MeshError, load_robot
 from robots.capsule_fit import (
+    SPLIT_GAIN,
     LinkGeometry,
+    _subdivide,
     capsule_volume,
     fit_capsule,
     fit_capsules,
@@ -92,64 +94,148 @@ def mesh_robot(request):
     return robot, robot.capsules
 
 
-def test_one_fit_capsule_per_link(mesh_robot):
+def test_one_or_two_fit_capsules_per_link(mesh_robot):
     robot, caps = mesh_robot
     links = []
     for g in robot.geometry_model.geometryObjects:
         if link_of(robot, g) not in links:
             links.append(link_of(robot, g))
-    assert [c.link for c in caps] == links
+    assert list(dict.fromkeys(c.link for c in caps)) == links
+    for link in links:
+        names = [c.name for c in caps if c.link == link]
+        assert names in ([f"{link}_fit"], [f"{link}_fit_0", f"{link}_fit_1"]), names
     for c in caps:
         assert c.source == "fit"
-        assert c.name == f"{c.link}_fit"
         assert c.radius > 0 and np.all(np.isfinite(c.a)) and np.all(np.isfinite(c.b))
     joint = {link_of(robot, g): g.parentJoint for g in robot.geometry_model.geometryObjects}
     assert all(c.joint == joint[c.link] for c in caps)
 
 
+def triangle_samples(g: pin.GeometryObject) -> np.ndarray:
+    """Points on every triangle of a mesh file (corners, edge points, inner points), scaled and
+    placed in the joint frame [m]: (t, s, 3)."""
+    mesh = trimesh.load(g.meshPath, force="mesh")
+    v = np.asarray(mesh.vertices, dtype=float) * np.asarray(g.meshScale).reshape(1, 3)
+    m = g.placement.homogeneous
+    v = v @ m[:3, :3].T + m[:3, 3]
+    tri = v[np.asarray(mesh.faces)]  # (t, 3, 3)
+    w = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (0.5, 0.5, 0), (0, 0.5, 0.5), (0.5, 0, 0.5),
+         (1 / 3, 1 / 3, 1 / 3), (0.7, 0.2, 0.1), (0.1, 0.7, 0.2), (0.2, 0.1, 0.7),
+         (0.25, 0.75, 0), (0.75, 0.25, 0), (0, 0.25, 0.75), (0, 0.75, 0.25)]
+    return np.einsum("sk,tkd->tsd", np.array(w, dtype=float), tri)
+
+
 def test_every_mesh_vertex_inside(mesh_robot):
+    """Every vertex (and primitive) inside its link's capsule; with two capsules, every point
+    of every triangle inside one of them (each capsule holds whole triangles)."""
     robot, caps = mesh_robot
-    by_link = {c.link: c for c in caps}
     worst = -np.inf
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     rng = np.random.default_rng(7)
     tiny = coal.Sphere(1e-7)
     for g in robot.geometry_model.geometryObjects:
-        cap = by_link[link_of(robot, g)]
-        if isinstance(g.geometry, coal.BVHModelBase):
+        mine = [c for c in caps if c.link == link_of(robot, g)]
+        if len(mine) == 2:
+            pts = triangle_samples(g).reshape(-1, 3)
+        elif isinstance(g.geometry, coal.BVHModelBase):
             pts = file_vertices(g)
         else:
             pts = primitive_samples(g)
-        d = seg_dist(pts, cap.a, cap.b)
-        worst = max(worst, float((d - cap.radius).max()))
-        assert np.all(d <= cap.radius), (g.name, float((d - cap.radius).max()))
-        shape, tf = coal_capsule(cap)
+        over = np.min([seg_dist(pts, c.a, c.b) - c.radius for c in mine], axis=0)
+        worst = max(worst, float(over.max()))
+        assert np.all(over <= 0.0), (g.name, float(over.max()))
+        shapes = [coal_capsule(c) for c in mine]
         for p in pts[rng.choice(len(pts), size=min(40, len(pts)), replace=False)]:
             tp = coal.Transform3s()
             tp.setTranslation(p)
             res.clear()
-            assert coal.distance(tiny, tp, shape, tf, req, res) <= 0.0, (g.name, p)
+            assert min(coal.distance(tiny, tp, shape, tf, req, res)
+                       for shape, tf in shapes) <= 0.0, (g.name, p)
     print(f"\n{robot.name}: worst vertex distance minus radius {worst:.3e} m")
     assert worst < 0.0
 
 
+def test_hulls_hold_the_geometry(mesh_robot):
+    """Each fitted capsule's hull polytope lies inside the capsule, and the hulls of a link
+    together hold every point of its triangles (a box: its corners)."""
+    from scipy.spatial import ConvexHull
+
+    robot, caps = mesh_robot
+    for c in caps:
+        if c.hull is None:
+            continue
+        assert np.all(seg_dist(c.hull, c.a, c.b) <= c.radius)
+    for g in robot.geometry_model.geometryObjects:
+        mine = [c for c in caps if c.link == link_of(robot, g)]
+        if any(c.hull is None for c in mine):
+            continue
+        if isinstance(g.geometry, coal.BVHModelBase):
+            pts = triangle_samples(g).reshape(-1, 3)
+        else:
+            pts = primitive_samples(g)
+        inside = np.zeros(len(pts), dtype=bool)
+        for c in mine:
+            eq = ConvexHull(c.hull).equations  # a.x + b <= 0 inside
+            inside |= (pts @ eq[:, :3].T + eq[:, 3]).max(axis=1) <= 1e-12
+        assert inside.all(), (g.name, int((~inside).sum()))
+
+
+def test_ur10_upper_arm_gets_two_smaller_capsules():
+    """The UR10 upper arm (the shoulder housing across the tube): two capsules with at most
+    SPLIT_GAIN of the one capsule's volume; the UR10 forearm (a tapered tube) keeps one."""
+    robot = load_robot("ur10")
+    one = {c.link: c for c in fit_capsules(robot.model, robot.geometry_model, split=False)}
+    two = [c for c in robot.capsules if c.link == "upper_arm_link"]
+    assert len(two) == 2
+    volume = sum(capsule_volume(c.radius, c.length) for c in two)
+    ratio = volume / capsule_volume(one["upper_arm_link"].radius, one["upper_arm_link"].length)
+    print(f"\nUR10 upper arm: two capsules, {ratio:.2f} of the one capsule's volume")
+    assert ratio <= SPLIT_GAIN
+    assert [c.link for c in robot.capsules].count("forearm_link") == 1
+
+
+def test_subdivision_covers_the_triangles():
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(30, 3))
+    tris = rng.integers(0, 30, size=(20, 3))
+    sub_pts, sub_tris = _subdivide(pts, tris, 0.3)
+    edges = np.linalg.norm(sub_pts[sub_tris][:, [1, 2, 0]] - sub_pts[sub_tris], axis=2)
+    assert edges.max() <= 0.3
+    np.testing.assert_array_equal(sub_pts[:30], pts)
+    # the pieces' areas add up to each triangle's (halving keeps the plane)
+    def area(p):
+        return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    assert area(sub_pts[sub_tris]).sum() == pytest.approx(area(pts[tris]).sum(), rel=1e-9)
+
+
 def test_fit_runs_once_per_link_and_is_cached(mesh_robot, monkeypatch):
-    """The fit's work, counted: one fit_capsule call per link, deterministic,
-    and done once per arm description (wall-clock time belongs in benchmarks)."""
+    """The fit's work, counted: one fit of each link (and one two-capsule attempt),
+    deterministic, and done once per arm description (wall-clock time belongs
+    in benchmarks)."""
     import robots.capsule_fit as capsule_fit
 
     robot, caps = mesh_robot
-    calls = []
-    real = capsule_fit.fit_capsule
+    calls, tries = [], []
+    real, real_two = capsule_fit.fit_capsule, capsule_fit.fit_two_capsules
 
     def counting(geo, **kw):
-        calls.append(geo.link)
+        if geo.names:  # a whole link (the parts of a split have no objects of their own)
+            calls.append(geo.link)
         return real(geo, **kw)
 
+    def counting_two(geo, one=None):
+        tries.append(geo.link)
+        return real_two(geo, one)
+
     monkeypatch.setattr(capsule_fit, "fit_capsule", counting)
+    monkeypatch.setattr(capsule_fit, "fit_two_capsules", counting_two)
     again = fit_capsules(robot.model, robot.geometry_model)
-    assert calls == [c.link for c in caps]  # one fit per link, none repeated
+    links = list(dict.fromkeys(c.link for c in caps))
+    assert tries == links  # one attempt per link, none repeated
+    assert calls == links  # one fit per link, in order
     # Exact: the same inputs in the same process give the same floats.
+    calls.clear()
+    tries.clear()
     for c, d in zip(caps, again, strict=True):
         assert (c.name, c.link, c.joint, c.radius, c.source) == (
             d.name, d.link, d.joint, d.radius, d.source)
@@ -161,21 +247,21 @@ def test_fit_runs_once_per_link_and_is_cached(mesh_robot, monkeypatch):
     assert robot.capsules is caps
     assert robot.with_base(np.eye(4)).capsules is caps
     assert load_robot(robot.name).capsules is caps
-    assert calls == []
+    assert calls == [] and tries == []
 
 
 def test_volume_close_to_convex_hull(mesh_robot):
     robot, caps = mesh_robot
     geos = {g.link: g for g in link_geometries(robot.model, robot.geometry_model)}
     lines = []
-    for c in caps:
-        hull = trimesh.convex.convex_hull(geos[c.link].points).volume
-        ratio = capsule_volume(c.radius, c.length) / hull
-        lines.append(f"{c.link} {ratio:.2f}")
+    for link in dict.fromkeys(c.link for c in caps):
+        hull = trimesh.convex.convex_hull(geos[link].points).volume
+        ratio = sum(capsule_volume(c.radius, c.length) for c in caps if c.link == link) / hull
+        lines.append(f"{link} {ratio:.2f}")
         # The UR bases are flat plates (UR5: 0.147 x 0.184 x 0.024 m): any
         # capsule around them has a radius of at least half the plate width.
-        limit = 6.0 if c.link == "base_link" else 4.0
-        assert ratio <= limit, (c.link, ratio)
+        limit = 6.0 if link == "base_link" else 4.0
+        assert ratio <= limit, (link, ratio)
     print(f"\n{robot.name} capsule/hull volume: " + ", ".join(lines))
 
 
@@ -414,3 +500,25 @@ def test_unbounded_shape_is_refused():
 def test_volume_formula():
     assert capsule_volume(1.0, 0.0) == pytest.approx(4.0 / 3.0 * math.pi)
     assert capsule_volume(0.5, 2.0) == pytest.approx(math.pi * 0.25 * 2 + 4 / 3 * math.pi / 8)
+
+
+def test_flat_mesh_gets_no_hull_and_still_a_capsule():
+    """A flat mesh (a square of two triangles) has no solid hull: the capsule holds it, the
+    hull is None (coal's Qhull call does not survive a flat point set), and the planner's
+    mesh machinery skips it."""
+    from planner.world.self_pairs import _convex
+
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(2, 4)
+    corners = [np.array(p, dtype=float) for p in ([0, 0, 0], [0.2, 0, 0], [0.2, 0.1, 0],
+                                                  [0, 0.1, 0])]
+    for p in corners:
+        bvh.addVertex(p)
+    bvh.addTriangle(corners[0], corners[1], corners[2])
+    bvh.addTriangle(corners[0], corners[2], corners[3])
+    bvh.endModel()
+    model, gm = _geometry([("plate", bvh, np.eye(4))])
+    (cap,) = fit_capsules(model, gm)
+    assert cap.hull is None
+    assert np.all(seg_dist(np.array([c for c in corners]), cap.a, cap.b) <= cap.radius)
+    assert _convex(np.array(corners)) is None

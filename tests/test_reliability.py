@@ -256,3 +256,30 @@ def test_early_goal_check_does_not_refuse_good_cells() -> None:
 
     cell = prepare_cell(load_scenario(SMALL))
     assert len(cell.arms) == 2
+
+
+# -- self-collision pairs as an SRDF the user can read ---------------------------------------
+def test_robot_srdf_lists_the_pairs_not_checked(capsys) -> None:
+    import xml.etree.ElementTree as ET
+
+    rc, out, _ = run_cli(capsys, "robot", "ur10", "--srdf")
+    assert rc == 0
+    root = ET.fromstring(out)
+    pairs = {frozenset((d.get("link1"), d.get("link2"))): d.get("reason")
+             for d in root.iter("disable_collisions")}
+    assert pairs[frozenset(("base_link", "upper_arm_link"))] == "Never"
+    assert frozenset(("forearm_link", "wrist_2_link")) not in pairs  # their meshes do meet
+
+
+def test_exact_self_pairs_follow_a_larger_clearance() -> None:
+    import numpy as np
+
+    from planner.cspace import node_margins
+    from planner.world import Obstacles, arm_bodies
+
+    arm = load_robot("ur10")
+    bodies = arm_bodies(arm)
+    q = np.radians([0.0, -90.0, 90.0, -90.0, -90.0, 0.0])  # home: meshes 19.1 mm apart
+    m = node_margins(bodies, q, Obstacles([]), 0.015)[0]
+    assert bodies.refine_below >= 0.015
+    assert m.min() >= 0  # exact on the meshes up to the clearance: 19.1 mm > 15 mm

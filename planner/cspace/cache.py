@@ -166,7 +166,8 @@ def cspace_key(
     srdf = robot.srdf_path
     if srdf is not None:  # its disabled pairs decide the self-collision checks
         h.update(Path(srdf).read_bytes())
-    if options.collision == "urdf":  # the meshes themselves are the collision model
+    fitted = any(c.source == "fit" for c in robot.capsules)
+    if options.collision == "urdf" or fitted:  # the meshes decide (model, or exact self pairs)
         for g in robot.geometry_model.geometryObjects:
             mesh = getattr(g, "meshPath", "")
             if mesh and Path(mesh).is_file():

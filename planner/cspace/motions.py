@@ -24,7 +24,12 @@ def node_margins(
     Columns: each body against all obstacles (B), then each self-collision
     pair (P), minus the clearance. A :class:`robots.Robot` means its capsules.
     """
-    return as_bodies(bodies).all_distances(q, obstacles) - clearance
+    bodies = as_bodies(bodies)
+    if getattr(bodies, "refine_below", clearance) < clearance:
+        # mesh-refined self pairs must be exact up to the clearance, where the decision
+        # is made; the threshold only grows (more exactness), so sharing it is safe
+        bodies.refine_below = clearance
+    return bodies.all_distances(q, obstacles) - clearance
 
 
 def margin_rates(

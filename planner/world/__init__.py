@@ -24,6 +24,7 @@ from planner.world.scenario import (
     builtin_scenarios,
     load_scenario,
 )
+from planner.world.self_pairs import self_collision_matrix, self_collision_srdf
 
 __all__ = [
     "BODY_MODELS",
@@ -47,6 +48,8 @@ __all__ = [
     "motion_bounds",
     "obstacle_json",
     "pair_distances",
+    "self_collision_matrix",
     "self_collision_pairs",
+    "self_collision_srdf",
     "self_pair_masks",
 ]

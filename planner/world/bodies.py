@@ -5,8 +5,15 @@ either its capsules (:class:`CapsuleBodies`: the SSV kernels of
 :mod:`planner.ssv`, batched over configurations) or its URDF's own collision
 geometry (:class:`MeshBodies`: meshes, boxes, cylinders through coal, one
 pair at a time: exact for the URDF geometry, and much slower). Either way the
-certified motion check bounds a body's motion by that of the capsule of its
-link, which encloses it (fitted capsules contain every mesh vertex).
+certified motion check bounds a body's motion by that of the capsules of its
+link, which enclose it (fitted capsules contain every mesh triangle).
+
+The self-collision pairs of an arm with fitted capsules are checked on the
+meshes where the capsules cannot tell (:class:`CapsuleBodies`): the capsule
+distance is the broad phase, the convex hulls recorded with the capsules the
+middle one, and coal on the two links' URDF objects the exact test, so such an
+arm rejects a configuration for self-collision exactly when its meshes are
+closer than the clearance (up to :attr:`CapsuleBodies.refine_below`).
 """
 
 from __future__ import annotations
@@ -22,11 +29,18 @@ from planner.ssv import Capsule
 from planner.world.capsule_distances import pair_distances
 from planner.world.motion_bound import motion_bounds
 from planner.world.obstacles import Obstacles
-from planner.world.self_pairs import self_collision_pairs, self_pair_masks
+from planner.world.self_pairs import (
+    fitted,
+    link_meshes,
+    self_collision_matrix,
+    self_collision_pairs,
+    self_pair_masks,
+)
 from robots import Robot
 
 __all__ = [
     "BODY_MODELS",
+    "REFINE_BELOW",
     "ArmBodies",
     "CapsuleBodies",
     "MeshBodies",
@@ -40,6 +54,11 @@ __all__ = [
 #: Coal geometry placed in the world: (geometry, transform).
 Placed = tuple[object, object]
 
+#: Self-pair distances of fitted arms below this are checked on the meshes [m]:
+#: a clearance up to it is tested exactly on the URDF geometry (a larger one
+#: against the hulls, conservatively).
+REFINE_BELOW = 0.01
+
 
 class ArmBodies(ABC):
     """The collision bodies of one arm.
@@ -49,7 +68,8 @@ class ArmBodies(ABC):
         model: ``"capsules"`` or ``"urdf"`` (the key in :data:`BODY_MODELS`).
         names: Body names.
         joints: The joint that carries each body (0: the base).
-        capsule_of: Index of the capsule that encloses each body.
+        capsule_of: Index of the capsule that encloses each body (for a link
+            with two fitted capsules: the first; the two enclose it together).
         self_pairs: Body index pairs checked for self-collision, (P, 2).
     """
 
@@ -112,7 +132,25 @@ class ArmBodies(ABC):
 
 
 class CapsuleBodies(ArmBodies):
-    """An arm's capsules (:attr:`robots.Robot.capsules`) with the batched SSV kernels."""
+    """An arm's capsules (:attr:`robots.Robot.capsules`) with the batched SSV kernels.
+
+    For an arm with fitted capsules every self pair is *refined*: where a
+    pair's capsule distance is below :attr:`refine_below`, the distance of the
+    two capsules' hulls replaces it when larger, and where that is still
+    below, the coal distance of the two links' URDF objects does. Each value
+    is a lower bound on the distance between the parts of the two links'
+    geometry that the two capsules enclose (the capsules, the hulls and the
+    whole links all hold those parts), and the smallest over a link pair's
+    channels is its mesh distance whenever that is below ``refine_below``. Such
+    a part stays within the capsule's radius of its core, so its displacement
+    bound is the capsule's plus ``|dq_j| r`` for each revolute joint moving it
+    (:meth:`_extra_levers`, as for :class:`MeshBodies`); the certified motion
+    check stays sound. Arms with URDF capsules have nothing refined.
+
+    Attributes:
+        refine_below: Threshold of the refinement [m] (:data:`REFINE_BELOW`);
+            exact for clearances up to it.
+    """
 
     model = "capsules"
 
@@ -122,6 +160,28 @@ class CapsuleBodies(ArmBodies):
         super().__init__(robot, tuple(c.name for c in caps),
                          np.array([c.joint for c in caps], dtype=int),
                          np.arange(len(caps)), self_collision_pairs(robot))
+        self.refine_below = REFINE_BELOW
+        self._meshes = link_meshes(robot) if fitted(robot) and len(self.self_pairs) else None
+        self._extra: np.ndarray | None = None
+        if self._meshes is not None:
+            refined = np.zeros(len(caps), dtype=bool)
+            refined[self.self_pairs.reshape(-1)] = True
+            self._extra = _radius_levers(robot, np.arange(len(caps))) * refined[None]
+            self._links = self._meshes.capsule_link[self.self_pairs]  # (P, 2) link indices
+            self._hulls = np.array([self._meshes.hulls[i] is not None
+                                    and self._meshes.hulls[k] is not None
+                                    for i, k in self.self_pairs], dtype=bool)
+
+    @property
+    def refined(self) -> bool:
+        """True when the self pairs are checked on the meshes below :attr:`refine_below`."""
+        return self._meshes is not None
+
+    def _extra_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Refined capsules stand for mesh parts up to their radius off the core: add |dq_j| r."""
+        if self._extra is None:
+            return levers
+        return levers + np.abs(dq)[:, :, None] * self._extra[None]
 
     def place(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Capsule end points (N, K, 2, 3) [m] and radii (K,) [m] at N configurations."""
@@ -129,9 +189,10 @@ class CapsuleBodies(ArmBodies):
 
     def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
         """Obstacle then self-pair distances from one placement, (N, B + P) [m]."""
+        q = np.atleast_2d(q)
         seg, radii = self.place(q)
         return np.concatenate([obstacles.distances(seg, radii),
-                               pair_distances(seg, radii, seg, radii, self.self_pairs)], axis=1)
+                               self._self_distances(q, seg, radii)], axis=1)
 
     def obstacle_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
         """Distance of each capsule to the nearest obstacle, (N, K) [m]."""
@@ -139,9 +200,35 @@ class CapsuleBodies(ArmBodies):
         return obstacles.distances(seg, radii)
 
     def self_distances(self, q: np.ndarray) -> np.ndarray:
-        """Distances of the self-collision pairs, (N, P) [m]."""
+        """Distances of the self-collision pairs, (N, P) [m] (refined: see the class)."""
+        q = np.atleast_2d(q)
         seg, radii = self.place(q)
-        return pair_distances(seg, radii, seg, radii, self.self_pairs)
+        return self._self_distances(q, seg, radii)
+
+    def _self_distances(self, q: np.ndarray, seg: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        d = pair_distances(seg, radii, seg, radii, self.self_pairs)
+        if self._meshes is None:
+            return d
+        below = self.refine_below
+        rows = np.flatnonzero((d < below).any(axis=1))
+        if not rows.size:
+            return d
+        meshes, pairs, links, hulls = self._meshes, self.self_pairs, self._links, self._hulls
+        rot, pos = self.robot.chain.joint_poses(q[rows])
+        for r, n in enumerate(rows):
+            row = d[n]
+            cols = np.flatnonzero(row < below)
+            for p in cols[hulls[cols]]:
+                i, k = pairs[p]
+                row[p] = max(row[p], meshes.hull_distance(rot[r], pos[r], i, k))
+            cols = cols[row[cols] < below]
+            done: dict[tuple[int, int], float] = {}
+            for p in cols:
+                key = (int(links[p, 0]), int(links[p, 1]))
+                if key not in done:
+                    done[key] = meshes.mesh_distance(rot[r], pos[r], *key, below)
+                row[p] = max(row[p], done[key])
+        return d
 
     def coal_objects(self, q: np.ndarray) -> list[list[Placed]]:
         """The capsules as coal objects, one row per configuration."""
@@ -150,6 +237,15 @@ class CapsuleBodies(ArmBodies):
         seg, radii = self.place(q)
         return [[to_coal(Capsule(s[0], s[1], float(r))) for s, r in zip(row, radii, strict=True)]
                 for row in seg]
+
+
+def _radius_levers(robot: Robot, capsules: np.ndarray) -> np.ndarray:
+    """(nq, len(capsules)): each capsule's radius where a revolute joint moves it."""
+    rev = np.zeros(robot.nq, dtype=bool)
+    for j in range(1, robot.model.njoints):
+        rev[robot.model.joints[j].idx_q] = robot.chain.revolute[j]
+    moves = motion_bounds(robot).lever_arms[:, capsules] > 0
+    return (moves & rev[:, None]) * robot.capsule_radii[capsules][None]
 
 
 class MeshBodies(ArmBodies):
@@ -165,29 +261,38 @@ class MeshBodies(ArmBodies):
         names = tuple(g.name for g in self._objects)
         links = [robot.model.frames[g.parentFrame].name for g in self._objects]
         by_name = {c.name: k for k, c in enumerate(caps) if c.source == "urdf"}
-        link_cap = {c.link: k for k, c in enumerate(caps) if c.source == "fit"}
-        # the capsule that encloses each body: itself (a URDF capsule) or
-        # its link's fitted capsule (which contains every mesh vertex)
-        capsule_of = np.array([by_name[n] if n in by_name else link_cap[lk]
-                               for n, lk in zip(names, links, strict=True)], dtype=int)
+        link_caps: dict[str, list[int]] = {}
+        for k, c in enumerate(caps):
+            if c.source == "fit":
+                link_caps.setdefault(c.link, []).append(k)
+        # the capsules that enclose each body: itself (a URDF capsule) or its
+        # link's fitted capsules (which together contain every mesh triangle)
+        self._enclosing = [[by_name[n]] if n in by_name else link_caps[lk]
+                           for n, lk in zip(names, links, strict=True)]
+        capsule_of = np.array([e[0] for e in self._enclosing], dtype=int)
         joints = np.array([g.parentJoint for g in self._objects], dtype=int)
         super().__init__(robot, names, joints, capsule_of, np.zeros((0, 2), dtype=int))
+        self._links = links
         self.self_pairs = self._mesh_self_pairs()
         self.self_pairs.setflags(write=False)
 
-    def _extra_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """A body lies within its capsule, up to the radius off the core: add |dq_j| r."""
-        return levers + np.abs(dq)[:, :, None] * self._radius_levers[None]
+    def joint_levers(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None = None,
+                     rho1: np.ndarray | None = None) -> np.ndarray:
+        """Per-joint bounds (E, nq, B) [m]: the largest over a body's enclosing capsules.
 
-    @property
-    def _radius_levers(self) -> np.ndarray:
-        """(nq, B): the enclosing capsule's radius where a revolute joint moves the body."""
-        robot = self.robot
-        rev = np.zeros(robot.nq, dtype=bool)
-        for j in range(1, robot.model.njoints):
-            rev[robot.model.joints[j].idx_q] = robot.chain.revolute[j]
-        moves = motion_bounds(robot).lever_arms[:, self.capsule_of] > 0
-        return (moves & rev[:, None]) * robot.capsule_radii[self.capsule_of][None]
+        A point of a body lies within one of its link's capsules, up to that
+        capsule's radius off its core: it moves at most as that core does plus
+        ``|dq_j| r`` per revolute joint moving it.
+        """
+        bounds = motion_bounds(self.robot)
+        r0 = bounds.axis_distances(q0) if rho0 is None else rho0
+        r1 = bounds.axis_distances(q1) if rho1 is None else rho1
+        c = bounds.motion_levers(r0, r1, q1 - q0)  # (E, nq, K)
+        extra = _radius_levers(self.robot, np.arange(len(self.robot.capsules)))
+        c = c + np.abs(q1 - q0)[:, :, None] * extra[None]
+        if all(len(e) == 1 for e in self._enclosing):
+            return c[:, :, self.capsule_of]
+        return np.stack([c[:, :, e].max(axis=2) for e in self._enclosing], axis=2)
 
     def place(self, q: np.ndarray) -> list[list[Placed]]:
         """The bodies at N configurations as coal (geometry, transform) rows."""
@@ -228,25 +333,27 @@ class MeshBodies(ArmBodies):
                 out[n, p] = _coal_distance(*row[i], *row[k])
         return out
 
-    def _mesh_self_pairs(self, samples: int = 200, always: float = 0.95) -> np.ndarray:
-        """The capsule candidates mapped to bodies, minus pairs touching in ``always`` of them."""
-        robot = self.robot
-        cand_caps = {tuple(p) for p in robot.self_pair_candidates.tolist()}
-        cap = self.capsule_of
+    def _mesh_self_pairs(self) -> np.ndarray:
+        """Body pairs checked for self-collision.
+
+        Fitted arms: every pair of objects of two links that
+        :func:`planner.world.self_pairs.self_collision_matrix` checks. URDF
+        capsule arms (each object is a capsule): the capsule pairs of
+        :func:`planner.world.self_pairs.self_collision_pairs`, as in the
+        capsule model.
+        """
         n = len(self)
-        cand = [(i, k) for i in range(n) for k in range(i + 1, n)
-                if (min(cap[i], cap[k]), max(cap[i], cap[k])) in cand_caps]
-        if not cand:
-            return np.zeros((0, 2), dtype=int)
-        rng = np.random.default_rng(12345)
-        qs = rng.uniform(robot.lower, robot.upper, size=(samples, robot.nq))
-        placed = self.place(qs)
-        keep = []
-        for i, k in cand:
-            hits = sum(_coal_distance(*row[i], *row[k]) <= 0.0 for row in placed)
-            if hits < always * samples:
-                keep.append((i, k))
-        return np.array(keep, dtype=int).reshape(-1, 2)
+        if fitted(self.robot):
+            mat = self_collision_matrix(self.robot)
+            links = self._links
+            out = [(i, k) for i in range(n) for k in range(i + 1, n)
+                   if mat.is_checked(links[i], links[k])]
+        else:
+            caps = {tuple(p) for p in self_collision_pairs(self.robot).tolist()}
+            cap = self.capsule_of
+            out = [(i, k) for i in range(n) for k in range(i + 1, n)
+                   if (min(cap[i], cap[k]), max(cap[i], cap[k])) in caps]
+        return np.array(out, dtype=int).reshape(-1, 2)
 
 
 #: Collision models an arm can be planned with, and their implementations.
