@@ -1,4 +1,5 @@
-"""Tests of planner.ssv.crossval: the exact oracle, the report and the command line."""
+"""Tests of the exact oracle (planner.ssv.oracle), the random cases (planner.ssv.cases) and
+``ssvplan crossval`` (planner.ssv.crossval): the report and the command line."""
 
 from __future__ import annotations
 
@@ -16,15 +17,10 @@ import pytest
 from planner import ssv
 from planner.errors import GeometryError
 from planner.ssv import Capsule, Rectangle, Sphere, crossval
-from planner.ssv.crossval import (
-    PAIR_TYPES,
-    CrossvalReport,
-    exact_core_sqdist,
-    exact_distance,
-    generate_pairs,
-    main,
-    run_crossval,
-)
+from planner.ssv.cases import generate_pairs
+from planner.ssv.crossval import CrossvalReport, main, run_crossval
+from planner.ssv.oracle import exact_core_sqdist, exact_distance
+from planner.ssv.pairs import PAIR_TYPES
 
 I3 = np.eye(3)
 # Rounding-level tolerances below are (roundings) * EPS * (magnitude), never a

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import coal
@@ -13,6 +14,8 @@ from hypothesis import strategies as st
 from planner import ssv
 from planner.errors import GeometryError
 from planner.ssv import Capsule, Rectangle, Sphere
+from planner.ssv.batch import SSV_BATCH
+from planner.ssv.cases import generate_pairs
 from planner.ssv.coal_backend import (
     CoalPair,
     capsule_frame,
@@ -21,7 +24,8 @@ from planner.ssv.coal_backend import (
     distance_request,
     to_coal,
 )
-from planner.ssv.crossval import PAIR_TYPES, exact_distance, generate_pairs
+from planner.ssv.oracle import exact_distance
+from planner.ssv.pairs import PAIR_TYPES
 
 TOL = 1e-9
 I3 = np.eye(3)
@@ -508,6 +512,69 @@ def test_batch_shape_errors() -> None:
         ssv.capsule_sphere_batch(np.zeros((5, 3)), np.zeros((5, 3)), 0, np.zeros((4, 3)), 0)
     with pytest.raises(GeometryError, match=r"rotation must have shape \(\.\.\., 3, 3\)"):
         ssv.sphere_rectangle_batch(np.zeros(3), 0, np.zeros(3), np.eye(2), [1, 1], 0)
+
+
+# The batch functions are made by one factory; their signatures are API.
+SIGNATURES = {
+    "sphere_sphere_batch": "c0 r0 c1 r1",
+    "capsule_sphere_batch": "a b r c rc",
+    "capsule_capsule_batch": "a0 b0 r0 a1 b1 r1",
+    "capsule_rectangle_batch": "a b r center rotation half_extents rr",
+    "sphere_rectangle_batch": "c r center rotation half_extents rr",
+    "rectangle_rectangle_batch": "c0 rot0 h0 r0 c1 rot1 h1 r1",
+    "point_segment_sqdist": "p a b",
+    "segment_segment_sqdist": "p0 p1 q0 q1",
+    "point_rectangle_sqdist": "p center rotation half_extents",
+    "segment_rectangle_sqdist": "a b center rotation half_extents",
+    "rectangle_rectangle_sqdist": "c0 rot0 h0 c1 rot1 h1",
+}
+
+
+@pytest.mark.parametrize("name", sorted(SIGNATURES))
+def test_batch_function_signature_and_docstring(name: str) -> None:
+    func = getattr(ssv, name)
+    params = list(inspect.signature(func).parameters)
+    assert params == SIGNATURES[name].split()
+    assert func.__name__ == name
+    doc = inspect.getdoc(func)
+    assert doc is not None and "Args:" in doc and "Returns:" in doc
+    for p in params:
+        assert f"    {p}: " in doc
+    assert ("[m^2]" if name.endswith("_sqdist") else "[m]") in doc.split("Returns:")[1]
+
+
+def test_batch_functions_take_keywords() -> None:
+    a, b = np.zeros((4, 3)), np.ones((4, 3))
+    pos = ssv.capsule_sphere_batch(a, b, 0.1, [2.0, 0, 0], 0.2)
+    kw = ssv.capsule_sphere_batch(a, b, rc=0.2, c=[2.0, 0, 0], r=0.1)
+    assert np.array_equal(pos, kw)
+    with pytest.raises(TypeError, match="rc"):
+        ssv.capsule_sphere_batch(a, b, 0.1, [2.0, 0, 0])
+    with pytest.raises(TypeError):
+        ssv.capsule_sphere_batch(a, b, 0.1, [2.0, 0, 0], 0.2, 0.3)
+    with pytest.raises(TypeError, match="radius"):
+        ssv.capsule_sphere_batch(a, b, 0.1, [2.0, 0, 0], 0.2, radius=0.2)
+
+
+def test_pair_table_is_complete_and_in_report_order() -> None:
+    assert PAIR_TYPES == (
+        "sphere-sphere", "capsule-sphere", "capsule-capsule",
+        "capsule-rectangle", "sphere-rectangle", "rectangle-rectangle",
+    )
+    assert tuple(SSV_BATCH) == PAIR_TYPES
+    assert all(SSV_BATCH[t] is BATCH[t] for t in PAIR_TYPES)
+    kinds = {"sphere": Sphere([0, 0, 0], 0), "capsule": Capsule([0, 0, 0], [1, 0, 0], 0),
+             "rectangle": Rectangle([0, 0, 0], I3, [1, 1], 0)}
+    for pair_type, (kx, ky) in KINDS.items():
+        assert ssv.pair_type(kinds[kx], kinds[ky]) == pair_type
+        assert ssv.pair_type(kinds[ky], kinds[kx]) == pair_type
+
+
+def test_package_exports() -> None:
+    assert ssv.__all__ == sorted(ssv.__all__)
+    for name in ssv.__all__:
+        assert getattr(ssv, name) is not None
+    assert set(SIGNATURES) < set(ssv.__all__)
 
 
 # --------------------------------------------------------------------------

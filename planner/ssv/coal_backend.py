@@ -17,7 +17,7 @@ Mapping (all verified with coal 3.0.3, see ``tests/test_ssv.py``):
   as a thin box) is needed. Zero half extents work too.
 
 Semantics and accuracy (measured against the exact oracle of
-:mod:`planner.ssv.crossval`):
+:mod:`planner.ssv.oracle`):
 
 * For separated shapes coal's ``min_distance`` is the SSV distance of
   :func:`planner.ssv.distance`. For overlapping shapes coal reports the
@@ -68,11 +68,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import GeometryError
-from planner.ssv import Capsule, Rectangle, Shape, Sphere
+from planner.ssv.shapes import Capsule, Rectangle, Shape, Sphere
 
 __all__ = [
-    "DEFAULT_GJK_TOLERANCE",
     "CoalPair",
+    "DEFAULT_GJK_TOLERANCE",
     "capsule_frame",
     "coal_distance",
     "coal_distances",
