@@ -28,6 +28,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from coal_oracle import coal_distance, coal_segment
 
 from planner.cli import main
 from planner.coordination import first_collision, plan, prepare_cell
@@ -97,32 +98,6 @@ def polyline_length(points: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
 
 
-def _cross(a, b) -> np.ndarray:
-    # written out: np.cross costs ~0.1 ms a call, and the replay makes thousands
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def _frame_z_to(axis: np.ndarray) -> np.ndarray:
-    """A rotation whose third column is along ``axis``."""
-    z = axis / np.linalg.norm(axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = _cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, _cross(z, x), z])
-
-
-def coal_segment(p0: np.ndarray, p1: np.ndarray, radius: float):
-    """A capsule (or sphere for a zero-length core) around segment p0-p1."""
-    length = float(np.linalg.norm(p1 - p0))
-    tf = coal.Transform3s()
-    tf.setTranslation(0.5 * (p0 + p1))
-    if length < 1e-12:
-        return coal.Sphere(radius), tf
-    tf.setRotation(_frame_z_to(p1 - p0))
-    return coal.Capsule(radius, length), tf
-
-
 def coal_obstacles(toml_doc: dict) -> list[tuple[str, object, object, np.ndarray, float]]:
     """(name, geometry, transform, bounding centre, bounding radius) from the TOML numbers."""
     out = []
@@ -146,12 +121,6 @@ def coal_obstacles(toml_doc: dict) -> list[tuple[str, object, object, np.ndarray
             tf.setTranslation(c)
             out.append((o["name"], box, tf, c, math.hypot(hx, hy) + o["radius"]))
     return out
-
-
-def coal_distance(g0, t0, g1, t1) -> float:
-    req = coal.DistanceRequest()
-    req.gjk_tolerance = 1e-10
-    return float(coal.distance(g0, t0, g1, t1, req, coal.DistanceResult()))
 
 
 def lockstep_samples(paths: list[np.ndarray], per_step: int) -> list[np.ndarray]:

@@ -24,9 +24,9 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-import coal
 import numpy as np
 import pytest
+from coal_oracle import coal_distance, coal_segment
 
 from planner.coordination import plan, prepare_cell
 from planner.coordination.dependencies import (
@@ -420,32 +420,6 @@ def test_rule_for_an_existing_schedule() -> None:
 
 
 # -- the geometric cell --------------------------------------------------------------------------
-def _cross(a, b) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def coal_segment(p0: np.ndarray, p1: np.ndarray, radius: float):
-    """A coal capsule around segment p0-p1 (a sphere for a zero-length core)."""
-    length = float(np.linalg.norm(p1 - p0))
-    tf = coal.Transform3s()
-    tf.setTranslation(0.5 * (p0 + p1))
-    if length < 1e-12:
-        return coal.Sphere(radius), tf
-    z = (p1 - p0) / length
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = _cross(helper, z)
-    x /= np.linalg.norm(x)
-    tf.setRotation(np.column_stack([x, _cross(z, x), z]))
-    return coal.Capsule(radius, length), tf
-
-
-def coal_distance(g0, t0, g1, t1) -> float:
-    req = coal.DistanceRequest()
-    req.gjk_tolerance = 1e-10
-    return float(coal.distance(g0, t0, g1, t1, req, coal.DistanceResult()))
-
-
 def segment_distances(p1, q1, p2, q2) -> np.ndarray:
     """Distances between segments p1-q1 and p2-q2 (broadcast, non-degenerate), numpy."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2

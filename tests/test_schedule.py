@@ -20,9 +20,9 @@ import math
 import time
 from pathlib import Path
 
-import coal
 import numpy as np
 import pytest
+from coal_oracle import coal_distance, coal_segment
 
 from planner.coordination import plan, prepare_cell
 from planner.coordination.schedule import (
@@ -244,32 +244,6 @@ def cross() -> Cell:
 @pytest.fixture(scope="module")
 def deadlock() -> Cell:
     return Cell("deadlock.toml")
-
-
-def _cross(a, b) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def coal_segment(p0: np.ndarray, p1: np.ndarray, radius: float):
-    """A coal capsule around segment p0-p1 (a sphere for a zero-length core)."""
-    length = float(np.linalg.norm(p1 - p0))
-    tf = coal.Transform3s()
-    tf.setTranslation(0.5 * (p0 + p1))
-    if length < 1e-12:
-        return coal.Sphere(radius), tf
-    z = (p1 - p0) / length
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = _cross(helper, z)
-    x /= np.linalg.norm(x)
-    tf.setRotation(np.column_stack([x, _cross(z, x), z]))
-    return coal.Capsule(radius, length), tf
-
-
-def coal_distance(g0, t0, g1, t1) -> float:
-    req = coal.DistanceRequest()
-    req.gjk_tolerance = 1e-10
-    return float(coal.distance(g0, t0, g1, t1, req, coal.DistanceResult()))
 
 
 def dense_rows(rows: list[np.ndarray], per_tick: int) -> list[np.ndarray]:

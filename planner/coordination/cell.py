@@ -259,18 +259,9 @@ def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
     joint_goals: dict[int, np.ndarray] = {}
     for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
         fld = f"robot[{i}]"
-        if spec.goal_q is not None:
-            qg = np.asarray(spec.goal_q, dtype=float)
-            gpos = robot.ee_position(qg)
+        qg, gpos = _goal(scn, fld, spec, robot)
+        if qg is not None:
             joint_goals[i] = qg
-        elif spec.goal is None:  # the scenario loader demands one of the two
-            raise _err(scn, f"{fld}.goal", "missing (give goal or goal_q_deg)")
-        else:
-            gpos = np.asarray(spec.goal, dtype=float)
-        if not scn.grid.inside(gpos):
-            raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
-                       f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
-        if spec.goal_q is not None:
             m = node_margins(bodies[i], qg, obstacles, clearance)[0]
             if m.min() < 0:
                 raise _err(scn, f"{fld}.goal_q_deg", _collision_text(bodies[i], m))
@@ -334,18 +325,9 @@ def _connect_ends(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
     goal_q = []
     for i, (spec, robot, cs) in enumerate(zip(scn.robots, robots, cspaces, strict=True)):
         fld = f"robot[{i}]"
-        if spec.goal_q is not None:
-            qg = np.asarray(spec.goal_q, dtype=float)
-            gpos = robot.ee_position(qg)
-        elif spec.goal is None:  # the scenario loader demands one of the two
-            raise _err(scn, f"{fld}.goal", "missing (give goal or goal_q_deg)")
-        else:
-            gpos = np.asarray(spec.goal, dtype=float)
-        if not scn.grid.inside(gpos):
-            raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
-                       f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
+        qg, gpos = _goal(scn, fld, spec, robot)
         sn = _connect(scn, f"{fld}.start", bodies[i], cs, obstacles, start_q[i], None, "start")
-        if spec.goal_q is None:
+        if qg is None:
             qg = _goal_by_ik(scn, fld, spec, robot, cs, gpos)
         m = node_margins(bodies[i], qg, obstacles, clearance)[0]
         if m.min() < 0:
@@ -355,6 +337,23 @@ def _connect_ends(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
         out.append((qg, sn, gn))
     _check_arms_apart(scn, bodies, goal_q, clearance, "goal")
     return out
+
+
+def _goal(scn: Scenario, fld: str, spec: RobotSpec,
+          robot: Robot) -> tuple[np.ndarray | None, np.ndarray]:
+    """The goal as given: its joint configuration (or None) and its position inside the grid."""
+    qg = None
+    if spec.goal_q is not None:
+        qg = np.asarray(spec.goal_q, dtype=float)
+        gpos = robot.ee_position(qg)
+    elif spec.goal is None:  # the scenario loader demands one of the two
+        raise _err(scn, f"{fld}.goal", "missing (give goal or goal_q_deg)")
+    else:
+        gpos = np.asarray(spec.goal, dtype=float)
+    if not scn.grid.inside(gpos):
+        raise _err(scn, f"{fld}.goal", f"{np.round(gpos, 6).tolist()} is outside the grid "
+                   f"[{list(scn.grid.lower)}, {list(scn.grid.upper)}]")
+    return qg, gpos
 
 
 def _goal_by_ik(scn: Scenario, fld: str, spec: RobotSpec, robot: Robot, cs: ArmCspace,
