@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.results import ArmPath
+from planner.results import ArmPath, lockstep_indices
 from planner.world import ArmBodies, bodies_distances, certify_motions, motion_bounds
 
 __all__ = [
@@ -237,8 +237,8 @@ def lockstep_schedule(lengths: Sequence[int]) -> Schedule:
     """The paper's lockstep as a schedule: at tick t every arm is at ``min(t, len - 1)``."""
     if not lengths or min(lengths) < 1:
         raise PlannerError(f"every arm needs at least one waypoint, got {list(lengths)}")
-    t = np.arange(max(lengths))
-    return Schedule(tuple(tuple(np.minimum(t, n - 1).tolist()) for n in lengths))
+    idx = lockstep_indices(lengths)  # the one home of the lockstep rule
+    return Schedule(tuple(tuple(idx[:, a].tolist()) for a in range(len(lengths))))
 
 
 # -- the search -----------------------------------------------------------------------------

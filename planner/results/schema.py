@@ -19,10 +19,12 @@ import json
 from functools import cache
 from importlib.resources import files
 
+from planner.results.model import RESULT_FORMAT
+
 __all__ = ["SCHEMA_ID", "result_schema"]
 
 #: The schema's ``$id``.
-SCHEMA_ID = "urn:ssvplan:schema:planner.result/1"
+SCHEMA_ID = f"urn:ssvplan:schema:{RESULT_FORMAT}"
 
 
 @cache
