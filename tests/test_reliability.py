@@ -283,3 +283,37 @@ def test_exact_self_pairs_follow_a_larger_clearance() -> None:
     m = node_margins(bodies, q, Obstacles([]), 0.015)[0]
     assert bodies.refine_below >= 0.015
     assert m.min() >= 0  # exact on the meshes up to the clearance: 19.1 mm > 15 mm
+
+
+def test_goal_in_collision_on_every_branch_fails_before_any_cspace(monkeypatch) -> None:
+    """R1's goal point is the centre of an obstacle ball: every IK solution collides."""
+    import dataclasses
+
+    import planner.coordination.cell as cell
+    from planner.ssv import Sphere
+    from planner.world.scenario import Obstacle
+
+    scn = load_scenario(SMALL)
+    goal = scn.robots[0].goal
+    ball = Obstacle("at_the_goal", Sphere(goal, 0.03))
+    scn = dataclasses.replace(scn, obstacles=(*scn.obstacles, ball))
+    monkeypatch.setattr(cell, "build_cspace",
+                        lambda *a, **k: pytest.fail("a Cspace was built before the goals"))
+    with pytest.raises(ScenarioError, match=r"robot\[0\]\.goal.*solutions found is in coll"):
+        cell.prepare_cell(scn)
+
+
+def test_goals_that_overlap_fail_before_any_cspace(monkeypatch) -> None:
+    """Both arms' tools asked to the same point: no two goal configurations are apart."""
+    import dataclasses
+
+    import planner.coordination.cell as cell
+
+    scn = load_scenario(SMALL)
+    r1, r2 = scn.robots[:2]
+    scn = dataclasses.replace(scn, robots=(r1, dataclasses.replace(r2, goal=r1.goal),
+                                           *scn.robots[2:]))
+    monkeypatch.setattr(cell, "build_cspace",
+                        lambda *a, **k: pytest.fail("a Cspace was built before the goals"))
+    with pytest.raises(ScenarioError, match=r"robot\[1\]\.goal.*overlap at their goals"):
+        cell.prepare_cell(scn)

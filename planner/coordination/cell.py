@@ -250,13 +250,17 @@ def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
     """What can be known of every goal before any Cspace is built.
 
     A goal position must lie inside the grid and be reachable (IK from the
-    start configuration, then from pseudo-random seeds); a goal given in
-    joints must also be collision-free, and such goals apart from each other.
+    start configuration, then from pseudo-random seeds), and at least one of
+    the :data:`GOAL_SEEDS` IK solutions tried must be free of obstacles and of
+    the arm itself; a goal given in joints must be collision-free. Every two
+    arms must have goal configurations (among those found) that are apart.
     The configuration the plan uses is solved again after the Cspace exists,
-    seeded on the Cspace's own IK branch (:func:`_goal_by_ik`).
+    seeded on the Cspace's own IK branch (:func:`_goal_by_ik`), and checked
+    again then.
     """
     clearance = scn.planner.clearance
     joint_goals: dict[int, np.ndarray] = {}
+    candidates: dict[int, np.ndarray] = {}
     for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
         fld = f"robot[{i}]"
         qg, gpos = _goal(scn, fld, spec, robot)
@@ -273,10 +277,49 @@ def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
                        f" (IK residual {res.position_error * 1e3:.1f} mm"
                        + (", with the fixed end-effector orientation"
                           if rotations[i] is not None else "") + ")")
-    if len(joint_goals) > 1:
-        idx = sorted(joint_goals)
-        _check_arms_apart(scn, [bodies[i] for i in idx], [joint_goals[i] for i in idx],
-                          clearance, "goal", [scn.robots[i].name for i in idx], idx)
+        candidates[i] = _free_goal_solutions(scn, fld, spec, robot, bodies[i], obstacles,
+                                             gpos, rotations[i], res.q)
+    for i, qg in joint_goals.items():
+        candidates[i] = qg[None]
+    for a in range(len(robots)):
+        for b in range(a + 1, len(robots)):
+            d = [[bodies_distances(bodies[a], qa[None], bodies[b], qb[None]).min()
+                  for qb in candidates[b]] for qa in candidates[a]]
+            if np.max(d) < clearance:
+                raise _err(scn, f"robot[{b}].goal",
+                           f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at "
+                           f"their goals in every configuration found for them (at best "
+                           f"{np.max(d) * 1e3:.1f} mm apart < clearance {clearance * 1e3:.1f} mm)")
+
+
+#: IK solutions tried per goal position before any Cspace exists (seeded from the start,
+#: then from pseudo-random seeds inside the limits).
+GOAL_SEEDS = 12
+
+
+def _free_goal_solutions(scn: Scenario, fld: str, spec: RobotSpec, robot: Robot,
+                         bodies: ArmBodies, obstacles: Obstacles, gpos: np.ndarray,
+                         rotation: np.ndarray | None, first: np.ndarray) -> np.ndarray:
+    """The collision-free IK solutions found for a goal position, (K, nq) [rad].
+
+    Raises:
+        ScenarioError: Every solution found collides with an obstacle or the arm.
+    """
+    rng = np.random.default_rng(7)
+    found = [first]
+    for seed in rng.uniform(robot.lower, robot.upper, size=(GOAL_SEEDS - 1, robot.nq)):
+        res = robot.ik(gpos, rotation=rotation, seed=seed, restarts=0)
+        if res.success and min(np.abs(res.q - q).max() for q in found) > 1e-6:
+            found.append(res.q)
+    qs = np.array(found)
+    m = node_margins(bodies, qs, obstacles, scn.planner.clearance)
+    free = qs[m.min(axis=1) >= 0]
+    if not len(free):
+        raise _err(scn, f"{fld}.goal",
+                   f"{list(spec.goal)}: every one of the {len(qs)} IK solutions found is in "
+                   f"collision, e.g. {_collision_text(bodies, m[0])} (give goal_q_deg to "
+                   "choose a configuration)")
+    return free
 
 
 # -- stage 4: Cspaces ------------------------------------------------------------------
@@ -409,15 +452,13 @@ def _collision_text(bodies: ArmBodies, margins: np.ndarray) -> str:
 
 
 def _check_arms_apart(scn: Scenario, bodies: list[ArmBodies], qs: list[np.ndarray],
-                      clearance: float, end: str, names: list[str] | None = None,
-                      index: list[int] | None = None) -> None:
-    names = [r.name for r in scn.robots] if names is None else names
-    index = list(range(len(bodies))) if index is None else index
+                      clearance: float, end: str) -> None:
+    names = [r.name for r in scn.robots]
     for a in range(len(bodies)):
         for b in range(a + 1, len(bodies)):
             d = bodies_distances(bodies[a], qs[a][None], bodies[b], qs[b][None])
             if d.min() < clearance:
-                raise _err(scn, f"robot[{index[b]}].{end}",
+                raise _err(scn, f"robot[{b}].{end}",
                            f"arms {names[a]!r} and {names[b]!r} overlap at "
                            f"their {end} configurations (distance {d.min() * 1e3:.1f} mm < "
                            f"clearance {clearance * 1e3:.1f} mm)")
