@@ -315,9 +315,16 @@ def entry() -> None:
 
     Once :func:`main` has returned, the run is over: a Ctrl-C that lands during
     interpreter shutdown is ignored instead of killing the process by signal.
+    After an interrupt the process ends at once with 130: CPython re-raises a
+    KeyboardInterrupt it saw during an import as SIGINT at shutdown, which
+    would replace the status (every file is already complete: atomic writes).
     """
     status = main()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if status == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
     raise SystemExit(status)
 
 

@@ -283,8 +283,9 @@ def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
         candidates[i] = qg[None]
     for a in range(len(robots)):
         for b in range(a + 1, len(robots)):
-            d = [[bodies_distances(bodies[a], qa[None], bodies[b], qb[None]).min()
-                  for qb in candidates[b]] for qa in candidates[a]]
+            ca, cb = candidates[a], candidates[b]  # every combination, in one batch
+            d = bodies_distances(bodies[a], np.repeat(ca, len(cb), axis=0),
+                                 bodies[b], np.tile(cb, (len(ca), 1))).min(axis=1)
             if np.max(d) < clearance:
                 raise _err(scn, f"robot[{b}].goal",
                            f"arms {scn.robots[a].name!r} and {scn.robots[b].name!r} overlap at "

@@ -30,9 +30,10 @@ from planner.coordination.dependencies import (
 from planner.coordination.paths import arm_path
 from planner.coordination.schedule import (
     NoSchedule,
+    PairTables,
     all_pair_tables,
     lockstep_schedule,
-    schedule_paths,
+    search_schedule,
 )
 from planner.errors import NoPathFound
 from planner.results import ArmPath, CoordinationFailure
@@ -107,10 +108,11 @@ def schedule_method(
     episodes = 0
     while True:
         qs = [p.q for p in paths]
+        tables = all_pair_tables(cell.bodies, qs, clearance, max_depth=depth)
         try:
-            found = schedule_paths(cell.bodies, qs, clearance, max_depth=depth, names=names)
+            found = search_schedule([len(q) for q in qs], tables, names=names)
         except NoSchedule as exc:
-            to_block = _blocking_nodes(cell, paths, protected)
+            to_block = _blocking_nodes(tables, paths, protected)
             if not to_block or episodes >= scn.planner.max_episodes:
                 why = ("every blocking configuration is a start or goal" if not to_block
                        else f"still no schedule after {episodes} replanning episodes")
@@ -145,7 +147,7 @@ def schedule_method(
                 log(f"schedule: no delay-robust dependencies ({exc}); the nominal schedule is "
                     "safe only when every arm keeps it")
             timed = tuple(_timed_path(p, row, q) for p, row, q in
-                          zip(paths, found.tick_waypoint, found.q, strict=True))
+                          zip(paths, found.tick_waypoint, found.rows(qs), strict=True))
             return (Timed(timed, found.makespan_ticks, (), True, delay_robust=False),
                     paths, episodes, None)
         timed = tuple(
@@ -165,7 +167,7 @@ def _timed_path(path: ArmPath, row: Sequence[int], q: np.ndarray) -> ArmPath:
     return ArmPath(rows, nodes, path.length, row)
 
 
-def _blocking_nodes(cell: Cell, paths: list[ArmPath],
+def _blocking_nodes(tables: Sequence[PairTables], paths: list[ArmPath],
                     protected: list[set[Node]]) -> dict[int, list[Node]]:
     """Configurations of one arm's path that conflict with another arm at rest at its ends.
 
@@ -174,8 +176,6 @@ def _blocking_nodes(cell: Cell, paths: list[ArmPath],
     there) block every ordering in which A is at that end while B passes.
     Those nodes of B (never B's own start or goal) are what is removed.
     """
-    tables = all_pair_tables(cell.bodies, [p.q for p in paths], cell.scenario.planner.clearance,
-                             max_depth=cell.scenario.planner.max_depth)
     out: dict[int, set[Node]] = {}
     for t in tables:
         a, b = t.arms
