@@ -175,9 +175,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--algorithm", choices=["lpa", "astar", "both"], default="lpa",
                    help="phase-2 replanning: LPA* (incremental), A* from scratch, or both")
-    p.add_argument("--coordination", choices=["paper", "schedule", "auto"], default=None,
+    p.add_argument("--coordination", choices=["paper", "schedule", "prioritised", "auto"],
+                   default=None,
                    help="paper: remove and replan (lockstep); schedule: arms wait along their "
-                   "paths; auto: paper, then schedule (default: the scenario's, else auto)")
+                   "paths; prioritised: arms planned one after another in space-time; auto: "
+                   "paper, then schedule, then prioritised (default: the scenario's, else auto)")
     p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
                    "figures and view.html here")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and HTML view")

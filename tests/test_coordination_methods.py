@@ -146,3 +146,136 @@ def test_cli_flag_overrides_the_scenario(tmp_path: Path, capsys) -> None:
     doc = json.loads((out / "result-lpa.json").read_text())
     assert doc["coordination"] == "schedule"
     assert "No. of ticks waited" in capsys.readouterr().out
+
+
+# -- prioritised planning in space-time ---------------------------------------------------------
+def test_prioritised_makes_an_arm_wait_and_stays_clear() -> None:
+    scn, cell, res = run("cross_wait", "prioritised")
+    assert res.ok and res.coordination == "prioritised" and res.delay_robust
+    doc = json.loads(json.dumps(res.to_json()))
+    check_rows(doc)
+    assert doc["coordination"] == "prioritised"
+    assert sum(r["metrics"]["ticks_waited"] for r in doc["robots"]) > 0
+    assert doc["nominal_satisfies_dependencies"] and dependencies_hold(doc)
+    rep = replay(cell.robots, [a.path.q for a in res.arms], toml_of("cross_wait"),
+                 scn.planner.clearance)
+    assert not rep["arm_arm_bad"] and not rep["arm_obstacle_bad"]
+
+
+def test_auto_ends_with_prioritised_where_scheduling_is_not_robust() -> None:
+    """ur5_panda: the paper's method fails, the schedule of the paths is safe only on its
+    nominal timing; auto goes on to prioritised planning, which is delay-robust."""
+    from dataclasses import replace
+
+    from planner.world.scenario import AUTO_PAPER_EPISODES
+
+    scn, cell, _ = run("ur5_panda", "schedule")
+    capped = replace(scn, planner=replace(scn.planner, max_episodes=AUTO_PAPER_EPISODES))
+    paper = plan(capped, "lpa", cell=cell, coordination="paper")
+    assert not paper.ok and paper.failure.reason == "max_episodes"
+    _, _, sched = run("ur5_panda", "schedule")
+    assert sched.ok and not sched.delay_robust and not sched.dependencies
+    scn, cell, auto = run("ur5_panda", "auto")
+    assert auto.ok and auto.coordination == "prioritised" and auto.delay_robust
+    rep = replay(cell.robots, [a.path.q for a in auto.arms], toml_of("ur5_panda"),
+                 scn.planner.clearance)
+    assert not rep["arm_arm_bad"]
+
+
+def test_prioritised_reservations_make_the_priority_order_valid() -> None:
+    """The reason every prioritised plan has dependencies: for arms i before j in the order,
+    i's whole path is clear of j at its start and j's whole path of i at its goal (checked
+    with the schedule's certified pair tables, another code path than the search's)."""
+    from planner.coordination.prioritised import priority_order
+    from planner.coordination.schedule import pair_tables
+
+    _, cell, res = run("ur5_panda", "prioritised")
+    assert res.ok
+    alone = [a.uncoordinated for a in res.arms]
+    order = priority_order(cell, alone)
+    paths = [a.path.waypoints for a in res.arms]
+    for pi, pj in ((order[k], order[m]) for k in range(len(order))
+                   for m in range(k + 1, len(order))):
+        start_j = paths[pj][:1]
+        goal_i = paths[pi][-1:]
+        t = pair_tables(cell.bodies[pi], paths[pi], cell.bodies[pj], start_j, 0.005)
+        assert t.rest.all() and t.move_a.all()  # i moves, j rests at its start
+        t = pair_tables(cell.bodies[pi], goal_i, cell.bodies[pj], paths[pj], 0.005)
+        assert t.rest.all() and t.move_b.all()  # j moves, i rests at its goal
+
+
+def test_space_time_search_is_clear_of_the_timed_arm() -> None:
+    """The search's own output: each tick's motion against the earlier arm's motion in the
+    same tick, replayed densely with coal; and an arm alone arrives in the fewest ticks
+    (the grid's Chebyshev distance, one neighbour per tick)."""
+    from test_schedule import min_arm_distance
+
+    from planner.coordination.prioritised import _Mover, space_time_search
+
+    scn, cell, _ = run("cross_wait", "prioritised")
+    c = scn.planner.clearance
+    first = space_time_search(cell, 0, [], [], c)
+    g, s = cell.arms[0].goal_node, cell.arms[0].start_node
+    assert first.arrival == max(abs(a - b) for a, b in zip(g, s, strict=True))
+    q0 = np.array([cell.arms[0].cspace.config(n) for n in first.nodes])
+    second = space_time_search(cell, 1, [_Mover(cell.bodies[0], q0)], [], c)
+    q1 = np.array([cell.arms[1].cspace.config(n) for n in second.nodes])
+
+    def padded(rows):
+        ticks = max(len(r) for r in rows)
+        return [np.vstack([r, np.repeat(r[-1:], ticks - len(r), axis=0)]) for r in rows]
+
+    d, _ = min_arm_distance(cell.robots, padded([q0, q1]))
+    assert d >= c - 1e-6
+    # negative control: R2's own shortest path, on the same clock, meets R1 (so the search
+    # had to wait or go round)
+    alone = space_time_search(cell, 1, [], [], c)
+    qa = np.array([cell.arms[1].cspace.config(n) for n in alone.nodes])
+    assert min_arm_distance(cell.robots, padded([q0, qa]))[0] < c
+    assert alone.nodes != second.nodes
+
+
+def test_motions_free_agrees_with_the_pair_tables_and_dense_sampling() -> None:
+    from planner.coordination.prioritised import motions_free
+    from planner.coordination.schedule import PairGeometry
+    from planner.world import bodies_distances
+
+    _, cell, res = run("cross_wait", "paper")
+    qa, qb = (a.uncoordinated.q for a in res.arms)
+    geo = PairGeometry(cell.bodies[0], qa, cell.bodies[1], qb, 0.005)
+    i, j = np.meshgrid(np.arange(len(qa) - 1), np.arange(len(qb) - 1), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    got = motions_free(cell.bodies[0], qa[i], qa[i + 1], cell.bodies[1], qb[j], qb[j + 1], 0.005)
+    np.testing.assert_array_equal(got, geo.move_both(i, j))
+    rest = motions_free(cell.bodies[0], qa[i], qa[i + 1], cell.bodies[1], qb[j], qb[j], 0.005)
+    np.testing.assert_array_equal(rest, geo.move_a(i, j))
+    s = np.linspace(0, 1, 65)[:, None]
+    sampled_bad = 0
+    for k, free in enumerate(got):
+        a = qa[i[k]] + s * (qa[i[k] + 1] - qa[i[k]])
+        b = qb[j[k]] + s * (qb[j[k] + 1] - qb[j[k]])
+        d = bodies_distances(cell.bodies[0], a, cell.bodies[1], b).min()
+        if free:
+            assert d >= 0.005
+        sampled_bad += d < 0.005
+    assert sampled_bad > 0  # some motions do collide: the check is not vacuous
+    assert got.any()
+
+
+def test_prioritised_reports_when_no_order_works(tmp_path: Path) -> None:
+    """deadlock.toml: R1's goal overlaps R2's start and the reverse holds for R2, so with
+    the reservations neither order has a path."""
+    _, _, res = run("deadlock", "prioritised")
+    assert not res.ok and res.failure.reason == "no_prioritised_plan"
+    assert "2 priority orders" in res.failure.message
+    assert res.coordination == "prioritised"
+
+
+def test_cli_accepts_prioritised(tmp_path: Path) -> None:
+    from planner.cli import main
+
+    out = tmp_path / "out"
+    rc = main(["run", str(SCENARIOS / "cross_wait.toml"), "--coordination", "prioritised",
+               "--out", str(out), "--no-figures", "--no-cache", "--quiet"])
+    assert rc == 0
+    assert json.loads((out / "result-lpa.json").read_text())["coordination"] == "prioritised"

@@ -683,7 +683,8 @@ def all_pair_cells(bodies: Sequence[ArmBodies], paths: Sequence[PathLike], clear
 def robust_dependencies(bodies: Sequence[ArmBodies], paths: Sequence[PathLike],
                         clearance: float, *, schedule: Schedule | None = None,
                         max_depth: int = 10, names: Sequence[str] | None = None,
-                        max_nodes: int = 20000) -> DependencyPlan:
+                        max_nodes: int = 20000,
+                        priority: Sequence[int] | None = None) -> DependencyPlan:
     """Delay-robust dependencies for fixed paths, and their nominal schedule.
 
     Args:
@@ -695,6 +696,9 @@ def robust_dependencies(bodies: Sequence[ArmBodies], paths: Sequence[PathLike],
         max_depth: Depth of the certified checks.
         names: Arm names for the messages.
         max_nodes: Budget of the ordering search.
+        priority: Arms in a priority order: the ordering search tries, in
+            every section, the arm earlier in it first (prioritised planning,
+            whose reservations make that choice valid); None: no preference.
 
     Returns:
         The plan; its nominal schedule carries the per-tick configurations.
@@ -705,7 +709,14 @@ def robust_dependencies(bodies: Sequence[ArmBodies], paths: Sequence[PathLike],
     qs = [waypoints_of(p) for p in paths]
     cells = all_pair_cells(bodies, qs, clearance, max_depth=max_depth)
     if schedule is None:
-        found = plan_dependencies([len(q) for q in qs], cells, names=names, max_nodes=max_nodes)
+        prefer = None
+        if priority is not None:
+            rank = {int(a): k for k, a in enumerate(priority)}
+            secs = [s for c in cells for s in sections_of(c)]
+            prefer = {k: min(s.arms, key=lambda a: rank.get(a, len(rank)))
+                      for k, s in enumerate(secs)}
+        found = plan_dependencies([len(q) for q in qs], cells, names=names, max_nodes=max_nodes,
+                                  prefer=prefer)
     else:
         found = dependencies_from_schedule(cells, schedule, names=names, max_nodes=max_nodes)
     nominal = Schedule(found.schedule.tick_waypoint, q=tuple(found.schedule.rows(qs)))

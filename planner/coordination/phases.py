@@ -26,6 +26,7 @@ from collections.abc import Callable
 from planner.coordination.cell import Cell, CellArm, ProgressFn, prepare_cell
 from planner.coordination.collisions import Collision, first_collision
 from planner.coordination.paths import arm_path
+from planner.coordination.prioritised import prioritised_method
 from planner.coordination.timing import lockstep_dependencies, schedule_method
 from planner.cspace import ArmCspace
 from planner.errors import NoPathFound, PlannerError, ScenarioError
@@ -94,7 +95,8 @@ def plan(
         progress: ``progress(label, done, total)`` for progress bars.
         log: Called with one line per episode (``--verbose``).
         cache: A :class:`planner.cspace.cache.CspaceCache`, or None.
-        coordination: ``"paper"``, ``"schedule"`` or ``"auto"``; None: the
+        coordination: ``"paper"``, ``"schedule"``, ``"prioritised"`` or
+            ``"auto"``; None: the
             scenario's ``[planner] coordination`` (see
             :class:`planner.world.scenario.PlannerOptions`).
 
@@ -125,12 +127,14 @@ def plan(
     t1 = time.perf_counter()
     timed = None
     used = "paper"
+    failure = None
     if method in ("paper", "auto"):
         cap = scn.planner.max_episodes if method == "paper" else min(
             scn.planner.max_episodes, AUTO_PAPER_EPISODES)
         paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap)
         if failure is None:
-            timed = lockstep_dependencies(scn, cell, paths)
+            timed = lockstep_dependencies(scn, cell, paths, retime=method == "auto")
+    kept = None  # auto: a schedule that is safe on its nominal timing only
     if method == "schedule" or (method == "auto" and failure is not None):
         if method == "auto":  # start again from the phase-1 paths, nothing removed
             if log is not None:
@@ -139,6 +143,21 @@ def plan(
         used = "schedule"
         timed, paths, episodes, failure = schedule_method(scn, cell, planners, phase1,
                                                           progress, log)
+        if method == "auto" and failure is None and not timed.delay_robust:
+            kept = (timed, paths, episodes, planners)
+    if method == "prioritised" or (method == "auto" and (failure is not None or kept)):
+        if method == "auto" and log is not None:
+            log("auto: " + (failure.message if failure is not None else
+                            "the schedule is not delay-robust")
+                + "; prioritised planning instead")
+        if method == "auto":
+            planners, phase1 = _phase1(scn, cell, algorithm)
+        found = prioritised_method(scn, cell, planners, phase1, progress, log)
+        if found[3] is None or kept is None:
+            used = "prioritised"
+            timed, paths, episodes, failure = found
+        else:
+            timed, paths, episodes, planners = kept
     t2 = time.perf_counter()
     final = list(timed.paths) if timed is not None else paths
     arms = tuple(

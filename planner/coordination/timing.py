@@ -39,7 +39,7 @@ from planner.errors import NoPathFound
 from planner.results import ArmPath, CoordinationFailure
 from planner.world.scenario import Scenario
 
-__all__ = ["Timed", "lockstep_dependencies", "schedule_method"]
+__all__ = ["Timed", "lockstep_dependencies", "schedule_method", "timed_path"]
 
 Node = tuple[int, int, int]
 
@@ -64,12 +64,16 @@ class Timed:
     delay_robust: bool = True
 
 
-def lockstep_dependencies(scn: Scenario, cell: Cell, paths: Sequence[ArmPath]) -> Timed:
-    """The paper's lockstep result as it is, with dependencies read off the lockstep.
+def lockstep_dependencies(scn: Scenario, cell: Cell, paths: Sequence[ArmPath], *,
+                          retime: bool = False) -> Timed:
+    """The paper's lockstep result, with dependencies read off the lockstep.
 
     When the lockstep slips through a notch of a critical section (which no
-    dependency can express), the dependencies keep the section's box and
-    ``nominal_satisfies_dependencies`` is False; when no deadlock-free
+    dependency can express), the dependencies keep the section's box. Then,
+    with ``retime``, the nominal schedule becomes the one the dependencies
+    produce (simulated from them: the paper's paths, some arms waiting), so it
+    keeps them all; without it the lockstep stays (the paper's own timing) and
+    ``nominal_satisfies_dependencies`` is False. When no deadlock-free
     dependencies exist at all, there are none and it is False too.
     """
     names = [a.spec.name for a in cell.arms]
@@ -80,6 +84,10 @@ def lockstep_dependencies(scn: Scenario, cell: Cell, paths: Sequence[ArmPath]) -
                                    max_depth=scn.planner.max_depth, names=names)
     except NoDependencies:
         return Timed(tuple(paths), max(lengths) - 1, (), True, delay_robust=False)
+    if plan.violated and retime:
+        timed = tuple(timed_path(p, row, q) for p, row, q in
+                      zip(paths, plan.schedule.tick_waypoint, plan.schedule.q, strict=True))
+        return Timed(timed, plan.schedule.makespan_ticks, tuple(plan.to_json(names)), True)
     return Timed(tuple(paths), max(lengths) - 1, tuple(plan.to_json(names)), not plan.violated)
 
 
@@ -146,19 +154,19 @@ def schedule_method(
             if log is not None:
                 log(f"schedule: no delay-robust dependencies ({exc}); the nominal schedule is "
                     "safe only when every arm keeps it")
-            timed = tuple(_timed_path(p, row, q) for p, row, q in
+            timed = tuple(timed_path(p, row, q) for p, row, q in
                           zip(paths, found.tick_waypoint, found.rows(qs), strict=True))
             return (Timed(timed, found.makespan_ticks, (), True, delay_robust=False),
                     paths, episodes, None)
         timed = tuple(
-            _timed_path(p, row, q)
+            timed_path(p, row, q)
             for p, row, q in zip(paths, plan.schedule.tick_waypoint, plan.schedule.q, strict=True)
         )
         return (Timed(timed, plan.schedule.makespan_ticks, tuple(plan.to_json(names)), True),
                 paths, episodes, None)
 
 
-def _timed_path(path: ArmPath, row: Sequence[int], q: np.ndarray) -> ArmPath:
+def timed_path(path: ArmPath, row: Sequence[int], q: np.ndarray) -> ArmPath:
     """A path with one row per tick (waits repeated) from its waypoints and a schedule row."""
     row = tuple(int(k) for k in row)
     nodes = tuple(path.nodes[k] for k in row)

@@ -38,7 +38,7 @@ METRIC_KEYS = (
 )
 
 #: Why coordination can fail (``failure.reason``).
-FAILURE_REASONS = ("no_path", "max_episodes", "deadlock", "no_schedule")
+FAILURE_REASONS = ("no_path", "max_episodes", "deadlock", "no_schedule", "no_prioritised_plan")
 
 Node = tuple[int, int, int]
 

@@ -126,9 +126,12 @@ class PlannerOptions:
         coordination: How the arms are coordinated (:data:`COORDINATION_METHODS`):
             ``"paper"`` (phase 2 of the paper: remove and replan, lockstep),
             ``"schedule"`` (the phase-1 paths timed in coordination space, arms
-            waiting; replanned where the paths block each other) or ``"auto"``
-            (the paper's method with at most :data:`AUTO_PAPER_EPISODES`
-            episodes, then ``"schedule"``).
+            waiting; replanned where the paths block each other),
+            ``"prioritised"`` (the arms planned one after another in
+            space-time, see :mod:`planner.coordination.prioritised`) or
+            ``"auto"`` (the paper's method with at most
+            :data:`AUTO_PAPER_EPISODES` episodes, then ``"schedule"``, then
+            ``"prioritised"``).
     """
 
     clearance: float = 0.005
@@ -227,7 +230,7 @@ _PLANNER = {"clearance", "max_episodes", "singularity_threshold", "singularity_r
             "max_joint_step_deg", "max_depth", "coordination"}
 
 #: Values of ``[planner] coordination`` (and ``ssvplan run --coordination``).
-COORDINATION_METHODS = ("paper", "schedule", "auto")
+COORDINATION_METHODS = ("paper", "schedule", "prioritised", "auto")
 
 #: Episodes the ``"auto"`` method gives the paper's phase 2 before it schedules instead:
 #: a cell the paper's method solves needs few (Examples 1 and 2: 5 and 10), one it

@@ -1,0 +1,386 @@
+"""Prioritised planning in space-time: the last resort of ``coordination = "auto"``.
+
+When neither the paper's method nor scheduling the phase-1 paths coordinates
+the arms, the arms are planned one after another, in a priority order, each
+over the states (Cspace node, tick) with waiting allowed, against the timed
+paths of the arms planned before it.
+
+The order: arms with the longer phase-1 path (end-effector length) first, they
+have the most to do; ties keep the scenario's order. When an arm finds no
+path, it moves to the front and the order is tried again; when the paths
+found admit no delay-robust dependencies, the arm last in the order moves to
+the front. When the order a rule asks for was tried already, the next untried permutation
+(in the order of the first one) is taken. At most ``N * N`` orders are tried
+for N arms, each one once.
+
+**The search of one arm** (A* in space-time): from (node, t) the arm moves to
+a neighbouring node or stays, arriving at tick t + 1. A step is allowed when
+it is certified clear (the certified motion check of every edge, both arms
+moving linearly within the tick) of
+
+* every arm planned before it, moving along its timed path in the same tick;
+* every arm planned before it, *at rest at its goal* (a reservation);
+* every arm planned after it, *at rest at its start* (a reservation).
+
+After the last earlier arm has arrived nothing moves any more, so ticks past
+that one are one state: the search is finite, and complete at grid
+resolution for the reservations. The goal counts as reached at tick t when
+resting there is clear of the earlier arms from t on. Costs: the arrival tick,
+then the end-effector path length; the heuristic, the grid's Chebyshev
+distance (one neighbour per tick), is consistent for the ticks.
+
+**Why the reservations**: they make the priority order itself a delay-robust
+ordering. For arms i before j, i's whole path is clear of j at its start and
+j's whole path of i at its goal, so "i first" in every critical section of
+the pair (:mod:`planner.coordination.dependencies`) passes its border checks,
+and one priority order for every section is acyclic. So the dependencies
+always exist for the paths found; they are chosen as for every method (the
+search prefers the priority order and keeps the fastest nominal schedule it
+finds), and the nominal schedule reported is the one they produce, simulated
+from them. The ticks of the space-time search only choose the paths.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.coordination.cell import Cell, ProgressFn
+from planner.coordination.dependencies import NoDependencies, robust_dependencies
+from planner.coordination.paths import arm_path
+from planner.coordination.timing import Timed, timed_path
+from planner.errors import PlannerError
+from planner.results import ArmPath, CoordinationFailure
+from planner.world import ArmBodies, bodies_distances, certify_motions, motion_bounds
+from planner.world.scenario import Scenario
+
+__all__ = [
+    "NoSpaceTimePath",
+    "SpaceTimePath",
+    "motions_free",
+    "prioritised_method",
+    "priority_order",
+    "space_time_search",
+]
+
+Node = tuple[int, int, int]
+
+#: Budget of state expansions of one arm's space-time search.
+MAX_EXPANSIONS = 200_000
+
+
+def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmBodies,
+                 b0: np.ndarray, b1: np.ndarray, clearance: float, *,
+                 max_depth: int = 10) -> np.ndarray:
+    """Whether arm a moving ``a0 -> a1`` while b moves ``b0 -> b1`` is certified clear.
+
+    Both arms move linearly in joint space over the same parameter ``s`` in
+    [0, 1]; this is the certificate of every motion (end-point margins, the
+    bodies' displacement bounds, bisection), for a batch of motions.
+
+    Args:
+        body_a: Arm a's bodies.
+        a0: Arm a's start configurations, (E, nq_a) [rad].
+        a1: Its end configurations, (E, nq_a) [rad].
+        body_b: Arm b's bodies.
+        b0: Arm b's start configurations, (E, nq_b) [rad] (equal to ``b1``: at rest).
+        b1: Its end configurations, (E, nq_b) [rad].
+        clearance: Least distance between the arms [m].
+        max_depth: Bisection depth.
+
+    Returns:
+        (E,) bool.
+    """
+    a0, a1, b0, b1 = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (a0, a1, b0, b1))
+    e = len(a0)
+    if e == 0:
+        return np.zeros(0, dtype=bool)
+
+    def levers(body: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        mb = motion_bounds(body.robot)
+        return body.joint_levers(q0, q1, mb.axis_distances(q0), mb.axis_distances(q1)).sum(axis=1)
+
+    la, lb = levers(body_a, a0, a1), levers(body_b, b0, b1)
+    rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
+    m0 = bodies_distances(body_a, a0, body_b, b0) - clearance
+    m1 = bodies_distances(body_a, a1, body_b, b1) - clearance
+
+    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+        sa = s[:, None]
+        return bodies_distances(body_a, a0[idx] + sa * (a1[idx] - a0[idx]),
+                                body_b, b0[idx] + sa * (b1[idx] - b0[idx])) - clearance
+
+    return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
+
+
+class NoSpaceTimePath(PlannerError):
+    """One arm has no space-time path against the arms planned before it."""
+
+
+@dataclass(frozen=True)
+class SpaceTimePath:
+    """One arm's space-time search result.
+
+    Attributes:
+        nodes: The node at every tick, start node first (waits repeated).
+        arrival: The tick the goal is reached.
+        expanded: States expanded.
+    """
+
+    nodes: tuple[Node, ...]
+    arrival: int
+    expanded: int
+
+
+@dataclass(frozen=True)
+class _Mover:
+    """An arm planned before: its configuration per tick (its last one held after)."""
+
+    body: ArmBodies
+    q: np.ndarray  # (T + 1, nq)
+
+
+def space_time_search(
+    cell: Cell, arm: int, movers: Sequence[_Mover],
+    resting: Sequence[tuple[tuple, ArmBodies, np.ndarray]], clearance: float, *,
+    max_depth: int = 10, max_expansions: int = MAX_EXPANSIONS, memo: dict | None = None,
+) -> SpaceTimePath:
+    """A* over (node, tick) for one arm against timed and resting arms.
+
+    Args:
+        cell: The prepared cell.
+        arm: The arm to plan.
+        movers: The arms planned before, timed.
+        resting: Reserved poses (key, bodies, configuration [rad]): earlier
+            arms' goals and later arms' starts; the key names the pose (e.g.
+            ``(other, "goal")``) for ``memo``.
+        clearance: Least distance between arms [m].
+        max_depth: Bisection depth of the certified checks.
+        max_expansions: Budget of expanded states.
+        memo: Certified motions against reserved poses, kept across calls (the
+            same arm, pose and edge give the same answer in every order).
+
+    Returns:
+        The timed node path.
+
+    Raises:
+        NoSpaceTimePath: No path within the reservations (or the budget).
+    """
+    ca = cell.arms[arm]
+    cs, body = ca.cspace, ca.bodies
+    horizon = max((len(m.q) - 1 for m in movers), default=0)
+    start, goal = ca.start_node, ca.goal_node
+    memo = {} if memo is None else memo
+
+    def static_free(n: Node, targets: list[Node]) -> list[bool]:
+        ok = [True] * len(targets)
+        for key, other, q in resting:
+            table = memo.setdefault((arm, *key), {})
+            todo = [m for m in targets if (n, m) not in table]
+            if todo:
+                q0 = np.repeat(cs.config(n)[None], len(todo), axis=0)
+                q1 = np.array([cs.config(m) for m in todo])
+                qb = np.repeat(np.asarray(q, dtype=float)[None], len(todo), axis=0)
+                free = motions_free(body, q0, q1, other, qb, qb, clearance, max_depth=max_depth)
+                for m, v in zip(todo, free, strict=True):
+                    table[(n, m)] = table[(m, n)] = bool(v)
+            ok = [o and table[(n, m)] for o, m in zip(ok, targets, strict=True)]
+        return ok
+
+    def timed_free(n: Node, targets: list[Node], t: int) -> np.ndarray:
+        ok = np.ones(len(targets), dtype=bool)
+        if t >= horizon:
+            return ok
+        q0 = np.repeat(cs.config(n)[None], len(targets), axis=0)
+        q1 = np.array([cs.config(m) for m in targets])
+        for mv in movers:
+            last = len(mv.q) - 1
+            if t >= last:  # at rest at its goal: the reservation covers it
+                continue
+            idx = np.flatnonzero(ok)
+            if not idx.size:
+                break
+            b0 = np.repeat(mv.q[t][None], idx.size, axis=0)
+            b1 = np.repeat(mv.q[t + 1][None], idx.size, axis=0)
+            ok[idx] = motions_free(body, q0[idx], q1[idx], mv.body, b0, b1, clearance,
+                                   max_depth=max_depth)
+        return ok
+
+    # resting at the goal from tick t on: clear of every earlier arm's remaining motion
+    goal_rest = timed_free_rest(cs.config(goal), body, movers, horizon, clearance, max_depth)
+
+    def h(n: Node) -> int:
+        return max(abs(n[0] - goal[0]), abs(n[1] - goal[1]), abs(n[2] - goal[2]))
+
+    def h_len(n: Node) -> float:
+        return cs.heuristic(n, goal)
+
+    if not static_free(start, [start])[0] or not timed_free(start, [start], 0).all():
+        raise NoSpaceTimePath(f"{ca.spec.name} collides at its start with the arms planned before")
+    tie = itertools.count()
+    # heap entries carry the real tick; states are keyed by (node, tick capped at the horizon)
+    open_: list = [(h(start), h_len(start), next(tie), start, 0, 0.0)]
+    parent: dict[tuple[Node, int], tuple[Node, int] | None] = {(start, 0): None}
+    best: dict[tuple[Node, int], tuple[int, float]] = {(start, 0): (0, 0.0)}
+    closed: set[tuple[Node, int]] = set()
+    expanded = 0
+    while open_:
+        _, _, _, n, t, g_len = heapq.heappop(open_)
+        key = (n, min(t, horizon))
+        if key in closed:
+            continue
+        closed.add(key)
+        expanded += 1
+        if n == goal and goal_rest[min(t, horizon)]:
+            nodes: list[Node] = []
+            k: tuple[Node, int] | None = key
+            while k is not None:
+                nodes.append(k[0])
+                k = parent[k]
+            nodes.reverse()
+            return SpaceTimePath(tuple(nodes), t, expanded)
+        if expanded > max_expansions:
+            break
+        nbrs = [(n, 0.0)] + list(cs.neighbors(n))
+        targets = [m for m, _ in nbrs]
+        ok_static = static_free(n, targets)
+        cand = [(m, c) for (m, c), ok in zip(nbrs, ok_static, strict=True) if ok]
+        if not cand:
+            continue
+        ok_t = timed_free(n, [m for m, _ in cand], t)
+        for (m, c), ok in zip(cand, ok_t, strict=True):
+            k1 = (m, min(t + 1, horizon))
+            if not ok or k1 in closed:
+                continue
+            g = (t + 1, g_len + c)
+            if k1 in best and best[k1] <= g:
+                continue
+            best[k1] = g
+            parent[k1] = key
+            heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m, t + 1,
+                                   g_len + c))
+    raise NoSpaceTimePath(
+        f"{ca.spec.name}: no space-time path clear of the arms planned before it (moving) "
+        "and of the reserved poses (earlier arms at their goals, later arms at their starts); "
+        f"{expanded} states expanded")
+
+
+def timed_free_rest(q: np.ndarray, body: ArmBodies, movers: Sequence[_Mover], horizon: int,
+                    clearance: float, max_depth: int) -> np.ndarray:
+    """Per tick t in 0..horizon: whether resting at q from t on is clear of every mover."""
+    ok_step = np.ones(horizon, dtype=bool)  # tick t -> t + 1
+    for mv in movers:
+        last = len(mv.q) - 1
+        if last <= 0:
+            continue
+        qa = np.repeat(np.asarray(q, dtype=float)[None], last, axis=0)
+        ok_step[:last] &= motions_free(body, qa, qa, mv.body, mv.q[:-1], mv.q[1:], clearance,
+                                       max_depth=max_depth)
+    out = np.ones(horizon + 1, dtype=bool)
+    for t in range(horizon - 1, -1, -1):
+        out[t] = out[t + 1] and ok_step[t]
+    return out
+
+
+def priority_order(cell: Cell, phase1: Sequence[ArmPath]) -> list[int]:
+    """The first order tried: longer phase-1 paths first, ties in the scenario's order."""
+    return sorted(range(len(cell.arms)), key=lambda i: (-phase1[i].length, i))
+
+
+def _next_order(want: list[int], tried: set[tuple[int, ...]],
+                others: itertools.permutations) -> list[int] | None:
+    """The order a rule asks for, or when it was tried, the next untried permutation."""
+    if tuple(want) not in tried:
+        return want
+    for cand in others:
+        if cand not in tried:
+            return list(cand)
+    return None
+
+
+def prioritised_method(
+    scn: Scenario, cell: Cell, planners: list, phase1: list[ArmPath],
+    progress: ProgressFn | None, log: Callable[[str], None] | None,
+) -> tuple[Timed | None, list[ArmPath], int, CoordinationFailure | None]:
+    """Plan the arms one after another in space-time; delay-robust dependencies for the paths.
+
+    Args:
+        scn: The scenario.
+        cell: The prepared cell.
+        planners: Per arm, the phase-1 search state (its counters are updated).
+        phase1: The phase-1 paths.
+        progress: Progress callback (orders tried).
+        log: One line per order tried.
+
+    Returns:
+        The timed paths (None on failure), the last paths, the orders tried,
+        and why it failed (None on success).
+    """
+    names = [a.spec.name for a in cell.arms]
+    n_arms = len(cell.arms)
+    clearance, depth = scn.planner.clearance, scn.planner.max_depth
+    first = priority_order(cell, phase1)
+    order = first
+    tried: set[tuple[int, ...]] = set()
+    others = itertools.permutations(first)  # the next untried order, when a rule repeats one
+    memo: dict = {}
+    paths = list(phase1)
+    attempts = 0
+    why = ""
+    while order is not None and attempts < n_arms * n_arms:
+        tried.add(tuple(order))
+        attempts += 1
+        if progress is not None:
+            progress("prioritised", attempts, n_arms * n_arms)
+        movers: list[_Mover] = []
+        found: dict[int, ArmPath] = {}
+        failed: int | None = None
+        for pos, arm in enumerate(order):
+            resting = [((e, "goal"), cell.arms[e].bodies, cell.arms[e].goal_q)
+                       for e in order[:pos]]
+            resting += [((e, "start"), cell.arms[e].bodies, cell.arms[e].start_q)
+                        for e in order[pos + 1:]]
+            try:
+                st = space_time_search(cell, arm, movers, resting, clearance, max_depth=depth,
+                                       memo=memo)
+            except NoSpaceTimePath as exc:
+                failed, why = arm, str(exc)
+                break
+            planners[arm].episodes += 1
+            planners[arm].expanded_last = st.expanded
+            planners[arm].expanded_total += st.expanded
+            cs = cell.arms[arm].cspace
+            movers.append(_Mover(cell.arms[arm].bodies, np.array([cs.config(n) for n in st.nodes])))
+            distinct = [n for k, n in enumerate(st.nodes) if k == 0 or n != st.nodes[k - 1]]
+            found[arm] = arm_path(cell.arms[arm], cell.obstacles, tuple(distinct))
+        label = " > ".join(names[a] for a in order)
+        if failed is not None:
+            if log is not None:
+                log(f"prioritised: order {label}: {why}")
+            order = _next_order([failed] + [a for a in order if a != failed], tried, others)
+            continue
+        cand = [found[i] for i in range(n_arms)]
+        try:
+            plan = robust_dependencies(cell.bodies, [p.q for p in cand], clearance,
+                                       max_depth=depth, names=names, priority=order)
+        except NoDependencies as exc:
+            why = f"no delay-robust dependencies for its paths ({exc})"
+            if log is not None:
+                log(f"prioritised: order {label}: {why}")
+            order = _next_order([order[-1]] + order[:-1], tried, others)
+            paths = cand
+            continue
+        if log is not None:
+            log(f"prioritised: order {label}: makespan {plan.schedule.makespan_ticks} ticks, "
+                f"{len(plan.dependencies)} dependencies")
+        timed = tuple(timed_path(p, row, q) for p, row, q in
+                      zip(cand, plan.schedule.tick_waypoint, plan.schedule.q, strict=True))
+        return (Timed(timed, plan.schedule.makespan_ticks, tuple(plan.to_json(names)),
+                      not plan.violated), cand, attempts, None)
+    return None, paths, attempts, CoordinationFailure(
+        "no_prioritised_plan", tuple(names), None, (),
+        f"prioritised planning found no plan in {attempts} priority orders (last: {why})")
