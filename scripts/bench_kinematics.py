@@ -5,7 +5,10 @@ Usage: python scripts/bench_kinematics.py [--json] [--calls N]
 
 Single calls go through Pinocchio (FK, Jacobian) and the damped-least-squares
 IK (seeded 0.1 rad away from the answer); the batch line shows the numpy
-kernels the Cspace uses, per configuration.
+kernels the Cspace uses, per configuration. The closed-form IK
+(:mod:`robots.analytic_ik`, all 8 branches of a pose in one call, no seed) is
+timed for the Table I arm and the UR5, one pose per call and batched (per
+pose), next to the batched DLS IK of the UR5 (one branch, seeded 0.05 rad away).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import time
 import numpy as np
 
 from robots import load_robot
+from robots.analytic_ik import analytic_solver
 
 
 def _time(fn, n: int) -> float:
@@ -24,6 +28,29 @@ def _time(fn, n: int) -> float:
     for _ in range(n):
         fn()
     return (time.perf_counter() - t0) / n * 1e6
+
+
+def _poses(arm, qs: np.ndarray) -> np.ndarray:
+    """End-effector world poses (N, 4, 4) of configurations (N, 6), batched numpy FK."""
+    rot, pos = arm.chain.frame_poses(qs, arm.ee_joint, arm.ee_placement)
+    out = np.zeros((len(qs), 4, 4))
+    out[:, :3, :3], out[:, :3, 3], out[:, 3, 3] = rot, pos, 1.0
+    return out
+
+
+def _analytic(arm, n: int, rng: np.random.Generator) -> tuple[float, float, float]:
+    """Closed-form IK of ``arm``: single call [us], batched [us per pose], valid branches."""
+    solver = analytic_solver(arm)
+    if solver is None:
+        raise SystemExit(f"{arm.name}: no closed-form IK")
+    targets = _poses(arm, rng.uniform(arm.lower, arm.upper, size=(n, 6)))
+    solver.solve(targets[:8])  # warm up
+    it = iter(range(10**9))
+    single = _time(lambda: solver.solve(targets[next(it) % 200][None]), 200)
+    t0 = time.perf_counter()
+    _, valid = solver.solve(targets)
+    batch = (time.perf_counter() - t0) / n * 1e6
+    return single, batch, float(valid.sum(axis=1).mean())
 
 
 def main() -> None:
@@ -57,6 +84,15 @@ def main() -> None:
     res = arm.chain.ik(arm.ee_joint, arm.ee_placement, tgt[1], np.clip(qb + 0.05, arm.lower,
                        arm.upper), target_rotation=tgt[0])
     batch_ik = (time.perf_counter() - t0) / n * 1e6
+    a_single, a_batch, a_valid = _analytic(arm, n, rng)
+    ur5 = load_robot("ur5")
+    u_single, u_batch, u_valid = _analytic(ur5, n, rng)
+    qu = rng.uniform(ur5.lower, ur5.upper, size=(n, 6))
+    tu = _poses(ur5, qu)
+    t0 = time.perf_counter()
+    res_u = ur5.chain.ik(ur5.ee_joint, ur5.ee_placement, tu[:, :3, 3],
+                         np.clip(qu + 0.05, ur5.lower, ur5.upper), target_rotation=tu[:, :3, :3])
+    batch_ik_ur5 = (time.perf_counter() - t0) / n * 1e6
     out = {
         "fk_us": round(fk, 2),
         "jacobian_us": round(jac, 2),
@@ -64,6 +100,14 @@ def main() -> None:
         "batch_jacobian_us": round(batch_jac, 3),
         "batch_ik_us": round(batch_ik, 3),
         "batch_ik_success": float(np.mean(res.success)),
+        "analytic_ik_us_six_axis": round(a_batch, 3),
+        "analytic_ik_single_us_six_axis": round(a_single, 2),
+        "analytic_ik_valid_six_axis": round(a_valid, 3),
+        "analytic_ik_us_ur5": round(u_batch, 3),
+        "analytic_ik_single_us_ur5": round(u_single, 2),
+        "analytic_ik_valid_ur5": round(u_valid, 3),
+        "batch_ik_us_ur5": round(batch_ik_ur5, 3),
+        "batch_ik_success_ur5": float(np.mean(res_u.success)),
     }
     if args.json:
         print(json.dumps(out))
@@ -75,6 +119,15 @@ def main() -> None:
     print(f"  batch Jacobian (numpy, per config)  {batch_jac:9.3f}")
     ok = np.mean(res.success)
     print(f"  batch IK (numpy, per config)        {batch_ik:9.3f}  success {ok:.3f}")
+    print("  closed-form IK, all 8 branches (robots.analytic_ik):")
+    print(f"    single pose per call              {a_single:9.2f}")
+    print(f"    batch (per pose)                  {a_batch:9.3f}  valid branches {a_valid:.2f}")
+    print("ur5 kinematics [us per call]")
+    print(f"  batch IK (DLS, numpy, per config)   {batch_ik_ur5:9.3f}  success "
+          f"{np.mean(res_u.success):.3f}")
+    print("  closed-form IK, all 8 branches (Hawkins):")
+    print(f"    single pose per call              {u_single:9.2f}")
+    print(f"    batch (per pose)                  {u_batch:9.3f}  valid branches {u_valid:.2f}")
 
 
 if __name__ == "__main__":
