@@ -10,9 +10,11 @@ Typical use::
 
     import planner
     scn = planner.load_scenario("example1")
-    result = planner.plan(scn, algorithm="lpa")
+    cell = planner.prepare_cell(scn)
+    result = planner.plan(scn, algorithm="lpa", cell=cell)
+    timed = planner.time_plan(result, cell)     # the trajectory: cycle_time_s, per arm
     print(planner.table_ii([result]))
-    result.to_json()
+    timed.to_json()
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ _EXPORTS = {
     "ArmPlan": "planner.results",
     "PlanResult": "planner.results",
     "table_ii": "planner.results",
+    "time_plan": "planner.trajectory",
     "Capsule": "planner.ssv",
     "Rectangle": "planner.ssv",
     "Sphere": "planner.ssv",
@@ -73,6 +76,7 @@ __all__ = [
     "plan",
     "prepare_cell",
     "table_ii",
+    "time_plan",
 ]
 
 

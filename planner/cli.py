@@ -68,6 +68,19 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_rate(text: str) -> float:
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of samples per second, "
+                                         f"got {text!r}")
+    return v
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -89,10 +102,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
         cell = prepare_cell(scn, progress=progress, cache=cache)
         results = [plan(scn, a, cell=cell, progress=progress, log=log,
                         coordination=args.coordination) for a in algos]
+        if args.timing != "none":
+            from planner.trajectory import time_plan
+
+            results = [time_plan(r, cell, timing=args.timing, rate=args.rate) for r in results]
     finally:
         progress.close()
     text = table_ii(results)
     print(text)
+    for r in results:
+        if r.cycle_time_s is not None:
+            tr = r.trajectory
+            print(f"{r.algorithm}: cycle time {r.cycle_time_s:.3f} s ({tr['timing']} timing, "
+                  f"{tr['rate_hz']:g} Hz; stop-and-go along the ticks {tr['stop_and_go_s']:.3f} s)")
     if out is not None:
         od = _RUN.out = OutDir(out)
         for a, res in zip(algos, results, strict=True):
@@ -110,6 +132,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _figures(results: list, od: object) -> None:
     from planner.output.figures import figure_names, write_figures
+    from planner.output.joint_plot import write_joint_plot
     from planner.output.viewer import write_html
 
     data = results[0].to_json()
@@ -117,6 +140,8 @@ def _figures(results: list, od: object) -> None:
         od.path(f"figures/{name}")
     for path in write_figures(data, od.root / "figures"):
         od.wrote(path)
+    if data.get("cycle_time_s") is not None:
+        od.wrote(write_joint_plot(data, od.path("figures/joints.png")))
     od.wrote(write_html(data, od.path("view.html")))
 
 
@@ -153,6 +178,12 @@ def _cmd_view(args: argparse.Namespace, rest: list[str]) -> int:
     return view_main(rest)
 
 
+def _cmd_export(args: argparse.Namespace, rest: list[str]) -> int:
+    from planner.output.export import export_main
+
+    return export_main(rest)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ssvplan``."""
     parser = argparse.ArgumentParser(
@@ -180,6 +211,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="paper: remove and replan (lockstep); schedule: arms wait along their "
                    "paths; prioritised: arms planned one after another in space-time; auto: "
                    "paper, then schedule, then prioritised (default: the scenario's, else auto)")
+    p.add_argument("--timing", choices=["optimal", "lockstep", "none"], default="optimal",
+                   help="optimal: shortcut, blend and time the coordinated motion with TOPP-RA "
+                   "under the joint limits (default); lockstep: every tick as long as the "
+                   "slowest; none: no trajectory")
+    p.add_argument("--rate", type=_positive_rate, default=250.0, metavar="HZ",
+                   help="sample rate of the trajectory [Hz] (default 250)")
     p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
                    "figures and view.html here")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and HTML view")
@@ -196,6 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("view", help="export (and open) the animated 3-D view of a result file",
                        add_help=False)
     p.set_defaults(func=_cmd_view, passthrough=True)
+    p = sub.add_parser("export", help="write a result's trajectories as CSV or ROS "
+                       "JointTrajectory JSON, one file per arm", add_help=False)
+    p.set_defaults(func=_cmd_export, passthrough=True)
     p = sub.add_parser(
         "crossval",
         help="cross-validate the hand-written SSV distances against coal",

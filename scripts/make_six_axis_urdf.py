@@ -49,6 +49,15 @@ TABLE_I = (
     (math.pi / 2, 0.0, 0.0, -350.0, 350.0),
 )
 
+#: Joint velocity limits [deg/s], written as ``<limit velocity=...>`` [rad/s]. Table I gives
+#: none. These are the axis speeds of a 150 kg-class six-axis industrial arm, as ABB's
+#: product specification of the IRB 6700 gives them for its 150 kg / 3.20 m variant:
+#: axes 1-3 at 100, 90 and 90 deg/s, wrist axes 4-6 at 190, 140 and 190 deg/s. The arm's
+#: geometry is of a smaller class (see the capsule radii below),
+#: so these speeds are on the safe side for it. Acceleration limits are not a URDF field:
+#: see ``max_joint_acc_deg_s2`` in the README.
+VELOCITY_DEG_S = (100.0, 90.0, 90.0, 190.0, 140.0, 190.0)
+
 #: Capsules per link: (link, name, a, b (segment end points in the link frame [m]), radius [m]).
 #: base_link is DH frame 0; its pedestal hangs below the shoulder plane
 #: (joint 1 axis is -z0 because alpha_0 = pi, see the README).
@@ -199,7 +208,7 @@ def build_urdf(tool_length: float = 0.0) -> str:
             f'<parent link="{links[i - 1]}"/><child link="{links[i]}"/>'
             f'<origin xyz="{_fmt(xyz)}" rpy="{alpha:.17g} 0 0"/><axis xyz="0 0 1"/>'
             f'<limit lower="{math.radians(lo):.17g}" upper="{math.radians(hi):.17g}" '
-            'effort="1000" velocity="3.0"/></joint>'
+            f'effort="1000" velocity="{math.radians(VELOCITY_DEG_S[i - 1]):.17g}"/></joint>'
         )
     out.append('  <link name="ee"/>')
     out.append(

@@ -121,8 +121,8 @@ def test_coordination_keys_are_described(documents: dict) -> None:
 
 def test_keys_added_by_later_formats_are_allowed(documents: dict) -> None:
     doc = as_file(documents["example1", "lpa"])
-    doc["cycle_time_s"] = 4.2
-    doc["robots"][0]["trajectory"] = {"t": [0.0, 0.1], "q": doc["robots"][0]["path"]["q"][:2]}
+    doc["energy_j"] = 4.2
+    doc["robots"][0]["jerk"] = {"t": [0.0, 0.1], "q": doc["robots"][0]["path"]["q"][:2]}
     doc["robots"][0]["dependencies"] = []
     doc["robots"][1]["metrics"]["waits"] = 3
     assert violations(doc) == []

@@ -53,6 +53,7 @@ LAYERS = (
     ("planner.cspace",),
     ("planner.results",),
     ("planner.coordination",),
+    ("planner.trajectory",),
     ("planner.output",),
     ("planner.cli", "planner.__main__", "planner"),
 )

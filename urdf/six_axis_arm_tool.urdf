@@ -63,12 +63,12 @@
     <visual name="link6_flange_cap1"><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry><sphere radius="0.05"/></geometry><material name="orange"/></visual>
     <collision_checking><capsule name="link6_flange"/></collision_checking>
   </link>
-  <joint name="joint1" type="revolute"><parent link="base_link"/><child link="link1"/><origin xyz="0 0 0" rpy="3.1415926535897931 0 0"/><axis xyz="0 0 1"/><limit lower="-3.2288591161895095" upper="3.2288591161895095" effort="1000" velocity="3.0"/></joint>
-  <joint name="joint2" type="revolute"><parent link="link1"/><child link="link2"/><origin xyz="0.3 0 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-0.95993108859688125" upper="2.0071286397934789" effort="1000" velocity="3.0"/></joint>
-  <joint name="joint3" type="revolute"><parent link="link2"/><child link="link3"/><origin xyz="0.65 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-3.6651914291880923" upper="1.2217304763960306" effort="1000" velocity="3.0"/></joint>
-  <joint name="joint4" type="revolute"><parent link="link3"/><child link="link4"/><origin xyz="0.155 0.6 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-6.1086523819801535" upper="6.1086523819801535" effort="1000" velocity="3.0"/></joint>
-  <joint name="joint5" type="revolute"><parent link="link4"/><child link="link5"/><origin xyz="0 0 0" rpy="-1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-2.3561944901923448" upper="2.3561944901923448" effort="1000" velocity="3.0"/></joint>
-  <joint name="joint6" type="revolute"><parent link="link5"/><child link="link6"/><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-6.1086523819801535" upper="6.1086523819801535" effort="1000" velocity="3.0"/></joint>
+  <joint name="joint1" type="revolute"><parent link="base_link"/><child link="link1"/><origin xyz="0 0 0" rpy="3.1415926535897931 0 0"/><axis xyz="0 0 1"/><limit lower="-3.2288591161895095" upper="3.2288591161895095" effort="1000" velocity="1.7453292519943295"/></joint>
+  <joint name="joint2" type="revolute"><parent link="link1"/><child link="link2"/><origin xyz="0.3 0 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-0.95993108859688125" upper="2.0071286397934789" effort="1000" velocity="1.5707963267948966"/></joint>
+  <joint name="joint3" type="revolute"><parent link="link2"/><child link="link3"/><origin xyz="0.65 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-3.6651914291880923" upper="1.2217304763960306" effort="1000" velocity="1.5707963267948966"/></joint>
+  <joint name="joint4" type="revolute"><parent link="link3"/><child link="link4"/><origin xyz="0.155 0.6 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-6.1086523819801535" upper="6.1086523819801535" effort="1000" velocity="3.3161255787892263"/></joint>
+  <joint name="joint5" type="revolute"><parent link="link4"/><child link="link5"/><origin xyz="0 0 0" rpy="-1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-2.3561944901923448" upper="2.3561944901923448" effort="1000" velocity="2.4434609527920612"/></joint>
+  <joint name="joint6" type="revolute"><parent link="link5"/><child link="link6"/><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/><limit lower="-6.1086523819801535" upper="6.1086523819801535" effort="1000" velocity="3.3161255787892263"/></joint>
   <link name="ee"/>
   <joint name="ee_joint" type="fixed"><parent link="link6"/><child link="ee"/><origin xyz="0 0 0.1" rpy="0 0 0"/></joint>
 </robot>

@@ -8,6 +8,7 @@ from planner.results.model import (
     RESULT_FORMAT,
     ArmPath,
     ArmPlan,
+    ArmTrajectory,
     CoordinationFailure,
     PlanResult,
 )
@@ -22,6 +23,7 @@ __all__ = [
     "TABLE_ROWS",
     "ArmPath",
     "ArmPlan",
+    "ArmTrajectory",
     "CoordinationFailure",
     "PlanResult",
     "check_result",

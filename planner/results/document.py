@@ -28,12 +28,18 @@ def result_json(result: PlanResult) -> dict:
             "package_dirs": list(arm.robot.package_dirs),
             "base": np.asarray(arm.robot.base).tolist(),
             "ee_frame": arm.robot.ee_frame,
+            "joint_names": [str(arm.robot.model.names[j])
+                            for j in range(1, arm.robot.model.njoints)],
             "start": arm.start.tolist(),
             "goal": arm.goal.tolist(),
             "path": arm.path.to_json(),
             "uncoordinated": arm.uncoordinated.to_json(),
             "metrics": {k: arm.metrics[k] for k in METRIC_KEYS},
         })
+        if arm.limits is not None:
+            robots[-1]["limits"] = dict(arm.limits)
+        if arm.trajectory is not None:
+            robots[-1]["trajectory"] = arm.trajectory.to_json()
     out = {
         "format": RESULT_FORMAT,
         "scenario": scn.name,
@@ -50,7 +56,10 @@ def result_json(result: PlanResult) -> dict:
         "dependencies": [dict(d) for d in r.dependencies],
         "nominal_satisfies_dependencies": bool(r.nominal_satisfies_dependencies),
         "delay_robust": bool(r.delay_robust),
+        "cycle_time_s": None if r.cycle_time_s is None else float(r.cycle_time_s),
     }
+    if r.trajectory is not None:
+        out["trajectory"] = dict(r.trajectory)
     if r.failure is not None:
         f = r.failure
         out["failure"] = {"reason": f.reason, "robots": list(f.robots), "step": f.step,

@@ -15,6 +15,7 @@ __all__ = [
     "RESULT_FORMAT",
     "ArmPath",
     "ArmPlan",
+    "ArmTrajectory",
     "CoordinationFailure",
     "PlanResult",
 ]
@@ -96,6 +97,33 @@ class ArmPath:
 
 
 @dataclass(frozen=True)
+class ArmTrajectory:
+    """One arm's timed trajectory, sampled on the clock all arms share.
+
+    Attributes:
+        t: Sample times [s], from 0 to the cycle time.
+        q: Positions (T, nq) [rad]; linear interpolation between samples is
+            the certified motion.
+        qd: Velocities (T, nq) [rad/s].
+        qdd: Accelerations (T, nq) [rad/s^2].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+    def to_json(self) -> dict:
+        """The ``trajectory`` object of a result file."""
+        return {
+            "t": [float(v) for v in self.t],
+            "q": [[float(v) for v in row] for row in self.q],
+            "qd": [[float(v) for v in row] for row in self.qd],
+            "qdd": [[float(v) for v in row] for row in self.qdd],
+        }
+
+
+@dataclass(frozen=True)
 class ArmPlan:
     """Everything one arm contributes to a result (one row group of Table II).
 
@@ -108,6 +136,9 @@ class ArmPlan:
         path: Coordinated path (the last one planned if coordination failed).
         uncoordinated: Phase-1 path.
         metrics: Table II metrics (the keys of :data:`METRIC_KEYS`).
+        limits: The joint limits of the trajectory (the ``limits`` object of
+            the result file), or None before timing.
+        trajectory: The timed trajectory, or None.
     """
 
     name: str
@@ -118,6 +149,8 @@ class ArmPlan:
     path: ArmPath
     uncoordinated: ArmPath
     metrics: dict
+    limits: dict | None = None
+    trajectory: ArmTrajectory | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +203,10 @@ class PlanResult:
         delay_robust: Whether keeping the dependencies makes any execution safe.
             False when no deadlock-free dependencies exist for the paths: the
             nominal schedule is then safe only when every arm keeps it.
+        cycle_time_s: Duration of the timed trajectory [s], or None (not timed,
+            or coordination failed).
+        trajectory: How it was timed (``timing``: ``"optimal"`` or
+            ``"lockstep"``, ``rate_hz`` and the smoothing figures), or None.
     """
 
     scenario: Scenario
@@ -185,6 +222,8 @@ class PlanResult:
     dependencies: tuple[dict, ...] = ()
     nominal_satisfies_dependencies: bool = True
     delay_robust: bool = True
+    cycle_time_s: float | None = None
+    trajectory: dict | None = None
 
     @property
     def ok(self) -> bool:

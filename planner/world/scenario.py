@@ -93,6 +93,9 @@ class RobotSpec:
         seed_q: Seed of the start IK [rad], or None (the arm's neutral pose).
         collision: ``"capsules"`` (SSV capsules, default) or ``"urdf"`` (the
             URDF's own collision geometry through coal; slower).
+        max_joint_acc_deg_s2: Acceleration limit per joint [deg/s^2] for the
+            trajectory, or None for the default (see
+            :mod:`planner.trajectory.limits`).
     """
 
     name: str
@@ -108,6 +111,7 @@ class RobotSpec:
     orientation: str = "fixed"
     seed_q: tuple[float, ...] | None = None
     collision: str = "capsules"
+    max_joint_acc_deg_s2: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -238,7 +242,7 @@ COORDINATION_METHODS = ("paper", "schedule", "prioritised", "auto")
 AUTO_PAPER_EPISODES = 20
 _ROBOT = {"name", "arm", "ee_frame", "base_xyz", "base_rpy", "start", "goal", "start_q_deg",
           "goal_q_deg", "orientation_rpy", "orientation", "seed_q_deg",
-          "collision"}
+          "collision", "max_joint_acc_deg_s2"}
 _SHAPES = {
     "sphere": {"name", "shape", "center", "radius"},
     "capsule": {"name", "shape", "a", "b", "radius"},
@@ -417,7 +421,21 @@ def _robot(c: _Ctx, r: Any, fld: str) -> RobotSpec:
         orientation=orient,
         seed_q=qdeg("seed_q_deg"),
         collision=collision,
+        max_joint_acc_deg_s2=_accelerations(c, r, f"{fld}.max_joint_acc_deg_s2"),
     )
+
+
+def _accelerations(c: _Ctx, r: dict, fld: str) -> tuple[float, ...] | None:
+    """The ``max_joint_acc_deg_s2`` field: positive finite values [deg/s^2].
+
+    Their count is checked against the arm's joints when the trajectory is timed.
+    """
+    if "max_joint_acc_deg_s2" not in r:
+        return None
+    acc = c.vector(r["max_joint_acc_deg_s2"], fld, None)
+    if not acc or any(not (math.isfinite(v) and v > 0) for v in acc):
+        raise c.err(fld, f"must be a non-empty list of positive values [deg/s^2], got {acc}")
+    return tuple(float(v) for v in acc)
 
 
 def _obstacle(c: _Ctx, o: Any, fld: str) -> Obstacle:

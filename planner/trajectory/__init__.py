@@ -1,0 +1,153 @@
+"""Executable trajectories: the coordinated plan smoothed and timed under joint limits.
+
+:func:`time_plan` takes a coordinated :class:`planner.results.PlanResult` and
+returns it with a trajectory for every arm on one shared clock:
+
+1. the nominal schedule as one polyline in the composite joint space of all
+   arms (:mod:`planner.trajectory.composite`), so the schedule's who-moves-when
+   is kept;
+2. shortened by certified straight shortcuts;
+3. its corners rounded by parabolic blends and timed with TOPP-RA under every
+   joint's velocity and acceleration limits (:mod:`planner.trajectory.limits`);
+4. sampled at ``rate`` Hz, every chord between samples certified again with
+   the certificate of every edge (blends that fail are shrunk, then become
+   stops) (:mod:`planner.trajectory.timing`).
+
+``timing="lockstep"`` times the unsmoothed ticks instead, every tick as long
+as the slowest one, for comparison.
+
+The dependencies of the result stay those of the unsmoothed waypoints
+(``path.waypoints``): the trajectory is the nominal, time-optimal execution on
+one clock; a dependency-driven execution follows the waypoints.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from planner.coordination.cell import Cell
+from planner.errors import PlannerError
+from planner.results import ArmTrajectory, PlanResult
+from planner.trajectory.composite import CompositeSpace, composite_length, shortcut
+from planner.trajectory.limits import DEFAULT_TIME_TO_FULL_SPEED, JointLimits, arm_limits
+from planner.trajectory.timing import (
+    LIMIT_MARGIN,
+    Sampled,
+    lockstep_timing,
+    optimal_timing,
+    rest_to_rest_time,
+)
+
+__all__ = [
+    "DEFAULT_RATE_HZ",
+    "DEFAULT_TIME_TO_FULL_SPEED",
+    "LIMIT_MARGIN",
+    "TIMINGS",
+    "CompositeSpace",
+    "JointLimits",
+    "arm_limits",
+    "solo_cycle_times",
+    "stop_and_go_time",
+    "time_plan",
+]
+
+#: Accepted ``timing`` values (``ssvplan run --timing``).
+TIMINGS = ("optimal", "lockstep")
+
+#: Default sample rate of the trajectory [Hz].
+DEFAULT_RATE_HZ = 250.0
+
+
+def stop_and_go_time(q: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> float:
+    """Time [s] of a composite polyline moved rest to rest along each segment (no smoothing)."""
+    q = np.asarray(q, dtype=float)
+    return float(sum(rest_to_rest_time(b - a, vel, acc) for a, b in zip(q[:-1], q[1:],
+                                                                          strict=True)))
+
+
+def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
+              rate: float = DEFAULT_RATE_HZ, seed: int = 0) -> PlanResult:
+    """The result with every arm's limits and, when coordinated, its timed trajectory.
+
+    Args:
+        result: A result of :func:`planner.coordination.plan` on ``cell``.
+        cell: The prepared cell it was planned on.
+        timing: ``"optimal"`` (shortcuts, blends, TOPP-RA) or ``"lockstep"``.
+        rate: Sample rate of the trajectory [Hz] (> 0).
+        seed: Seed of the random shortcuts.
+
+    Returns:
+        A new result with ``cycle_time_s``, ``trajectory`` and per arm
+        ``limits`` and ``trajectory`` (a failed result gets the limits only).
+
+    Raises:
+        PlannerError: An unknown timing or a bad rate.
+        ScenarioError: Bad limits (see :func:`arm_limits`).
+    """
+    if timing not in TIMINGS:
+        raise PlannerError(f"unknown timing {timing!r}; valid: {', '.join(TIMINGS)}")
+    if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
+        raise PlannerError(f"rate must be a positive number of samples per second, got {rate!r}")
+    scn = result.scenario
+    limits = [arm_limits(scn, i, a.spec, ca.robot)
+              for i, (a, ca) in enumerate(zip(result.arms, cell.arms, strict=True))]
+    arms = tuple(replace(a, limits=lim.to_json())
+                 for a, lim in zip(result.arms, limits, strict=True))
+    if not result.ok:
+        return replace(result, arms=arms)
+    t0 = time.perf_counter()
+    vel = np.concatenate([lim.velocity for lim in limits])
+    acc = np.concatenate([lim.acceleration for lim in limits])
+    space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth)
+    rows = space.stack([a.path.q for a in result.arms])
+    figures: dict = {"timing": timing, "rate_hz": float(rate),
+                     "composite_length_rad": composite_length(rows)}
+    if timing == "lockstep":
+        sampled = lockstep_timing(rows, vel, acc, rate)
+        figures["smoothed_length_rad"] = figures["composite_length_rad"]
+    else:
+        short = shortcut(space, rows, seed=seed)
+        sampled, extra = optimal_timing(space, short, vel, acc, rate)
+        figures.update(extra)
+        figures["smoothed_length_rad"] = composite_length(short)
+        figures["vertices"] = int(len(short))
+    figures["stop_and_go_s"] = stop_and_go_time(rows, LIMIT_MARGIN * vel, LIMIT_MARGIN * acc)
+    figures["timing_s"] = time.perf_counter() - t0
+    arms = tuple(replace(a, trajectory=_arm_trajectory(sampled, sl))
+                 for a, sl in zip(arms, space.slices, strict=True))
+    timing_info = dict(result.timing)
+    timing_info["trajectory_s"] = figures["timing_s"]
+    return replace(result, arms=arms, cycle_time_s=sampled.duration, trajectory=figures,
+                   timing=timing_info)
+
+
+def solo_cycle_times(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,
+                     seed: int = 0) -> list[float]:
+    """Per arm, its own time-optimal cycle [s] with the other arms absent.
+
+    The arm's phase-1 path (``uncoordinated``: planned alone, certified
+    against the obstacles and itself) shortened, blended and timed exactly as
+    :func:`time_plan` does, in the arm's own joint space. The slowest of these
+    is the physical limit of any coordinated plan of the cell
+    (``coordination_overhead`` = cycle time over it).
+    """
+    scn = result.scenario
+    out = []
+    for i, (a, ca) in enumerate(zip(result.arms, cell.arms, strict=True)):
+        lim = arm_limits(scn, i, a.spec, ca.robot)
+        space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth,
+                               arms=[i])
+        short = shortcut(space, np.asarray(a.uncoordinated.q, dtype=float), seed=seed)
+        sampled, _ = optimal_timing(space, short, lim.velocity, lim.acceleration, rate)
+        out.append(sampled.duration)
+    return out
+
+
+def _arm_trajectory(s: Sampled, sl: slice) -> ArmTrajectory:
+    arrays = [np.array(x, dtype=float) for x in (s.t, s.q[:, sl], s.qd[:, sl], s.qdd[:, sl])]
+    for a in arrays:
+        a.setflags(write=False)
+    return ArmTrajectory(*arrays)

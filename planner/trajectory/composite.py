@@ -1,0 +1,176 @@
+"""The coordinated plan as one path in the composite joint space of all arms, and its certificate.
+
+The nominal schedule fixes who moves when: at tick t every arm is at its row t
+(an arm that has arrived holds its goal). Stacking the arms' rows gives one
+polyline in the composite joint space (the sum of the arms' joint spaces); a
+straight composite segment moves every arm linearly in its own joint space over
+the same parameter, so the arms' relative timing along it is fixed, whatever
+clock later runs along the path. Its certificate is the one of every edge:
+each arm's motion against the obstacles and itself
+(:func:`planner.cspace.check_motions`) and each pair of arms moving together
+(:func:`planner.coordination.prioritised.motions_free`).
+
+:func:`shortcut` shortens the polyline by replacing stretches with straight
+composite segments that are certified, which never lengthens it (the triangle
+inequality) and keeps its start and goal.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import numpy as np
+
+from planner.coordination.cell import Cell
+from planner.coordination.prioritised import motions_free
+from planner.cspace import check_motions
+from planner.results import lockstep_rows
+
+__all__ = ["CompositeSpace", "composite_length", "shortcut"]
+
+
+class CompositeSpace:
+    """The arms of a cell stacked into one joint vector, with the certificate of segments.
+
+    Args:
+        cell: The prepared cell.
+        clearance: Least distance to obstacles, between arms and within an arm [m].
+        max_depth: Bisection depth of the certified checks.
+        arms: The arms of the cell that take part, in order (default all);
+            the others are absent (an arm alone: ``arms=[i]``).
+    """
+
+    def __init__(self, cell: Cell, clearance: float, *, max_depth: int = 10,
+                 arms: Sequence[int] | None = None) -> None:
+        """Index the arms' joints in the composite vector."""
+        self.cell = cell
+        self.clearance = float(clearance)
+        self.max_depth = int(max_depth)
+        self.arms = tuple(range(len(cell.arms)) if arms is None else (int(a) for a in arms))
+        sizes = [cell.arms[a].robot.model.nq for a in self.arms]
+        edges = np.concatenate([[0], np.cumsum(sizes)])
+        self.slices = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
+        self.dim = int(edges[-1])
+
+    def stack(self, rows: Sequence[np.ndarray]) -> np.ndarray:
+        """Composite rows (T, dim) from the arms' tick rows (lockstep-padded at the goals)."""
+        return np.hstack(lockstep_rows([np.asarray(r, dtype=float) for r in rows]))
+
+    def split(self, q: np.ndarray) -> list[np.ndarray]:
+        """Per arm, its columns of composite rows."""
+        q = np.atleast_2d(q)
+        return [q[:, s] for s in self.slices]
+
+    def certify(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Which straight composite segments ``q0[e] -> q1[e]`` are certified clear, (E,).
+
+        Every arm against the obstacles and itself, and every pair of arms
+        moving together along the same parameter.
+        """
+        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+        ok = np.ones(len(q0), dtype=bool)
+        if not len(q0):
+            return ok
+        arms = [self.cell.arms[a] for a in self.arms]
+        a0, a1 = self.split(q0), self.split(q1)
+        for i, arm in enumerate(arms):
+            moving = np.flatnonzero(ok & np.any(a0[i] != a1[i], axis=1))
+            if moving.size:
+                ok[moving] = check_motions(arm.bodies, a0[i][moving], a1[i][moving],
+                                           self.cell.obstacles, self.clearance,
+                                           max_depth=self.max_depth)
+        for i, j in itertools.combinations(range(len(arms)), 2):
+            idx = np.flatnonzero(ok)
+            if not idx.size:
+                break
+            ok[idx] = motions_free(arms[i].bodies, a0[i][idx], a1[i][idx], arms[j].bodies,
+                                   a0[j][idx], a1[j][idx], self.clearance,
+                                   max_depth=self.max_depth)
+        return ok
+
+
+def composite_length(q: np.ndarray) -> float:
+    """Length of a composite polyline [rad] (sum of the norms of its steps)."""
+    q = np.asarray(q, dtype=float)
+    return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
+
+
+def _drop_repeats(q: np.ndarray) -> np.ndarray:
+    """Rows equal to the previous one removed (nobody moves there)."""
+    keep = np.ones(len(q), dtype=bool)
+    keep[1:] = np.any(np.diff(q, axis=0) != 0, axis=1)
+    return q[keep]
+
+
+def shortcut(space: CompositeSpace, q: np.ndarray, *, rounds: int = 30, batch: int = 16,
+             seed: int = 0, patience: int = 6) -> np.ndarray:
+    """Shorten a certified composite polyline by certified straight shortcuts.
+
+    First a greedy pass (from each kept vertex, the farthest later vertex it
+    joins in a straight certified segment, tried in batches), then random
+    pairs of vertices (``rounds`` batches of ``batch``, seeded; stopping after
+    ``patience`` batches in a row without a shortcut). A shortcut
+    replaces the vertices between its ends, so the polyline keeps its ends,
+    and by the triangle inequality it never gets longer.
+
+    Args:
+        space: The composite space and its certificate.
+        q: Composite polyline (K, dim) [rad] whose segments are certified.
+        rounds: Batches of random shortcuts.
+        batch: Shortcuts certified per batch.
+        seed: Seed of the random pairs.
+        patience: Unproductive batches before it stops.
+
+    Returns:
+        The shortened polyline.
+    """
+    q = _drop_repeats(np.asarray(q, dtype=float))
+    if len(q) <= 2:
+        return q
+    # greedy: from vertex i, the farthest j (tried from far to near, a batch at a time)
+    out = [q[0]]
+    i = 0
+    while i < len(q) - 1:
+        best = i + 1
+        far = len(q) - 1
+        while far > i + 1:
+            js = np.arange(far, max(i + 1, far - batch), -1)
+            ok = space.certify(np.repeat(q[i][None], len(js), axis=0), q[js])
+            if ok.any():
+                best = int(js[np.argmax(ok)])
+                break
+            far -= batch
+        out.append(q[best])
+        i = best
+    q = np.array(out)
+    rng = np.random.default_rng(seed)
+    idle = 0
+    for _ in range(rounds):
+        if len(q) <= 2 or idle >= patience:
+            break
+        n = len(q)
+        a = rng.integers(0, n - 2, size=batch)
+        b = np.minimum(n - 1, a + 2 + rng.integers(0, max(1, n - 2), size=batch))
+        keep = b - a >= 2
+        a, b = a[keep], b[keep]
+        if not len(a):
+            continue
+        ok = space.certify(q[a], q[b])
+        if not ok.any():
+            idle += 1
+            continue
+        idle = 0
+        # apply the certified shortcuts that do not overlap, the biggest gains first
+        gains = [(composite_length(q[x:y + 1]) - float(np.linalg.norm(q[y] - q[x])), x, y)
+                 for x, y, k in zip(a, b, ok, strict=True) if k]
+        gains.sort(reverse=True)
+        removed = np.zeros(n, dtype=bool)
+        used: list[tuple[int, int]] = []
+        for _, x, y in gains:
+            if any(not (y <= u or x >= v) for u, v in used):
+                continue
+            used.append((x, y))
+            removed[x + 1:y] = True
+        q = q[~removed]
+    return q

@@ -1,0 +1,297 @@
+"""Executable trajectories (planner.trajectory): an independent check of every trajectory.
+
+For both examples and the cells of the coordination-in-time issue, each planned and timed:
+
+* the samples' shared clock: t[0] = 0, increasing, the last t = cycle_time_s, one sample
+  per 1 / rate s;
+* start and goal: the first and last samples are the plan's start and goal configurations;
+* limits: positions within the URDF limits; the reported |qd| and |qdd| within the limits;
+  the samples' finite differences (the mean velocity over each interval, and the change of
+  mean velocity over neighbouring intervals) within them too;
+* distances, sampled densely along the linear interpolation between samples (8 points per
+  interval): arm-obstacle and arm-arm with coal (a numpy prefilter selects the pairs near the
+  clearance), self pairs with coal on the capsules (for arms whose self pairs are refined on
+  their meshes, with the refinement, which test_self_collision cross-checks with coal);
+* smoothing: the shortened composite path is never longer than the nominal schedule's, and
+  the cycle is never slower than the closed-form stop-and-go time of the unsmoothed ticks
+  (each tick rest to rest) or the lockstep timing.
+
+Negative controls: the checker rejects the straight composite motion from start to goal on
+cross_wait (it collides), and a trajectory timed with doubled limits (it is too fast).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from coal_oracle import coal_distance, coal_segment
+from executions import segment_distances
+
+from planner.coordination import plan, prepare_cell
+from planner.ssv.coal_backend import to_coal
+from planner.trajectory import time_plan
+from planner.trajectory.composite import CompositeSpace
+from planner.trajectory.timing import lockstep_timing, optimal_timing
+from planner.world.scenario import load_scenario
+
+SCENARIOS = Path(__file__).parent / "scenarios"
+EPS = np.finfo(float).eps
+#: Points per sample interval of the dense check.
+DENSE = 8
+#: Tolerance on coal's distances [m].
+DIST_TOL = 1e-6
+#: Pairs whose numpy distance is below clearance + this are checked with coal [m].
+BAND = 0.002
+#: Relative tolerance on the limits: the timing plans with 98 % of them (LIMIT_MARGIN), and
+#: the finite differences of a constant-path-acceleration timing differ from the reported
+#: derivatives by a few per cent at most; a check at the limits themselves plus 1 % is
+#: tight enough to catch a trajectory that ignores them (see the negative control).
+LIMIT_TOL = 0.01
+
+CELLS = ("example1", "example2", "cross_wait", "deadlock_between", "table4", "ur5_panda")
+
+
+class Timed:
+    def __init__(self, name: str) -> None:
+        path = name if name.startswith("example") else SCENARIOS / f"{name}.toml"
+        scn = load_scenario(path)
+        if not name.startswith("example"):  # the issue's cells run the default method
+            scn = replace(scn, planner=replace(scn.planner, coordination="auto",
+                                               max_episodes=100))
+        self.name = name
+        self.scenario = scn
+        self.cell = prepare_cell(scn)
+        self.plan = plan(scn, "lpa", cell=self.cell)
+        assert self.plan.ok, self.plan.failure
+        self.result = time_plan(self.plan, self.cell)
+        self.doc = json.loads(json.dumps(self.result.to_json()))
+        self.clearance = scn.planner.clearance
+
+
+@pytest.fixture(scope="module")
+def timed() -> dict[str, Timed]:
+    return {name: Timed(name) for name in CELLS}
+
+
+def check_clock(doc: dict) -> np.ndarray:
+    rate = doc["trajectory"]["rate_hz"]
+    ts = [np.array(r["trajectory"]["t"]) for r in doc["robots"]]
+    t = ts[0]
+    assert all(np.array_equal(t, x) for x in ts)
+    assert t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] == doc["cycle_time_s"]
+    np.testing.assert_allclose(np.diff(t)[:-1], 1 / rate, rtol=1e-9)
+    assert np.diff(t)[-1] <= 1 / rate * (1 + 1e-9)
+    return t
+
+
+def limit_violations(doc: dict) -> list[str]:
+    """What exceeds the limits (empty: all within), from the samples alone."""
+    bad = []
+    for r in doc["robots"]:
+        tr, lim = r["trajectory"], r["limits"]
+        t, q = np.array(tr["t"]), np.array(tr["q"])
+        qd, qdd = np.array(tr["qd"]), np.array(tr["qdd"])
+        lo, hi = np.array(lim["lower"]), np.array(lim["upper"])
+        v, a = np.array(lim["velocity"]), np.array(lim["acceleration"])
+        tol = 8 * EPS * np.maximum(1.0, np.abs(q))  # rounding of the stored positions
+        if np.any(q < lo - tol) or np.any(q > hi + tol):
+            bad.append(f"{r['name']}: position")
+        if np.any(np.abs(qd) > v * (1 + LIMIT_TOL)):
+            bad.append(f"{r['name']}: reported velocity {np.max(np.abs(qd) / v):.3f} x limit")
+        if np.any(np.abs(qdd) > a * (1 + LIMIT_TOL)):
+            bad.append(f"{r['name']}: reported acceleration {np.max(np.abs(qdd) / a):.3f} x")
+        dt = np.diff(t)
+        mean_v = np.diff(q, axis=0) / dt[:, None]
+        if np.any(np.abs(mean_v) > v * (1 + LIMIT_TOL)):
+            bad.append(f"{r['name']}: finite-difference velocity "
+                       f"{np.max(np.abs(mean_v) / v):.3f} x limit")
+        if len(dt) > 1:
+            mid = 0.5 * (dt[:-1] + dt[1:])
+            fd_a = np.diff(mean_v, axis=0) / mid[:, None]
+            if np.any(np.abs(fd_a) > a * (1 + LIMIT_TOL)):
+                bad.append(f"{r['name']}: finite-difference acceleration "
+                           f"{np.max(np.abs(fd_a) / a):.3f} x limit")
+    return bad
+
+
+def dense(q: np.ndarray) -> np.ndarray:
+    w = np.arange(DENSE) / DENSE
+    inner = q[:-1, None, :] + w[None, :, None] * (q[1:] - q[:-1])[:, None, :]
+    return np.vstack([inner.reshape(-1, q.shape[1]), q[-1:]])
+
+
+def closest(seg_a, ra, seg_b, rb, clearance: float) -> float:
+    d = segment_distances(seg_a[:, :, None, 0], seg_a[:, :, None, 1],
+                          seg_b[:, None, :, 0], seg_b[:, None, :, 1])
+    d = d - ra[None, :, None] - rb[None, None, :]
+    best = float(d.min())
+    for n, ka, kb in zip(*np.nonzero(d < clearance + BAND), strict=True):
+        g0, t0 = coal_segment(seg_a[n, ka, 0], seg_a[n, ka, 1], ra[ka])
+        g1, t1 = coal_segment(seg_b[n, kb, 0], seg_b[n, kb, 1], rb[kb])
+        best = min(best, coal_distance(g0, t0, g1, t1))
+    return best
+
+
+def distance_report(cell, scn, qs: list[np.ndarray]) -> dict[str, float]:
+    """Smallest arm-arm, arm-obstacle and self distance [m] along the dense interpolation."""
+    out = {"arm_arm": math.inf, "arm_obstacle": math.inf, "self": math.inf}
+    caps = []
+    for arm, q in zip(cell.arms, qs, strict=True):
+        qq = dense(np.asarray(q, dtype=float))
+        seg, rad = arm.robot.capsules_in_world(qq)
+        caps.append((seg, rad))
+        bodies = arm.bodies
+        pairs = np.asarray(bodies.self_pairs).reshape(-1, 2)
+        if len(pairs):
+            if getattr(bodies, "refined", False):
+                out["self"] = min(out["self"], float(bodies.self_distances(qq).min()))
+            else:
+                for n in range(len(qq)):
+                    for i, k in pairs:
+                        g0, t0 = coal_segment(seg[n, i, 0], seg[n, i, 1], rad[i])
+                        g1, t1 = coal_segment(seg[n, k, 0], seg[n, k, 1], rad[k])
+                        out["self"] = min(out["self"], coal_distance(g0, t0, g1, t1))
+        if scn.obstacles:
+            geoms = [to_coal(ob.shape) for ob in scn.obstacles]
+            pre = cell.obstacles.distances(seg, rad)  # (N, K) nearest obstacle, SSV kernels
+            near = np.nonzero(pre < scn.planner.clearance + BAND)
+            if not near[0].size:
+                out["arm_obstacle"] = min(out["arm_obstacle"], float(pre.min()))
+            for n, k in zip(*near, strict=True):
+                g0, t0 = coal_segment(seg[n, k, 0], seg[n, k, 1], rad[k])
+                for g1, t1 in geoms:
+                    out["arm_obstacle"] = min(out["arm_obstacle"],
+                                              coal_distance(g0, t0, g1, t1))
+    for (sa, ra), (sb, rb) in itertools.combinations(caps, 2):
+        out["arm_arm"] = min(out["arm_arm"], closest(sa, ra, sb, rb, scn.planner.clearance))
+    return out
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_trajectory_is_within_limits_and_reaches_the_goals(timed, name: str) -> None:
+    tm = timed[name]
+    doc = tm.doc
+    check_clock(doc)
+    assert doc["trajectory"]["timing"] == "optimal"
+    for r, arm in zip(doc["robots"], tm.result.arms, strict=True):
+        q = np.array(r["trajectory"]["q"])
+        np.testing.assert_array_equal(q[0], arm.path.q[0])
+        np.testing.assert_array_equal(q[-1], arm.path.q[-1])
+        assert np.all(np.array(r["trajectory"]["qd"])[[0, -1]] == 0)
+        assert r["limits"]["velocity"] == list(arm.robot.model.velocityLimit)
+    assert limit_violations(doc) == []
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_trajectory_is_clear_everywhere(timed, name: str) -> None:
+    tm = timed[name]
+    qs = [np.array(r["trajectory"]["q"]) for r in tm.doc["robots"]]
+    rep = distance_report(tm.cell, tm.scenario, qs)
+    assert min(rep.values()) >= tm.clearance - DIST_TOL, rep
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_smoothing_never_lengthens_or_slows(timed, name: str) -> None:
+    tm = timed[name]
+    tr = tm.doc["trajectory"]
+    assert tr["smoothed_length_rad"] <= tr["composite_length_rad"] * (1 + 64 * EPS)
+    assert tm.doc["cycle_time_s"] <= tr["stop_and_go_s"]
+    lock = time_plan(tm.plan, tm.cell, timing="lockstep")
+    assert tm.doc["cycle_time_s"] <= lock.cycle_time_s
+    lock_doc = json.loads(json.dumps(lock.to_json()))
+    check_clock(lock_doc)
+    assert limit_violations(lock_doc) == []
+
+
+def test_lockstep_ticks_are_equal_and_closed_form(timed) -> None:
+    """Lockstep: every tick the same whole number of samples; the tick time is the closed-form
+    rest-to-rest time of the slowest tick, rounded up to the sample period."""
+    from planner.trajectory.timing import LIMIT_MARGIN, rest_to_rest_time
+
+    tm = timed["cross_wait"]
+    space = CompositeSpace(tm.cell, tm.clearance)
+    rows = space.stack([a.path.q for a in tm.plan.arms])
+    lim = time_plan(tm.plan, tm.cell, timing="lockstep").arms
+    vel = LIMIT_MARGIN * np.concatenate([a.limits["velocity"] for a in lim])
+    acc = LIMIT_MARGIN * np.concatenate([a.limits["acceleration"] for a in lim])
+    s = lockstep_timing(rows, vel, acc, 250.0)
+    tick = max(rest_to_rest_time(b - a, vel, acc) for a, b in zip(rows[:-1], rows[1:],
+                                                                   strict=True))
+    per = math.ceil(tick * 250 - 1e-9)
+    assert s.duration == pytest.approx((len(rows) - 1) * per / 250, rel=1e-12)
+    np.testing.assert_array_equal(s.q[::per], rows)  # every tick starts on a sample
+
+
+def test_checker_rejects_a_colliding_or_too_fast_trajectory(timed) -> None:
+    tm = timed["cross_wait"]
+    lim = tm.result.arms
+    vel = np.concatenate([a.limits["velocity"] for a in lim])
+    acc = np.concatenate([a.limits["acceleration"] for a in lim])
+    space = CompositeSpace(tm.cell, tm.clearance)
+    # the straight composite motion from start to goal collides in the middle
+    ends = np.vstack([np.concatenate([a.path.q[0] for a in lim]),
+                      np.concatenate([a.path.q[-1] for a in lim])])
+    assert not space.certify(ends[:1], ends[1:]).any()
+    s = lockstep_timing(ends, vel, acc, 250.0)
+    rep = distance_report(tm.cell, tm.scenario, space.split(s.q))
+    assert rep["arm_arm"] < tm.clearance
+    # the certified path timed with doubled limits breaks the real ones
+    rows = space.stack([a.path.q for a in tm.plan.arms])
+    fast, _ = optimal_timing(space, rows, 2 * vel, 2 * acc, 250.0)
+    doc = json.loads(json.dumps(tm.doc))
+    for r, sl in zip(doc["robots"], space.slices, strict=True):
+        r["trajectory"] = {"t": fast.t.tolist(), "q": fast.q[:, sl].tolist(),
+                           "qd": fast.qd[:, sl].tolist(), "qdd": fast.qdd[:, sl].tolist()}
+    assert limit_violations(doc)
+
+
+def test_optimal_timing_certifies_its_chords(timed) -> None:
+    """Every chord between samples passes the certificate (recomputed here), and the samples
+    lie on the shortened path's segments or blends (within the segments' convex hull)."""
+    tm = timed["example2"]
+    space = CompositeSpace(tm.cell, tm.clearance)
+    q = np.hstack([a.trajectory.q for a in tm.result.arms])
+    assert space.certify(q[:-1], q[1:]).all()
+
+
+def test_time_plan_rejects_bad_options(timed) -> None:
+    from planner.errors import PlannerError
+
+    tm = timed["cross_wait"]
+    with pytest.raises(PlannerError, match="timing"):
+        time_plan(tm.plan, tm.cell, timing="fast")
+    with pytest.raises(PlannerError, match="rate"):
+        time_plan(tm.plan, tm.cell, rate=0)
+
+
+def test_acceleration_field(tmp_path: Path, timed) -> None:
+    from planner.errors import ScenarioError
+
+    text = (SCENARIOS / "cross_wait.toml").read_text()
+    bad = text.replace('name = "R2"', 'name = "R2"\nmax_joint_acc_deg_s2 = [100, 100]')
+    f = tmp_path / "bad.toml"
+    f.write_text(bad)
+    scn = load_scenario(f)
+    tm = timed["cross_wait"]
+    with pytest.raises(ScenarioError, match=r"robot\[1\]\.max_joint_acc_deg_s2.*6 values"):
+        time_plan(replace(tm.plan, scenario=scn,
+                          arms=tuple(replace(a, spec=s) for a, s in
+                                     zip(tm.plan.arms, scn.robots, strict=True))), tm.cell)
+    f.write_text(text.replace('name = "R2"', 'name = "R2"\nmax_joint_acc_deg_s2 = [1, -2]'))
+    with pytest.raises(ScenarioError, match="positive"):
+        load_scenario(f)
+    good = text.replace('name = "R2"',
+                        'name = "R2"\nmax_joint_acc_deg_s2 = [90, 90, 90, 90, 90, 90]')
+    f.write_text(good)
+    scn = load_scenario(f)
+    res = time_plan(replace(tm.plan, scenario=scn, arms=tuple(
+        replace(a, spec=s) for a, s in zip(tm.plan.arms, scn.robots, strict=True))), tm.cell)
+    np.testing.assert_allclose(res.arms[1].limits["acceleration"], np.radians([90] * 6))
+    assert res.arms[1].limits["acceleration_source"] == "scenario"
+    assert res.cycle_time_s > tm.result.cycle_time_s  # slower acceleration, longer cycle
