@@ -452,7 +452,8 @@ class AnalyticIK(ABC):
         res = self.branches(poses)
         return res.q, res.valid
 
-    def nearest(self, poses: np.ndarray, seed: np.ndarray) -> NearestBranch:
+    def nearest(self, poses: np.ndarray, seed: np.ndarray, *,
+                among: str = "valid") -> NearestBranch:
         """For each pose, the valid branch nearest a seed configuration.
 
         Every angle is first moved by multiples of 2 pi to the value inside its
@@ -462,20 +463,29 @@ class AnalyticIK(ABC):
         Args:
             poses: Target world poses, shape (N, 4, 4).
             seed: Seed configurations, shape (N, 6) or (6,) [rad].
+            among: ``"valid"``: the nearest branch inside the joint limits;
+                ``"existing"``: the nearest branch that exists, inside the
+                limits or not (what a local solver started at the seed finds:
+                it stops on a limit rather than jump to another branch);
+                ``valid`` then says whether that branch is inside.
 
         Returns:
-            The nearest branch per pose.
+            The nearest branch per pose (``branch`` -1 where none qualifies).
         """
+        if among not in ("valid", "existing"):
+            raise RobotError(f"among must be 'valid' or 'existing', got {among!r}")
         res = self.branches(poses)
         n = res.q.shape[0]
         s = np.broadcast_to(np.asarray(seed, dtype=float), (n, 6))
         q = self._near_seed(res.q, s[:, None, :])
-        dist = np.where(res.valid, np.linalg.norm(q - s[:, None, :], axis=2), np.inf)
+        pool = res.valid if among == "valid" else res.exists
+        dist = np.where(pool, np.linalg.norm(q - s[:, None, :], axis=2), np.inf)
         k = np.argmin(dist, axis=1)
         rows = np.arange(n)
-        ok = res.valid[rows, k]
+        found = pool[rows, k]
+        ok = res.valid[rows, k] & found
         out_q = np.where(ok[:, None], q[rows, k], np.clip(s, self.lower, self.upper))
-        return NearestBranch(out_q, np.where(ok, k, -1), ok, dist[rows, k])
+        return NearestBranch(out_q, np.where(found, k, -1), ok, dist[rows, k])
 
     def branch_of(self, q: np.ndarray) -> np.ndarray:
         """The branch index 0..7 that configurations lie on.

@@ -12,6 +12,7 @@ import pytest
 
 from planner.cspace import REMOVAL_REASONS, CspaceOptions, build_cspace
 from planner.cspace.cache import CspaceCache
+from planner.errors import PlannerError
 from planner.search import astar
 from planner.ssv import Rectangle, Sphere
 from planner.world import Obstacles, self_collision_pairs
@@ -247,3 +248,31 @@ def test_corrupt_or_unwritable_cache_never_costs_the_plan(tmp_path, r1_arm, grid
                                                    cspace.rotation)
     assert c.edges == a.edges
     assert "cache not written" in capsys.readouterr().err
+
+
+def test_closed_form_ik_cspace_reaches_its_nodes() -> None:
+    """``ik="analytic"``: every kept node's configuration puts the end effector on its grid
+    point with the fixed orientation (Pinocchio FK as the oracle), and the closed form keeps
+    at least the nodes the iterative solver keeps, less a few (it finds some the damped least
+    squares misses: on Example 2 about 100 more per arm)."""
+    import dataclasses
+
+    import planner
+    from planner.cspace import build_cspace
+
+    scn = planner.load_scenario("example2")
+    cell = planner.prepare_cell(scn)
+    arm = cell.arms[1]
+    cs = arm.cspace
+    opts = dataclasses.replace(cs.options, ik="analytic")
+    cs2 = build_cspace(arm.robot, cs.grid, cell.obstacles, cs.start_q, options=opts,
+                       rotation=cs.rotation)
+    assert len(cs2) >= 0.98 * len(cs)
+    reach = 1.5  # [m], the arm's scale
+    for n, q in zip(cs2.nodes[::7], cs2.q[::7], strict=True):
+        pose = arm.robot.ee_pose(q)
+        err = np.linalg.norm(pose[:3, 3] - cs.grid.position(np.array([n]))[0])
+        assert err <= 1e3 * np.finfo(float).eps * reach
+        assert np.abs(pose[:3, :3] - cs.rotation).max() <= 1e3 * np.finfo(float).eps
+    with pytest.raises(PlannerError, match="ik must be"):
+        dataclasses.replace(cs.options, ik="newton")

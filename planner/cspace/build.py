@@ -109,15 +109,44 @@ def singularity_reference(robot: Robot, *, samples: int = SINGULARITY_SAMPLES) -
 ProgressFn = Callable[[int, int], None]
 
 
+_ANALYTIC: dict[int, object] = {}
+
+
+def _analytic(robot: Robot) -> object | None:
+    """The arm's closed-form IK solver (:mod:`robots.analytic_ik`), or None; one per robot."""
+    key = id(robot)
+    if key not in _ANALYTIC:
+        from robots.analytic_ik import analytic_solver
+
+        _ANALYTIC[key] = (robot, analytic_solver(robot))
+    return _ANALYTIC[key][1]
+
+
 def _classify_ik(
     robot: Robot, targets: np.ndarray, seeds: np.ndarray, rotation: np.ndarray | None,
     options: CspaceOptions,
 ) -> tuple[np.ndarray, np.ndarray]:
     """IK for a layer. Returns configurations and status (0 ok, 1 unreachable, 2 limits).
 
-    A failed node whose best configuration rests on a joint limit is counted as
+    With a fixed orientation and an arm that has a closed form (a spherical
+    wrist, or the UR family), every node gets the branch nearest its seed
+    among the branches that exist: inside the limits it is kept, outside them
+    it counts as ``joint_limits`` (where the iterative solver, started at the
+    seed, would stop on the limit), and with no branch the node is
+    ``unreachable``. Otherwise damped least squares from the seed; a failed
+    node whose best configuration rests on a joint limit is counted as
     ``joint_limits`` (the limit stopped the solver), otherwise ``unreachable``.
     """
+    solver = _analytic(robot) if (rotation is not None and options.ik == "analytic") else None
+    if solver is not None and len(targets):
+        poses = np.repeat(np.eye(4)[None], len(targets), axis=0)
+        poses[:, :3, :3] = rotation
+        poses[:, :3, 3] = targets
+        near = solver.nearest(poses, seeds, among="existing")
+        status = np.where(near.valid, NodeStatus.KEPT,
+                          np.where(near.branch >= 0, NodeStatus.JOINT_LIMITS,
+                                   NodeStatus.UNREACHABLE))
+        return near.q, status
     chain = robot.chain
     res = chain.ik(
         robot.ee_joint, robot.ee_placement, targets, seeds,

@@ -27,6 +27,9 @@ class CspaceOptions:
             ``"free"`` (position only).
         ik_tolerance: IK convergence threshold [m] and [rad].
         ik_iterations: IK iteration cap per node.
+        ik: ``"analytic"``: the closed form where the arm has one and the
+            orientation is fixed (else damped least squares); ``"dls"``:
+            always damped least squares.
         max_depth: Bisection depth limit of the motion certificate.
         collision: Collision model of the arm: ``"capsules"`` (its SSV
             capsules, fast) or ``"urdf"`` (its URDF's own geometry via coal).
@@ -39,6 +42,7 @@ class CspaceOptions:
     orientation: str = "fixed"
     ik_tolerance: float = 1e-10
     ik_iterations: int = 60
+    ik: str = "dls"
     max_depth: int = 10
     collision: str = "capsules"
 
@@ -48,6 +52,8 @@ class CspaceOptions:
             raise PlannerError(
                 f"collision must be one of {', '.join(BODY_MODELS)}, got {self.collision!r}"
             )
+        if self.ik not in ("analytic", "dls"):
+            raise PlannerError(f"ik must be 'analytic' or 'dls', got {self.ik!r}")
         if self.orientation not in ("fixed", "free"):
             raise PlannerError(
                 f"orientation must be 'fixed' or 'free', got {self.orientation!r}"
