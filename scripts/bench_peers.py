@@ -6,6 +6,7 @@ Usage::
     python scripts/bench_peers.py [--seeds 10] [--time-limit 5] [--jobs 2] [--json]
     python scripts/bench_peers.py --quick            # smoke run (one cell, 2 seeds)
     python scripts/bench_peers.py --ao aorrtc,bitstar --cell ur5_pair --cell my.toml
+    python scripts/bench_peers.py --cell cross_wait --executions 200
 
 What OMPL users do for several arms (and what MoveIt does for a planning group
 of several arms) is to plan in the *composite* joint space of all arms. This
@@ -39,7 +40,8 @@ segment (``sum_j |dq_j| * MotionBounds.lever_arms[j, k]``, a certified bound), s
 between two samples no body moves by more than 1 mm; the distances are
 computed with coal, and the worst sample is cross-checked with the exact SSV
 kernels of :mod:`planner.ssv`. ssvplan's composite path is the lockstep
-replay (arm i at step ``min(t, len_i - 1)``). A path *violates* the clearance
+replay (arm i at step ``min(t, len_i - 1)``) of its rows per tick
+(``ArmPath.q``, the waits of its nominal schedule included). A path *violates* the clearance
 when its re-checked minimum distance is below ``clearance - 1e-9 m``.
 
 Figures per planner: success rate (an exact solution joining the start to
@@ -55,6 +57,48 @@ the norms of the composite joint steps), minimum clearance found by the
 re-check (worst over runs; also split into arm-obstacle, arm-arm and
 self-collision pairs) and the number of paths violating the clearance.
 
+Cells: Examples 1 and 2 (shipped), the UR5 pair (built here) and the cells of
+ssvplan's coordination-in-time tests (``tests/scenarios/*.toml``, read as data):
+``cross_wait`` (two arms whose tasks cross: one must wait), ``deadlock_between``
+(one arm's goal near the other's path), ``table4`` (four six-axis arms around a
+table with a table-top obstacle) and ``ur5_panda`` (a UR5 and a Panda; ``auto``
+ends with prioritised planning). ssvplan always plans with its default
+coordination method, ``coordination="auto"`` (the paper's phase 2 with an
+episode cap, then scheduling, then prioritised planning), passed explicitly
+because some of those files pin ``"paper"`` for other tests; per cell the table
+and the JSON give the method ``auto`` ended with, the makespan in ticks (seconds
+once ssvplan times its trajectories), the number of dependencies and whether
+the plan is delay-robust.
+
+Delay test (``--executions N``, default 100): N random executions of each path,
+the same random stream (``numpy.random.default_rng(DELAY_SEED)``, fresh per
+path) for every planner: per arm and segment a duration uniform in 0.2..2 and,
+before leaving each waypoint, a pause (none with probability 1/2, else
+exponential with mean 1.5), in continuous time. ssvplan's arms follow their
+waypoints (``ArmPath.waypoints``) and leave a waypoint only once its
+dependencies hold (the other arm has reached the waypoint named); OMPL's
+composite path gives each arm its own waypoint sequence (its component of the
+path's states, consecutive duplicates dropped), executed with no constraint at
+all: that is how a delayed arm behaves when nothing synchronises the arms. (The
+delay test runs on RRTConnect+simplify at 0.1 %, or at 1 % with ``--no-fine``.)
+Each execution is replayed densely: sample times at every event and, in
+between, so many that no point of any body moves more than 2 mm from one sample
+to the next (the lever-arm bound above); every capsule pair of two arms is
+measured in numpy (bounding spheres, then exact segment distances), and every
+pair within clearance + 2 mm again with coal, whose distance counts. An
+execution *stays clear* when no arm-arm distance falls below ``clearance - 1e-6
+m``. Only arm-arm pairs are replayed: an arm's distances to the obstacles and to
+itself depend on its path, not on its timing, and the dense re-check above
+already covers them. ssvplan's plan is also replayed without its dependencies,
+for contrast (the figure shows whether they are needed). JSON: per cell
+``delay_clear_share`` (ssvplan and OMPL), and at the top level
+``schedule_success`` (cells ssvplan coordinates with ``auto``),
+``ompl_success`` (cells where RRTConnect at 0.1 % solves at least 8 of 10
+seeds, i.e. 80 % of the seeds run), ``cells_total``,
+``ssvplan_delay_clear_share_min``, ``ompl_delay_collisions`` (colliding
+executions over all cells and solved seeds), ``ompl_delay_executions``,
+``target_ssvplan_covers_ompl``, ``target_delay_clear`` and ``target_met``.
+
 Known OMPL 2.0.1 behaviour handled here: when the straight start-goal motion
 is valid, AORRTC logs "Zero-length path found", returns the status "Invalid
 goal" and a two-state path goal -> goal, while ``haveExactSolutionPath()``
@@ -65,6 +109,7 @@ goal). BIT* (``--ao bitstar``) solves those cells.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import multiprocessing as mp
@@ -73,6 +118,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,6 +157,26 @@ FINE_RESOLUTION = 0.001
 AO_LABELS = {"aorrtc": "AORRTC", "bitstar": "BIT*"}
 #: Kinds of distance pairs, as ssvplan checks them.
 PAIR_KINDS = ("obstacle", "arm-arm", "self")
+#: Delay test: random executions per path (``--executions``).
+DELAY_EXECUTIONS = 100
+#: Delay test: seed of the random timings (the same stream for every planner's paths).
+DELAY_SEED = 2026
+#: Delay test replay: largest motion of any body point between two samples [m].
+DELAY_STEP = 2e-3
+#: Delay test replay: capsule pairs closer than clearance + this are measured with coal [m].
+DELAY_COAL_BAND = 2e-3
+#: Delay test: an execution stays clear at a distance >= clearance - this [m].
+DELAY_TOL = 1e-6
+#: Delay test replay: samples evaluated at once.
+DELAY_CHUNK = 1024
+#: ssvplan's coordination method here: the default (some cells pin "paper" for tests).
+SSV_COORDINATION = "auto"
+#: Coordination figures of ssvplan's plan, in both ssvplan entries of a cell.
+SSV_KEYS = ("cspace_s", "episodes", "repetitions", "coordination_requested", "coordination",
+            "status", "failure", "makespan_ticks", "n_dependencies", "dependencies",
+            "delay_robust", "waypoints")
+#: OMPL solves a cell when it solves at least this share of the seeds (8 of 10).
+OMPL_SOLVES_SHARE = 0.8
 
 
 # -- cells ------------------------------------------------------------------------------
@@ -147,8 +213,23 @@ def ur5_pair_scenario() -> Scenario:
     )
 
 
+#: The coordination-in-time cells (the test cells of ssvplan's delay-robustness tests):
+#: label -> what they exercise. Read from :data:`COORDINATION_CELL_DIR` (scenario data
+#: only; nothing of the test tree is imported).
+COORDINATION_CELLS = {
+    "cross_wait": "two arms whose tasks cross: one must wait",
+    "deadlock_between": "one arm's goal near the other's path",
+    "table4": "four six-axis arms around a table, a table-top obstacle",
+    "ur5_panda": "a UR5 and a Panda; auto ends with prioritised planning",
+}
+COORDINATION_CELL_DIR = _REPO / "tests" / "scenarios"
+
+
 def default_cells() -> list[tuple[str, Scenario | None, str]]:
-    """(label, scenario or None, source note) of Examples 1, 2 and the UR5 pair."""
+    """(label, scenario or None, source note) of every default cell.
+
+    Examples 1 and 2, the UR5 pair and the coordination cells of :data:`COORDINATION_CELLS`.
+    """
     shipped = builtin_scenarios()
     out: list[tuple[str, Scenario | None, str]] = []
     for name in ("example1", "example2"):
@@ -160,11 +241,18 @@ def default_cells() -> list[tuple[str, Scenario | None, str]]:
         else:
             out.append((name, None, f"not available ({name}.toml not shipped yet)"))
     out.append(("ur5_pair", ur5_pair_scenario(), "built in bench_peers.py"))
+    for name, what in COORDINATION_CELLS.items():
+        path = COORDINATION_CELL_DIR / f"{name}.toml"
+        if path.is_file():
+            out.append((name, load_scenario(path),
+                        f"{path.relative_to(_REPO)} ({what})"))
+        else:
+            out.append((name, None, f"not available ({path} missing)"))
     return out
 
 
 def cells_from_args(names: list[str]) -> list[tuple[str, Scenario | None, str]]:
-    """Cells named on the command line: example1, example2, ur5_pair, or a TOML path."""
+    """Cells named on the command line: a label of :func:`default_cells` or a TOML path."""
     known = {label: (scn, src) for label, scn, src in default_cells()}
     out = []
     for n in names:
@@ -357,6 +445,313 @@ class CellModel:
         }
 
 
+# -- delayed executions -----------------------------------------------------------------
+@dataclass(frozen=True)
+class Dependency:
+    """Arm ``robot`` may leave its waypoint ``depart`` once arm ``after`` reached ``reached``."""
+
+    robot: int
+    depart: int
+    after: int
+    reached: int
+
+
+def dependencies_of(result: object) -> list[Dependency]:
+    """The dependencies of an ssvplan :class:`planner.results.PlanResult`, by arm index."""
+    idx = {a.name: i for i, a in enumerate(result.arms)}
+    return [Dependency(idx[d["robot"]], int(d["depart"]), idx[d["after"]["robot"]],
+                       int(d["after"]["reached"])) for d in result.dependencies]
+
+
+def arm_waypoints(model: CellModel, path: np.ndarray) -> list[np.ndarray]:
+    """Each arm's waypoint sequence along a composite path.
+
+    Its component of the path's states, consecutive duplicates dropped (an arm that does
+    not move in a segment of the composite path has no segment there).
+    """
+    out = []
+    for q in model.split(np.asarray(path, dtype=float)):
+        keep = np.ones(len(q), dtype=bool)
+        keep[1:] = np.any(q[1:] != q[:-1], axis=1)
+        out.append(q[keep])
+    return out
+
+
+def draw_timing(rng: np.random.Generator,
+                lengths: list[int]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Random durations per segment and pauses before leaving each waypoint, per arm.
+
+    Durations are uniform in 0.2..2; a pause is none with probability 1/2, else
+    exponential with mean 1.5 (the distribution of ssvplan's delay tests).
+    """
+    dur = [rng.uniform(0.2, 2.0, size=max(n - 1, 0)) for n in lengths]
+    pause = [np.where(rng.random(n) < 0.5, 0.0, rng.exponential(1.5, size=n)) for n in lengths]
+    return dur, pause
+
+
+def execute(lengths: list[int], deps: list[Dependency], dur: list[np.ndarray],
+            pause: list[np.ndarray]) -> tuple[list[list[float]], list[list[float]]]:
+    """Event times of one execution: ``reach[a][k]`` and ``leave[a][k]`` of waypoint k.
+
+    An arm leaves a waypoint once its pause there is over and every dependency on that
+    departure holds (the other arm has reached its waypoint), in continuous time.
+
+    Raises:
+        RuntimeError: The dependencies deadlock (no arm can move).
+    """
+    gate: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for d in deps:
+        gate.setdefault((d.robot, d.depart), []).append((d.after, d.reached))
+    reach: list[list[float | None]] = [[0.0] + [None] * (n - 1) for n in lengths]
+    leave: list[list[float | None]] = [[None] * max(n - 1, 0) for n in lengths]
+    at = [0] * len(lengths)
+    while any(at[a] < n - 1 for a, n in enumerate(lengths)):
+        moved = False
+        for a, n in enumerate(lengths):
+            while at[a] < n - 1:
+                k = at[a]
+                need = gate.get((a, k), [])
+                if any(reach[x][i] is None for x, i in need):
+                    break
+                leave[a][k] = max([reach[a][k] + pause[a][k]] + [reach[x][i] for x, i in need])
+                reach[a][k + 1] = leave[a][k] + dur[a][k]
+                at[a] += 1
+                moved = True
+        if not moved:
+            raise RuntimeError("the execution deadlocked: no arm may leave its waypoint")
+    return reach, leave  # type: ignore[return-value]
+
+
+def progress_function(reach: list[float], leave: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints (times, progress) of one arm's progress s(t) along its waypoints.
+
+    s = k from ``reach[k]`` to ``leave[k]``, linear in between (``np.interp`` evaluates it).
+    """
+    ts, ss = [reach[0]], [0.0]
+    for k in range(len(leave)):
+        ts += [leave[k], reach[k + 1]]
+        ss += [float(k), float(k + 1)]
+    return np.asarray(ts), np.asarray(ss)
+
+
+def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray,
+                      q2: np.ndarray) -> np.ndarray:
+    """Distances between segments p1-q1 and p2-q2 (broadcast over leading axes), in numpy.
+
+    The closest points of Ericson, *Real-Time Collision Detection*, 5.1.9, zero-length
+    segments included; independent of the kernels of :mod:`planner.ssv`.
+    """
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    tiny = 1e-24
+    a_ok, e_ok = a > tiny, e > tiny
+    a_s, e_s = np.where(a_ok, a, 1.0), np.where(e_ok, e, 1.0)
+    denom = a * e - b * b
+    general = denom > 1e-14 * a * e
+    s = np.where(general & a_ok & e_ok,
+                 np.clip((b * f - c * e) / np.where(general, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / e_s
+    s = np.where(t < 0, np.clip(-c / a_s, 0.0, 1.0),
+                 np.where(t > 1, np.clip((b - c) / a_s, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # degenerate: a point against a segment, or two points
+    s = np.where(a_ok, s, 0.0)
+    t = np.where(a_ok, t, np.clip(f / e_s, 0.0, 1.0))
+    s = np.where(e_ok | ~a_ok, s, np.clip(-c / a_s, 0.0, 1.0))
+    t = np.where(e_ok, t, 0.0)
+    gap = p1 + d1 * s[..., None] - p2 - d2 * t[..., None]
+    return np.sqrt(np.sum(gap * gap, axis=-1))
+
+
+def _coal_capsule_distance(a0: np.ndarray, a1: np.ndarray, ra: float, b0: np.ndarray,
+                           b1: np.ndarray, rb: float) -> float:
+    """The (signed) coal distance of two capsules given by their world segments [m]."""
+    import coal
+
+    from planner.ssv.coal_backend import capsule_frame
+
+    shapes = []
+    for p, q, rad in ((a0, a1, ra), (b0, b1, rb)):
+        rot, mid, length = capsule_frame(p, q)
+        tf = coal.Transform3s()
+        tf.setRotation(rot)
+        tf.setTranslation(mid)
+        shapes += [coal.Capsule(float(rad), length), tf]
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    req.gjk_tolerance = 1e-10
+    return float(coal.distance(*shapes, req, coal.DistanceResult()))
+
+
+class DelayReplay:
+    """Dense replay of executions of per-arm waypoint sequences in one cell.
+
+    Args:
+        model: The cell's :class:`CellModel` (robots, motion bounds, clearance).
+        waypoints: Per arm, its waypoints (W_a, nq_a) [rad]; between two, the joints
+            move linearly.
+    """
+
+    def __init__(self, model: CellModel, waypoints: list[np.ndarray]) -> None:
+        """Precompute the sampling density of every segment (samples per unit progress)."""
+        self.model = model
+        self.waypoints = [np.asarray(w, dtype=float) for w in waypoints]
+        self.lengths = [len(w) for w in self.waypoints]
+        self.density = []
+        for w, lev in zip(self.waypoints, model.levers, strict=True):
+            if len(w) < 2 or not lev.size:
+                self.density.append(np.ones(max(len(w) - 1, 1)))
+                continue
+            bound = (np.abs(np.diff(w, axis=0)) @ lev).max(axis=1)  # (W-1,) [m]
+            self.density.append(np.maximum(1.0, np.ceil(bound / DELAY_STEP)))
+        self.max_coal_disagreement = 0.0
+        self.samples = 0
+
+    def sample_times(self, fns: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+        """Sample times of one execution.
+
+        Every event time, and in between so many that no point of any body moves more
+        than :data:`DELAY_STEP` from one sample to the next.
+        """
+        bp = np.unique(np.concatenate([t for t, _ in fns]))
+        if len(bp) < 2:
+            return bp
+        count = np.ones(len(bp) - 1)
+        for (ts, ss), dens, n in zip(fns, self.density, self.lengths, strict=True):
+            if n < 2:
+                continue
+            s = np.interp(bp, ts, ss)
+            seg = np.clip(np.floor(0.5 * (s[:-1] + s[1:])).astype(int), 0, n - 2)
+            count = np.maximum(count, np.ceil(np.abs(np.diff(s)) * dens[seg]))
+        count = count.astype(int)
+        start = np.repeat(bp[:-1], count)
+        span = np.repeat(np.diff(bp) / count, count)
+        offset = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        return np.concatenate([start + span * offset, bp[-1:]])
+
+    def configurations(self, fns: list[tuple[np.ndarray, np.ndarray]],
+                       t: np.ndarray) -> list[np.ndarray]:
+        """Every arm's configurations at times ``t`` (N,) -> per arm (N, nq_a)."""
+        out = []
+        for (ts, ss), w in zip(fns, self.waypoints, strict=True):
+            if len(w) == 1:
+                out.append(np.repeat(w, len(t), axis=0))
+                continue
+            s = np.interp(t, ts, ss)
+            k = np.minimum(np.floor(s).astype(int), len(w) - 2)
+            out.append(w[k] + (s - k)[:, None] * (w[k + 1] - w[k]))
+        return out
+
+    def min_distance(self, reach: list[list[float]], leave: list[list[float]], *,
+                     stop_below: float | None = None) -> float:
+        """Smallest arm-arm distance [m] over the dense replay of one execution.
+
+        Every pair of capsules of two arms at every sample with numpy; those closer than
+        the clearance plus :data:`DELAY_COAL_BAND` again with coal (its distance counts).
+        With ``stop_below``, return as soon as coal finds a distance below it.
+        """
+        m = self.model
+        fns = [progress_function(r, lv) for r, lv in zip(reach, leave, strict=True)]
+        times = self.sample_times(fns)
+        self.samples += len(times)
+        band = m.clearance + DELAY_COAL_BAND
+        best = math.inf
+        for c0 in range(0, len(times), DELAY_CHUNK):
+            t = times[c0:c0 + DELAY_CHUNK]
+            caps = []
+            for r, q in zip(m.robots, self.configurations(fns, t), strict=True):
+                seg, rad = r.capsules_in_world(q)
+                rad = np.asarray(rad, dtype=float)
+                # bounding spheres: centre, and half the core length plus the radius
+                centre = 0.5 * (seg[:, :, 0] + seg[:, :, 1])
+                reach_ = 0.5 * np.linalg.norm(seg[:, :, 1] - seg[:, :, 0], axis=-1) + rad
+                caps.append((seg, rad, centre, reach_))
+            for (sa, ra, ca, ha), (sb, rb, cb, hb) in itertools.combinations(caps, 2):
+                gap = ca[:, :, None] - cb[:, None, :]
+                lower = (np.sqrt(np.sum(gap * gap, axis=-1))
+                         - ha[:, :, None] - hb[:, None, :])  # <= the capsules' distance
+                thr = band
+                if stop_below is None:  # the exact minimum: no pair whose bound is above it
+                    i0 = np.unravel_index(np.argmin(lower), lower.shape)
+                    d0 = float(segment_distances(sa[i0[0], i0[1], 0], sa[i0[0], i0[1], 1],
+                                                 sb[i0[0], i0[2], 0], sb[i0[0], i0[2], 1])
+                               - ra[i0[1]] - rb[i0[2]])
+                    thr = max(band, min(best, d0) + 1e-12)
+                cand = lower < thr
+                if not cand.all():  # each of those is farther than thr (>= band)
+                    best = min(best, float(lower[~cand].min()))
+                n, ka, kb = np.nonzero(cand)
+                if not len(n):
+                    continue
+                d = segment_distances(sa[n, ka, 0], sa[n, ka, 1], sb[n, kb, 0], sb[n, kb, 1])
+                d = d - ra[ka] - rb[kb]
+                near = d < band
+                if not near.all():
+                    best = min(best, float(d[~near].min()))
+                order = np.nonzero(near)[0]
+                order = order[np.argsort(d[order])]
+                for i in order:
+                    dn = float(d[i])
+                    if stop_below is not None and dn >= stop_below + DELAY_COAL_BAND:
+                        best = min(best, dn)
+                        break  # ascending: with coal agreeing, none of the rest is below
+                    a_, b_ = ka[i], kb[i]
+                    dc = _coal_capsule_distance(sa[n[i], a_, 0], sa[n[i], a_, 1], ra[a_],
+                                                sb[n[i], b_, 0], sb[n[i], b_, 1], rb[b_])
+                    self.max_coal_disagreement = max(self.max_coal_disagreement,
+                                                     abs(dc - dn))
+                    best = min(best, dc)
+                    if stop_below is not None and dc < stop_below:
+                        return best
+        return best
+
+
+def delay_test(model: CellModel, waypoints: list[np.ndarray], deps: list[Dependency],
+               executions: int, *, stop_at_first: bool = False) -> dict:
+    """Replay ``executions`` random executions of per-arm waypoints that keep ``deps``.
+
+    The timings come from ``np.random.default_rng(DELAY_SEED)``, fresh for every call, so
+    every planner's paths meet the same random stream. An execution *stays clear* when its
+    smallest arm-arm distance is at least ``clearance - DELAY_TOL``; one whose dependencies
+    deadlock does not. With ``stop_at_first`` an execution's replay ends at its first
+    collision (its distance is then no minimum).
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(DELAY_SEED)
+    replay = DelayReplay(model, waypoints)
+    limit = model.clearance - DELAY_TOL
+    dists = []
+    deadlocked = 0
+    for _ in range(executions):
+        dur, pause = draw_timing(rng, replay.lengths)
+        try:
+            reach, leave = execute(replay.lengths, deps, dur, pause)
+        except RuntimeError:  # never with a delay-robust plan; counts as not clear
+            deadlocked += 1
+            continue
+        dists.append(replay.min_distance(reach, leave,
+                                         stop_below=limit if stop_at_first else None))
+    clear = sum(d >= limit for d in dists)
+    out = {
+        "executions": executions,
+        "clear": int(clear),
+        "colliding": int(executions - clear),
+        "clear_share": clear / executions if executions else None,
+        "dependencies": len(deps),
+        "deadlocked": deadlocked,
+        "samples": replay.samples,
+        "max_numpy_coal_disagreement_mm": replay.max_coal_disagreement * 1e3,
+        "time_s": time.perf_counter() - t0,
+    }
+    if not stop_at_first:
+        out["min_distance_mm"] = min(dists) * 1e3 if dists else None
+    return out
+
+
 # -- ssvplan ----------------------------------------------------------------------------
 def _warm_up(scn: Scenario) -> None:
     """Load the arms once (URDF, fitted capsules, self pairs), so no repetition pays for it."""
@@ -374,22 +769,30 @@ def lockstep(paths: list[np.ndarray]) -> np.ndarray:
     return np.concatenate([p[np.minimum(np.arange(t_max), len(p) - 1)] for p in paths], axis=1)
 
 
-def run_ssvplan(scn: Scenario, reps: int, log) -> tuple[dict, dict, object]:
-    """Plan with ssvplan ``reps`` times (fresh Cspaces) and with cached Cspaces."""
+def run_ssvplan(scn: Scenario, reps: int, log: Callable[[str], None],
+                executions: int = 0) -> tuple[dict, dict, CellModel]:
+    """Plan with ssvplan ``reps`` times (fresh Cspaces) and with cached Cspaces.
+
+    With the default coordination method (:data:`SSV_COORDINATION`, passed explicitly:
+    some cells pin another one for their own tests); then the delay test of the plan
+    (``executions`` random executions that keep its dependencies, and the same without
+    them, for contrast).
+    """
     runs, cached_runs = [], []
     res = cell = None
     _warm_up(scn)
     for rep in range(reps):
         c0 = time.process_time()
         cell = prepare_cell(scn)
-        res = ssv_plan(scn, "lpa", cell=cell)
+        res = ssv_plan(scn, "lpa", cell=cell, coordination=SSV_COORDINATION)
         cpu = time.process_time() - c0
         t = res.timing
         runs.append({"cspace_s": t["cspace_s"], "setup_s": t["setup_s"],
                      "phase1_s": t["phase1_s"], "phase2_s": t["phase2_s"],
                      "time_s": t["cspace_s"] + t["phase1_s"] + t["phase2_s"], "cpu_s": cpu})
-        log(f"  ssvplan rep {rep + 1}/{reps}: {res.status}, {runs[-1]['time_s']:.2f} s "
-            f"(Cspace {t['cspace_s']:.2f} s, {res.episodes} episodes)")
+        log(f"  ssvplan rep {rep + 1}/{reps}: {res.status} ({res.coordination}), "
+            f"{runs[-1]['time_s']:.2f} s (Cspace {t['cspace_s']:.2f} s, {res.episodes} "
+            f"episodes, makespan {res.makespan_ticks} ticks)")
     from planner.cspace.cache import CspaceCache
 
     with tempfile.TemporaryDirectory(prefix="bench_peers_cache_") as tmp:
@@ -398,7 +801,7 @@ def run_ssvplan(scn: Scenario, reps: int, log) -> tuple[dict, dict, object]:
         for _ in range(reps):
             c0 = time.process_time()
             c2 = prepare_cell(scn, cache=cache)
-            r2 = ssv_plan(scn, "lpa", cell=c2)
+            r2 = ssv_plan(scn, "lpa", cell=c2, coordination=SSV_COORDINATION)
             cpu = time.process_time() - c0
             t = r2.timing
             cached_runs.append({"cspace_s": t["cspace_s"], "setup_s": t["setup_s"],
@@ -417,10 +820,27 @@ def run_ssvplan(scn: Scenario, reps: int, log) -> tuple[dict, dict, object]:
     chk.update({"seed": None, "solved": res.ok, "episodes": res.episodes,
                 "time_s": statistics.median(r["time_s"] for r in runs),
                 "cpu_s": statistics.median(r["cpu_s"] for r in runs)})
+    deps = dependencies_of(res)
     base = {"kind": "ssvplan", "deterministic": True, "algorithm": res.algorithm,
-            "episodes": res.episodes, "repetitions": runs, "runs": [chk]}
+            "episodes": res.episodes, "repetitions": runs, "runs": [chk],
+            "coordination_requested": SSV_COORDINATION, "coordination": res.coordination,
+            "status": res.status, "failure": res.failure.message if res.failure else None,
+            "makespan_ticks": res.makespan_ticks, "n_dependencies": len(deps),
+            "dependencies": list(res.dependencies), "delay_robust": bool(res.delay_robust),
+            "waypoints": [len(a.path.waypoints) for a in res.arms]}
+    delay = without = None
+    if res.ok and executions > 0:
+        waypoints = [np.asarray(a.path.waypoints) for a in res.arms]
+        delay = delay_test(model, waypoints, deps, executions)
+        without = delay_test(model, waypoints, [], executions, stop_at_first=True)
+        log(f"  ssvplan delay test: {delay['clear']}/{executions} executions clear "
+            f"(closest {_f(delay['min_distance_mm'], '.2f')} mm; without its "
+            f"{_dependencies(len(deps))} {without['clear']}/{executions}), "
+            f"{delay['time_s'] + without['time_s']:.1f} s")
     fresh = dict(base, label="ssvplan (LPA*)",
-                 cspace_s=statistics.median(r["cspace_s"] for r in runs))
+                 cspace_s=statistics.median(r["cspace_s"] for r in runs),
+                 delay=delay, delay_without_dependencies=without,
+                 delay_clear_share=delay["clear_share"] if delay else None)
     cached = dict(base, label="ssvplan (Cspace cached)", repetitions=cached_runs,
                   runs=[dict(chk, time_s=statistics.median(r["time_s"] for r in cached_runs),
                              cpu_s=statistics.median(r["cpu_s"] for r in cached_runs))],
@@ -443,6 +863,7 @@ class OmplTask:
     resolution: float
     time_limit: float
     simplify: bool
+    executions: int = 0  # delay test: random executions of the solution path
 
 
 def _ompl_run(task: OmplTask) -> dict:
@@ -533,13 +954,21 @@ def _ompl_run(task: OmplTask) -> dict:
     out.update({"simplify_s": simplify_s, "time_s": plan_s + simplify_s,
                 "path": path.tolist()})
     out.update(m.recheck(path))
+    if task.executions > 0:
+        # each arm its own waypoints, its own random timing, no synchronisation
+        out["delay"] = delay_test(m, arm_waypoints(m, path), [], task.executions,
+                                  stop_at_first=True)
     return out
 
 
 def run_ompl(cell_key: str, planner: str, seeds: list[int], resolution: float,
-             time_limit: float, simplify: bool, jobs: int) -> list[dict]:
-    """All seeds of one OMPL planner, one fresh process per run, ``jobs`` at a time."""
-    tasks = [OmplTask(cell_key, planner, s, resolution, time_limit, simplify) for s in seeds]
+             time_limit: float, simplify: bool, jobs: int, executions: int = 0) -> list[dict]:
+    """All seeds of one OMPL planner, one fresh process per run, ``jobs`` at a time.
+
+    With ``executions`` > 0 each solution also gets the delay test, in its process.
+    """
+    tasks = [OmplTask(cell_key, planner, s, resolution, time_limit, simplify, executions)
+             for s in seeds]
     ctx = mp.get_context("fork")
     with ctx.Pool(processes=max(1, jobs), maxtasksperchild=1) as pool:
         return pool.map(_ompl_run, tasks, chunksize=1)
@@ -585,8 +1014,34 @@ def summarize(label: str, runs: list[dict], n_arms: int, extra: dict | None = No
     return out
 
 
+def delay_summary(runs: list[dict], executions: int) -> dict:
+    """The delay test over an OMPL planner's solved runs (each path ``executions`` times)."""
+    tested = [r["delay"] for r in runs if r.get("delay")]
+    n = sum(d["executions"] for d in tested)
+    colliding = sum(d["colliding"] for d in tested)
+    return {
+        "executions_per_path": executions,
+        "seed": DELAY_SEED,
+        "paths": len(tested),
+        "executions": n,
+        "colliding": colliding,
+        "clear": n - colliding,
+        "clear_share": (n - colliding) / n if n else None,
+        "paths_with_collisions": sum(d["colliding"] > 0 for d in tested),
+        "min_clear_share_per_path": min((d["clear_share"] for d in tested), default=None),
+    }
+
+
 def _f(v: float | None, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
+
+
+def _dependencies(n: int) -> str:
+    return f"{n} dependenc{'y' if n == 1 else 'ies'}"
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f}%"
 
 
 def format_table(name: str, cell: dict) -> str:
@@ -602,19 +1057,23 @@ def format_table(name: str, cell: dict) -> str:
     w_ee = max(15, len(ee_hdr))
     hdr = (f"{'planner':<30} {'success':>7} {'time[s]':>7} {'cpu[s]':>6} {'Cspace':>6} "
            f"{'1st sol':>7} {ee_hdr:>{w_ee}} {'joint[rad]':>10} {'min clr[mm]':>11} "
-           f"{'obst/arm-arm/self':>19} {'violating':>9}")
+           f"{'obst/arm-arm/self':>19} {'violating':>9} {'method':>11} {'mksp':>4} "
+           f"{'deps':>4} {'delay clr':>9}")
     lines += [hdr, "-" * len(hdr)]
     notes = []
     for p in cell["planners"].values():
         ee = "/".join(_f(v, ".0f") for v in p["ee_length_mm"])
         succ = f"{p['successes']}/{p['runs_total']}"
         kinds = "/".join(_f(p["min_clearance_by_kind_mm"].get(k), ".1f") for k in PAIR_KINDS)
+        deps = p.get("n_dependencies")
         lines.append(
             f"{p['label']:<30} {succ:>7} {_f(p['median_time_s'], '.2f'):>7} "
             f"{_f(p['median_cpu_s'], '.2f'):>6} {_f(p.get('cspace_s'), '.2f'):>6} "
             f"{_f(p['median_first_solution_s'], '.3f'):>7} {ee:>{w_ee}} "
             f"{_f(p['joint_length_rad'], '.2f'):>10} {_f(p['min_clearance_mm'], '.1f'):>11} "
-            f"{kinds:>19} {p['violations']:>5}/{p['checked_paths']:<3}")
+            f"{kinds:>19} {p['violations']:>5}/{p['checked_paths']:<3} "
+            f"{p.get('coordination') or '-':>11} {_f(p.get('makespan_ticks'), 'd'):>4} "
+            f"{'-' if deps is None else deps:>4} {_pct(p.get('delay_clear_share')):>9}")
         failed = [r for r in p["runs"] if not r["solved"]]
         if failed:
             why: dict[str, int] = {}
@@ -625,7 +1084,87 @@ def format_table(name: str, cell: dict) -> str:
                 why[key] = why.get(key, 0) + 1
             notes.append(f"   {p['label']}: {len(failed)} failed: "
                          + ", ".join(f"{k} x{v}" for k, v in why.items()))
+    ssv = cell["planners"]["ssvplan"]
+    if ssv.get("failure"):
+        notes.append(f"   ssvplan ({ssv['coordination_requested']}): {ssv['failure']}")
+    d, w = ssv.get("delay"), ssv.get("delay_without_dependencies")
+    if d:
+        notes.append(
+            f"   delay test, ssvplan ({ssv['coordination_requested']} -> {ssv['coordination']}"
+            f", {'delay-robust' if ssv['delay_robust'] else 'NOT delay-robust'}): "
+            f"{d['clear']}/{d['executions']} random executions keeping its "
+            f"{_dependencies(d['dependencies'])} stay clear (closest "
+            f"{_f(d.get('min_distance_mm'), '.2f')} mm); without them "
+            f"{w['clear']}/{w['executions']}")
+    for key, p in cell["planners"].items():
+        od = p.get("delay")
+        if od and not key.startswith("ssvplan"):
+            notes.append(
+                f"   delay test, {p['label']} (arms unsynchronised): "
+                f"{od['clear']}/{od['executions']} executions stay clear over {od['paths']} "
+                f"paths ({od['colliding']} collide; paths with a collision: "
+                f"{od['paths_with_collisions']})")
     return "\n".join(lines + notes)
+
+
+def format_summary(doc: dict) -> str:
+    """One line per cell: ssvplan and OMPL's RRTConnect (the delay-tested variant)."""
+    key = doc["ompl_success_planner"]
+    w = max([4] + [len(n) for n in doc["cells"]])
+    hdr = (f"{'cell':<{w}} | {'ssvplan':>7} {'method':>11} {'time[s]':>7} {'mksp':>4} "
+           f"{'deps':>4} {'delay clr':>9} | {'OMPL':>5} {'time[s]':>7} {'violating':>9} "
+           f"{'delay collide':>13} {'clr share':>9}")
+    lines = [f"== summary: ssvplan coordination={SSV_COORDINATION!r}; OMPL = {key} "
+             f"(solves a cell at >= {OMPL_SOLVES_SHARE:.0%} of the seeds); "
+             f"{doc['config']['executions_per_path']} random executions per path",
+             hdr, "-" * len(hdr)]
+    for name, cell in doc["cells"].items():
+        s, o = cell["planners"]["ssvplan"], cell["planners"].get(key, {})
+        od = o.get("delay") or {}
+        lines.append(
+            f"{name:<{w}} | {'yes' if s['successes'] else 'NO':>7} {s['coordination']:>11} "
+            f"{_f(s['median_time_s'], '.2f'):>7} {s['makespan_ticks']:>4} "
+            f"{s['n_dependencies']:>4} {_pct(s.get('delay_clear_share')):>9} | "
+            f"{o.get('successes', 0):>2}/{o.get('runs_total', 0):<2} "
+            f"{_f(o.get('median_time_s'), '.2f'):>7} "
+            f"{o.get('violations', 0):>5}/{o.get('checked_paths', 0):<3} "
+            f"{od.get('colliding', 0):>6}/{od.get('executions', 0):<6} "
+            f"{_pct(od.get('clear_share')):>9}")
+    lines.append(
+        f"ssvplan coordinates {doc['schedule_success']}/{doc['cells_total']} cells, OMPL solves "
+        f"{doc['ompl_success']}; ssvplan on every cell OMPL solves: "
+        f"{doc['target_ssvplan_covers_ompl']}; smallest share of ssvplan's delayed executions "
+        f"that stay clear: {_pct(doc['ssvplan_delay_clear_share_min'])}; OMPL's delayed "
+        f"executions colliding: {doc['ompl_delay_collisions']}/{doc['ompl_delay_executions']}")
+    return "\n".join(lines)
+
+
+def headline(doc: dict, delay_key: str) -> dict:
+    """The top-level figures of issue 13 over the cells run."""
+    cells = doc["cells"].values()
+    ssv_shares = [c["delay_clear_share"]["ssvplan"] for c in cells
+                  if c["delay_clear_share"]["ssvplan"] is not None]
+    ompl_delay = [c["planners"][delay_key]["delay"] for c in cells
+                  if c["planners"][delay_key].get("delay")]
+    covers = all(c["ssvplan_coordinated"] for c in cells if c["ompl_solves"])
+    share_min = min(ssv_shares) if ssv_shares else None
+    delay_ok = (share_min == 1.0
+                and len(ssv_shares) == sum(c["ssvplan_coordinated"] for c in cells))
+    n_exec = sum(d["executions"] for d in ompl_delay)
+    n_col = sum(d["colliding"] for d in ompl_delay)
+    return {
+        "cells_total": len(doc["cells"]),
+        "schedule_success": sum(c["ssvplan_coordinated"] for c in cells),
+        "ompl_success": sum(c["ompl_solves"] for c in cells),
+        "ompl_success_planner": delay_key,
+        "ssvplan_delay_clear_share_min": share_min,
+        "ompl_delay_collisions": n_col,
+        "ompl_delay_executions": n_exec,
+        "ompl_delay_clear_share": 1 - n_col / n_exec if n_exec else None,
+        "target_ssvplan_covers_ompl": bool(covers),
+        "target_delay_clear": bool(delay_ok),
+        "target_met": bool(covers and delay_ok),
+    }
 
 
 # -- main -------------------------------------------------------------------------------
@@ -644,21 +1183,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-fine", action="store_true",
                     help="skip the runs at the fine check resolution (0.1 %%)")
     ap.add_argument("--cell", action="append", default=None,
-                    help="example1, example2, ur5_pair or a scenario TOML (repeatable)")
+                    help="example1, example2, ur5_pair, " + ", ".join(COORDINATION_CELLS)
+                         + " or a scenario TOML (repeatable)")
     ap.add_argument("--quick", action="store_true",
-                    help="smoke run: ur5_pair only, 2 seeds, 1 s, one ssvplan repetition")
+                    help="smoke run: ur5_pair only, 2 seeds, 1 s, one ssvplan repetition, "
+                         "20 executions")
+    ap.add_argument("--executions", type=int, default=None,
+                    help=f"delay test: random executions per path (default "
+                         f"{DELAY_EXECUTIONS}; 20 with --quick; 0 skips the test)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     args = ap.parse_args(argv)
-    quick = {"seeds": 2, "time_limit": 1.0, "reps": 1}
-    full = {"seeds": 10, "time_limit": 5.0, "reps": 3}
+    quick = {"seeds": 2, "time_limit": 1.0, "reps": 1, "executions": 20}
+    full = {"seeds": 10, "time_limit": 5.0, "reps": 3, "executions": DELAY_EXECUTIONS}
     for k, v in (quick if args.quick else full).items():
         if getattr(args, k) is None:
             setattr(args, k, v)
     if args.quick:
         args.no_fine = True
         args.cell = args.cell or ["ur5_pair"]
-    if args.seeds < 1 or args.time_limit <= 0 or args.reps < 1:
-        ap.error("--seeds and --reps must be >= 1 and --time-limit > 0")
+    if args.seeds < 1 or args.time_limit <= 0 or args.reps < 1 or args.executions < 0:
+        ap.error("--seeds and --reps must be >= 1, --time-limit > 0 and --executions >= 0")
     ao_list = [a.strip().lower() for a in args.ao.split(",") if a.strip()]
     if ao_list == ["none"]:
         ao_list = []
@@ -691,10 +1235,28 @@ def main(argv: list[str] | None = None) -> int:
                                     "cross-checked with planner.ssv",
                         "violation": "min distance < clearance - 1e-9 m"},
             "cpus": os.cpu_count(),
+            "ssvplan_coordination": SSV_COORDINATION,
+            "executions_per_path": args.executions,
+            "delay_test": {
+                "seed": DELAY_SEED,
+                "timing": "per arm and segment a duration uniform in 0.2..2, before leaving "
+                          "each waypoint a pause (none with probability 1/2, else "
+                          "exponential, mean 1.5); ssvplan's arms keep its dependencies, "
+                          "OMPL's arms (each its component of the composite path, "
+                          "consecutive duplicates dropped) keep nothing",
+                "replay_max_body_motion_between_samples_mm": DELAY_STEP * 1e3,
+                "coal_band_mm": DELAY_COAL_BAND * 1e3,
+                "clear": f"arm-arm distance >= clearance - {DELAY_TOL:g} m throughout",
+                "ompl_planner": None,
+            },
+            "ompl_solves_share": OMPL_SOLVES_SHARE,
         },
         "cells": {},
         "skipped": {},
     }
+    # the delay test and the "OMPL solves" criterion use RRTConnect at the finest resolution run
+    delay_key = "rrtconnect" if args.no_fine else "rrtconnect_fine"
+    doc["config"]["delay_test"]["ompl_planner"] = delay_key
     t_all = time.perf_counter()
     for label, scn, source in cells:
         if scn is None:
@@ -702,14 +1264,15 @@ def main(argv: list[str] | None = None) -> int:
             log(f"{label}: skipped, {source}")
             continue
         log(f"{label}: ssvplan ({source})")
-        fresh, cached, model = run_ssvplan(scn, args.reps, log)
+        fresh, cached, model = run_ssvplan(scn, args.reps, log, args.executions)
         _MODELS[label] = model
         n_arms = len(model.robots)
         planners = {
             "ssvplan": summarize(fresh["label"], fresh["runs"], n_arms,
-                                 {k: fresh[k] for k in ("cspace_s", "episodes", "repetitions")}),
+                                 {k: fresh[k] for k in (*SSV_KEYS, "delay", "delay_clear_share",
+                                                        "delay_without_dependencies")}),
             "ssvplan_cached": summarize(cached["label"], cached["runs"], n_arms,
-                                        {k: cached[k] for k in ("cspace_s", "repetitions")}),
+                                        {k: cached[k] for k in SSV_KEYS}),
         }
         variants = []
         for planner in ["rrtconnect", *ao_list]:
@@ -721,14 +1284,23 @@ def main(argv: list[str] | None = None) -> int:
                                  f"OMPL {name} 0.1%"))
         for key, planner, res, simplify, plabel in variants:
             t0 = time.perf_counter()
-            runs = run_ompl(label, planner, seeds, res, args.time_limit, simplify, args.jobs)
+            n_exec = args.executions if key == delay_key else 0
+            runs = run_ompl(label, planner, seeds, res, args.time_limit, simplify, args.jobs,
+                            n_exec)
             planners[key] = summarize(plabel, runs, n_arms, {
                 "planner": planner, "resolution": res, "simplified": simplify,
                 "median_state_checks": statistics.median(r["state_checks"] for r in runs)})
             s = planners[key]
+            if n_exec:
+                s["delay"] = delay_summary(runs, n_exec)
+                s["delay_clear_share"] = s["delay"]["clear_share"]
             log(f"  {plabel}: {s['successes']}/{len(runs)} solved, "
                 f"{s['violations']}/{s['checked_paths']} violating, "
-                f"{time.perf_counter() - t0:.1f} s wall")
+                + (f"delayed executions {s['delay']['colliding']}/{s['delay']['executions']} "
+                   "colliding, " if n_exec else "")
+                + f"{time.perf_counter() - t0:.1f} s wall")
+        need = math.ceil(OMPL_SOLVES_SHARE * len(seeds) - 1e-9)
+        ompl_solves = planners[delay_key]["successes"] >= need
         doc["cells"][label] = {
             "source": source,
             "arms": model.names,
@@ -738,8 +1310,14 @@ def main(argv: list[str] | None = None) -> int:
             "obstacles": len(scn.obstacles),
             "clearance_mm": model.clearance * 1e3,
             "composite_extent_rad": float(np.linalg.norm(model.upper - model.lower)),
+            "ssvplan_coordinated": bool(fresh["status"] == "coordinated"),
+            "ssvplan_coordination": fresh["coordination"],
+            "ompl_solves": bool(ompl_solves),
+            "delay_clear_share": {"ssvplan": fresh["delay_clear_share"],
+                                  delay_key: planners[delay_key].get("delay_clear_share")},
             "planners": planners,
         }
+    doc.update(headline(doc, delay_key))
     doc["total_wall_s"] = time.perf_counter() - t_all
     if args.json:
         print(json.dumps(doc, indent=1))
@@ -749,6 +1327,9 @@ def main(argv: list[str] | None = None) -> int:
             print()
         for name, why in doc["skipped"].items():
             print(f"== {name}: skipped, {why}")
+        if doc["cells"]:
+            print()
+            print(format_summary(doc))
         print(f"total wall time {doc['total_wall_s']:.0f} s")
     return 0
 

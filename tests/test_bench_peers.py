@@ -112,3 +112,160 @@ def test_lockstep(bench):
     assert out.shape == (3, 4)
     assert np.all(out[:, 2:] == b[0])
     assert np.all(out[:, :2] == a)
+
+
+# -- coordination cells and the delay test ----------------------------------------------
+@pytest.fixture(scope="module")
+def quick_cross(bench):
+    """A quick run on cross_wait (one arm must wait): 2 seeds, 5 executions per path."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = bench.main(["--quick", "--json", "--cell", "cross_wait", "--seeds", "2",
+                         "--executions", "5", "--time-limit", "0.5", "--ao", "none"])
+    assert rc == 0
+    return json.loads(buf.getvalue())
+
+
+def test_default_cells_include_the_coordination_cells(bench):
+    labels = [label for label, _, _ in bench.default_cells()]
+    for name in ("example1", "example2", "ur5_pair", "cross_wait", "deadlock_between",
+                 "table4", "ur5_panda"):
+        assert name in labels
+    cells = {label: scn for label, scn, _ in bench.default_cells()}
+    assert len(cells["table4"].robots) == 4 and cells["table4"].obstacles
+
+
+def test_quick_run_reports_coordination_and_delay_figures(quick_cross):
+    doc = quick_cross
+    cfg = doc["config"]
+    assert cfg["ssvplan_coordination"] == "auto"
+    assert cfg["executions_per_path"] == 5
+    assert cfg["delay_test"]["ompl_planner"] == "rrtconnect"  # --quick: no 0.1 % runs
+    assert list(doc["cells"]) == ["cross_wait"]
+    cell = doc["cells"]["cross_wait"]
+    ssv = cell["planners"]["ssvplan"]
+    # cross_wait pins nothing; auto ends with scheduling (the arms' paths cross: one waits)
+    assert ssv["coordination_requested"] == "auto"
+    assert ssv["coordination"] == cell["ssvplan_coordination"] == "schedule"
+    assert ssv["status"] == "coordinated" and cell["ssvplan_coordinated"]
+    assert ssv["makespan_ticks"] >= max(ssv["waypoints"]) - 1 > 0
+    assert ssv["n_dependencies"] == len(ssv["dependencies"]) >= 1
+    assert ssv["delay_robust"] is True
+    d = ssv["delay"]
+    assert d["executions"] == 5 and d["clear"] == 5 and d["deadlocked"] == 0
+    assert d["min_distance_mm"] >= cell["clearance_mm"] - 1e-3
+    assert ssv["delay_clear_share"] == cell["delay_clear_share"]["ssvplan"] == 1.0
+    assert ssv["delay_without_dependencies"]["executions"] == 5
+    assert cell["planners"]["ssvplan_cached"]["coordination"] == "schedule"
+    rrt = cell["planners"]["rrtconnect"]
+    od = rrt["delay"]
+    assert od["paths"] == rrt["successes"]
+    assert od["executions"] == 5 * od["paths"]
+    assert 0 <= od["colliding"] <= od["executions"]
+    share = cell["delay_clear_share"]["rrtconnect"]
+    assert share is None or 0.0 <= share <= 1.0
+    assert all(r["delay"]["executions"] == 5 for r in rrt["runs"] if r["solved"])
+    # top level
+    assert doc["cells_total"] == 1
+    assert doc["schedule_success"] == 1
+    assert doc["ompl_success"] == int(cell["ompl_solves"])
+    assert cell["ompl_solves"] == (rrt["successes"] >= 2)  # 80 % of 2 seeds
+    assert doc["ompl_success_planner"] == "rrtconnect"
+    assert doc["ssvplan_delay_clear_share_min"] == 1.0
+    assert doc["ompl_delay_collisions"] == od["colliding"]
+    assert doc["ompl_delay_executions"] == od["executions"]
+    assert doc["target_ssvplan_covers_ompl"] is True
+    assert doc["target_delay_clear"] is True and doc["target_met"] is True
+
+
+def test_quick_default_run_has_the_delay_figures(quick):
+    assert quick["config"]["executions_per_path"] == 20
+    assert quick["cells_total"] == 1 and quick["schedule_success"] == 1
+    assert quick["ssvplan_delay_clear_share_min"] == 1.0
+    assert isinstance(quick["ompl_delay_collisions"], int)
+
+
+@pytest.fixture(scope="module")
+def cross_wait(bench):
+    from planner.coordination import plan, prepare_cell
+    from planner.world.scenario import load_scenario
+
+    scn = load_scenario(bench.COORDINATION_CELL_DIR / "cross_wait.toml")
+    cell = prepare_cell(scn)
+    res = plan(scn, "lpa", cell=cell, coordination="auto")
+    assert res.ok and res.dependencies
+    return res, bench.CellModel(cell)
+
+
+def test_delay_test_collides_without_the_dependencies(bench, cross_wait):
+    """Negative control: the same random timings without the dependencies collide."""
+    res, model = cross_wait
+    waypoints = [np.asarray(a.path.waypoints) for a in res.arms]
+    deps = bench.dependencies_of(res)
+    kept = bench.delay_test(model, waypoints, deps, 20)
+    assert kept["clear"] == 20 and kept["min_distance_mm"] >= 5.0 - 1e-3
+    free = bench.delay_test(model, waypoints, [], 20)
+    assert free["colliding"] > 0
+    assert free["min_distance_mm"] < 0  # the tools pass through each other
+    assert free["max_numpy_coal_disagreement_mm"] < 1e-6
+    # stopping at the first collision counts the same executions
+    fast = bench.delay_test(model, waypoints, [], 20, stop_at_first=True)
+    assert fast["colliding"] == free["colliding"]
+
+
+def test_execute_keeps_dependencies_and_detects_deadlock(bench):
+    rng = np.random.default_rng(1)
+    lengths = [4, 3]
+    dep = bench.Dependency(robot=1, depart=0, after=0, reached=3)
+    for _ in range(20):
+        dur, pause = bench.draw_timing(rng, lengths)
+        reach, leave = bench.execute(lengths, [dep], dur, pause)
+        assert leave[1][0] >= reach[0][3]
+        for r, lv in zip(reach, leave, strict=True):
+            assert all(r[k] <= lv[k] < r[k + 1] for k in range(len(lv)))
+    cycle = [dep, bench.Dependency(robot=0, depart=0, after=1, reached=2)]
+    with pytest.raises(RuntimeError, match="deadlock"):
+        bench.execute(lengths, cycle, *bench.draw_timing(rng, lengths))
+
+
+def test_segment_distances_match_planner_ssv(bench):
+    from planner import ssv
+
+    rng = np.random.default_rng(3)
+    p1, q1, p2, q2 = (rng.normal(size=(200, 3)) for _ in range(4))
+    q1[:20] = p1[:20]  # points against segments, and points against points
+    q2[10:30] = p2[10:30]
+    q2[40:50] = p2[40:50] + 1e-3 * (q1[40:50] - p1[40:50])  # nearly parallel
+    got = bench.segment_distances(p1, q1, p2, q2)
+    zero = np.zeros(len(p1))
+    want = np.asarray(ssv.capsule_capsule_batch(p1, q1, zero, p2, q2, zero))
+    assert got == pytest.approx(want, abs=1e-9)
+
+
+def test_arm_waypoints_drop_repeats(bench, cross_wait):
+    _, model = cross_wait
+    a = np.zeros((4, 6))
+    a[2:] = 1.0
+    b = np.arange(24.0).reshape(4, 6)
+    wp = bench.arm_waypoints(model, np.concatenate([a, b], axis=1))
+    assert [len(w) for w in wp] == [2, 4]
+    assert np.array_equal(wp[0], a[[0, 2]])
+
+
+def test_replay_of_the_nominal_schedule_matches_the_dense_recheck(bench, cross_wait):
+    """Positive control: replayed at its nominal ticks, the plan's closest arm-arm approach
+    is the one the dense re-check of its lockstep composite path finds."""
+    res, model = cross_wait
+    reach, leave = [], []
+    for a in res.arms:
+        idx = list(a.path.waypoint_index)
+        ticks = {k: [t for t, i in enumerate(idx) if i == k] for k in range(idx[-1] + 1)}
+        reach.append([float(ticks[k][0]) for k in ticks])
+        leave.append([float(ticks[k][-1]) for k in list(ticks)[:-1]])
+    waypoints = [np.asarray(a.path.waypoints) for a in res.arms]
+    replayed = bench.DelayReplay(model, waypoints).min_distance(reach, leave)
+    chk = model.recheck(bench.lockstep([np.asarray(a.path.q) for a in res.arms]))
+    assert replayed * 1e3 == pytest.approx(chk["min_distance_by_kind_mm"]["arm-arm"], abs=0.05)
