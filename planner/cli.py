@@ -94,6 +94,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     out = check_out_dir(args.out) if args.out else None  # bad output is bad input: first
     scn = load_scenario(args.scenario)
+    if args.cspace is not None:
+        from dataclasses import replace
+
+        scn = replace(scn, planner=replace(scn.planner, cspace=args.cspace))
     progress = Progress(enabled=not args.quiet)
     log = (lambda line: print(line, file=sys.stderr)) if args.verbose else None
     cache = None if args.no_cache else CspaceCache(Path(args.cache) if args.cache else None)
@@ -211,6 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="paper: remove and replan (lockstep); schedule: arms wait along their "
                    "paths; prioritised: arms planned one after another in space-time; auto: "
                    "paper, then schedule, then prioritised (default: the scenario's, else auto)")
+    p.add_argument("--cspace", choices=["full", "lazy"], default=None,
+                   help="full: build every arm's whole Cspace first (Table II's node counts); "
+                   "lazy: evaluate nodes and certify edges only where the searches need them "
+                   "(default: the scenario's [planner] cspace, else full)")
     p.add_argument("--timing", choices=["optimal", "lockstep", "none"], default="optimal",
                    help="optimal: shortcut, blend and time the coordinated motion with TOPP-RA "
                    "under the joint limits (default); lockstep: every tick as long as the "

@@ -664,6 +664,27 @@ class LPAStar:
         for b in new:
             self._set_rhs(b, self._best_rhs(b))
 
+    def remove_edges(self, edges: Iterable[tuple[Hashable, Hashable, float]]) -> None:
+        """Tell the search that edges are gone (their cost became infinite).
+
+        The graph must no longer list them when this is called (a lazily
+        certified graph drops an edge whose certificate failed). An end whose
+        rhs came through the other end recomputes it.
+
+        Args:
+            edges: ``(u, v, cost)`` of each removed edge, the cost it had [cost].
+        """
+        g, rhs = self._g, self._rhs
+        for u, v, c in edges:
+            for x, y in ((u, v), (v, u)):
+                if x == self._start or x in self._blocked:
+                    continue
+                rx, gy = rhs.get(x), g.get(y)
+                if rx is not None and gy is not None and rx == gy + self._qcost(c):
+                    best = self._best_rhs(x, rx)
+                    if best != rx:
+                        self._set_rhs(x, best)
+
     # --------------------------------------------------------------- search
     def plan(self) -> SearchResult:
         """Compute a least-cost path for the current graph, reusing work.

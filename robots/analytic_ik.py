@@ -487,6 +487,33 @@ class AnalyticIK(ABC):
         out_q = np.where(ok[:, None], q[rows, k], np.clip(s, self.lower, self.upper))
         return NearestBranch(out_q, np.where(found, k, -1), ok, dist[rows, k])
 
+    def on_branch(self, poses: np.ndarray, branch: int,
+                  seed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For each pose, the solution on one fixed branch.
+
+        Each angle takes the multiple-of-2-pi copy inside its limits nearest
+        the seed's value (where one exists).
+
+        Args:
+            poses: Target world poses, shape (N, 4, 4).
+            branch: Branch index 0..7 (see :mod:`robots.analytic_ik`).
+            seed: One configuration (nq,) [rad] whose copies are preferred.
+
+        Returns:
+            ``(q, exists, valid)``: angles (N, 6) [rad]; whether the branch exists
+            at each pose; whether it also lies inside the joint limits.
+
+        Raises:
+            RobotError: A branch index out of range.
+        """
+        if not 0 <= int(branch) < BRANCHES:
+            raise RobotError(f"branch must be 0..{BRANCHES - 1}, got {branch}")
+        res = self.branches(poses)
+        q = res.q[:, int(branch)]
+        s = np.broadcast_to(np.asarray(seed, dtype=float), q.shape)
+        q = self._near_seed(q, s)
+        return q, res.exists[:, int(branch)].copy(), res.valid[:, int(branch)].copy()
+
     def branch_of(self, q: np.ndarray) -> np.ndarray:
         """The branch index 0..7 that configurations lie on.
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
+from planner.cspace.lazy import LazyCspace, lazy_available
 from planner.errors import ScenarioError
 from planner.world import ArmBodies, Obstacles, arm_bodies, bodies_distances
 from planner.world.scenario import RobotSpec, Scenario
@@ -344,6 +345,11 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
     cspaces: list[ArmCspace] = []
     for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
         opts = cspace_options(scn, spec)
+        if scn.planner.cspace == "lazy" and lazy_available(robot, opts):
+            # nothing is evaluated yet: the searches evaluate what they touch
+            cspaces.append(LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
+                                      rotation=rotations[i]))
+            continue
 
         def layer_progress(done: int, total: int, _name: str = spec.name) -> None:
             if progress is not None:

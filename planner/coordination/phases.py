@@ -29,6 +29,7 @@ from planner.coordination.paths import arm_path
 from planner.coordination.prioritised import prioritised_method
 from planner.coordination.timing import lockstep_dependencies, schedule_method
 from planner.cspace import ArmCspace
+from planner.cspace.lazy import lazy_search
 from planner.errors import NoPathFound, PlannerError, ScenarioError
 from planner.results import ArmPath, ArmPlan, CoordinationFailure, PlanResult, lockstep_step
 from planner.search import LPAStar, SearchResult, astar
@@ -60,7 +61,13 @@ class _Replanner:
         self.phase1_expanded = 0
 
     def search(self) -> SearchResult:
-        if self.lpa is not None:
+        if getattr(self.cs, "lazy", False):  # LazySP: certify the path's edges, repeat
+            if self.lpa is not None:
+                res = lazy_search(self.cs, self.lpa.plan, self.lpa.remove_edges)
+            else:
+                res = lazy_search(self.cs, lambda: astar(self.cs, self.start, self.goal,
+                                                         blocked=self.blocked))
+        elif self.lpa is not None:
             res = self.lpa.plan()
         else:
             res = astar(self.cs, self.start, self.goal, blocked=self.blocked)
@@ -294,7 +301,8 @@ def _same_cell(a: Scenario, b: Scenario) -> bool:
             and pa.clearance == pb.clearance
             and pa.singularity_threshold == pb.singularity_threshold
             and pa.singularity_ratio == pb.singularity_ratio
-            and pa.max_joint_step_deg == pb.max_joint_step_deg and pa.max_depth == pb.max_depth)
+            and pa.max_joint_step_deg == pb.max_joint_step_deg and pa.max_depth == pb.max_depth
+            and pa.cspace == pb.cspace)
 
 
 def _step_node(path: ArmPath, t: int) -> Node | None:

@@ -178,6 +178,11 @@ def space_time_search(
 
     def static_free(n: Node, targets: list[Node]) -> list[bool]:
         ok = [True] * len(targets)
+        if getattr(cs, "lazy", False):  # a lazy Cspace's edges are certified on demand
+            moves = [(i, m) for i, m in enumerate(targets) if m != n]
+            free = cs.certify([(n, m) for _, m in moves])
+            for (i, _), v in zip(moves, free, strict=True):
+                ok[i] = bool(v)
         for key, other, q in resting:
             table = memo.setdefault((arm, *key), {})
             todo = [m for m in targets if (n, m) not in table]

@@ -57,6 +57,7 @@ def result_json(result: PlanResult) -> dict:
         "nominal_satisfies_dependencies": bool(r.nominal_satisfies_dependencies),
         "delay_robust": bool(r.delay_robust),
         "cycle_time_s": None if r.cycle_time_s is None else float(r.cycle_time_s),
+        "cspace": scn.planner.cspace,
     }
     if r.trajectory is not None:
         out["trajectory"] = dict(r.trajectory)

@@ -49,6 +49,7 @@ from planner.world.grid import Grid
 __all__ = [
     "AUTO_PAPER_EPISODES",
     "COORDINATION_METHODS",
+    "CSPACE_MODES",
     "Obstacle",
     "PlannerOptions",
     "RobotSpec",
@@ -136,6 +137,7 @@ class PlannerOptions:
             ``"auto"`` (the paper's method with at most
             :data:`AUTO_PAPER_EPISODES` episodes, then ``"schedule"``, then
             ``"prioritised"``).
+        cspace: ``"full"`` or ``"lazy"`` (:data:`CSPACE_MODES`).
     """
 
     clearance: float = 0.005
@@ -145,6 +147,7 @@ class PlannerOptions:
     max_joint_step_deg: float = 30.0
     max_depth: int = 10
     coordination: str = "auto"
+    cspace: str = "full"
 
 
 @dataclass(frozen=True)
@@ -231,7 +234,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 _TOP = {"name", "description", "grid", "planner", "robot", "obstacle"}
 _GRID = {"resolution", "lower", "upper"}
 _PLANNER = {"clearance", "max_episodes", "singularity_threshold", "singularity_ratio",
-            "max_joint_step_deg", "max_depth", "coordination"}
+            "max_joint_step_deg", "max_depth", "coordination", "cspace"}
+
+#: Values of ``[planner] cspace`` (and ``ssvplan run --cspace``): ``"full"`` builds every
+#: arm's whole Cspace up front (the paper's Table II counts); ``"lazy"`` evaluates nodes and
+#: certifies edges only where the searches need them (arms with a closed-form IK and a fixed
+#: orientation; the others are built in full). See :mod:`planner.cspace.lazy`.
+CSPACE_MODES = ("full", "lazy")
 
 #: Values of ``[planner] coordination`` (and ``ssvplan run --coordination``).
 COORDINATION_METHODS = ("paper", "schedule", "prioritised", "auto")
@@ -334,6 +343,7 @@ def _parse(data: dict[str, Any], source: str, base_dir: Path) -> Scenario:
         max_depth=_int(c, p.get("max_depth", 10), "planner.max_depth", 1, 20),
         coordination=_choice(c, p.get("coordination", "auto"), "planner.coordination",
                              COORDINATION_METHODS),
+        cspace=_choice(c, p.get("cspace", "full"), "planner.cspace", CSPACE_MODES),
     )
     robots_raw = data.get("robot")
     if not isinstance(robots_raw, list) or not robots_raw:

@@ -1,0 +1,349 @@
+"""A lazily evaluated Cspace: nodes and edges are checked only when a search needs them.
+
+The same graph as a full build would give under one node rule, evaluated on demand:
+
+* **Nodes.** The configuration of a grid node is the closed-form IK solution
+  (:mod:`robots.analytic_ik`) on the *start configuration's branch* (shoulder,
+  elbow and wrist side are kept; each joint takes the 2 pi copy inside its
+  limits nearest the start's value). So it depends on the node alone, never on
+  the order of evaluation: a lazy and a full evaluation agree exactly. A node
+  is evaluated (IK, obstacle and self-collision margins, singularity) the
+  first time a search asks about it, in batches of a node's 26 neighbours.
+  The removal reasons are those of :mod:`planner.cspace.build`:
+  ``unreachable`` (the branch does not exist there), ``joint_limits`` (it
+  exists outside the limits), ``obstacle``, ``self_collision``, ``singular``.
+* **Edges.** :meth:`LazyCspace.neighbors` returns the *optimistic* edges: both
+  ends kept and no joint moving more than ``max_joint_step``; the motion
+  certificate of an edge (:func:`planner.cspace.check_motions`) runs only in
+  :meth:`LazyCspace.certify`, when a path is about to be returned
+  (:func:`lazy_search`: LazySP with the forward selector, Dellin & Srinivasa
+  2016). An edge that fails is gone from then on; the searches see it as an
+  edge-cost change to infinity (A* on the next round, LPA* through
+  :meth:`planner.search.LPAStar.remove_edges`).
+
+Soundness: no path leaves :func:`lazy_search` with an edge that was not
+certified. The tests compare lazy searches with searches on the completed
+graph (:meth:`LazyCspace.complete`: every node evaluated, every edge
+certified): the same path costs.
+
+Arms without a closed form, or a free orientation, use the full build
+(:func:`planner.cspace.build_cspace`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from planner.cspace.build import singularity_reference
+from planner.cspace.graph import REMOVAL_REASONS, NodeStatus
+from planner.cspace.motions import check_motions, node_margins
+from planner.cspace.options import CspaceOptions
+from planner.errors import NoPathFound, PlannerError
+from planner.search import SearchResult
+from planner.world import ArmBodies, Obstacles, arm_bodies
+from planner.world.grid import NEIGHBOR_OFFSETS, Grid
+from robots import Robot, singularity_measure
+
+__all__ = ["TILE", "LazyCspace", "lazy_available", "lazy_search"]
+
+#: Edge of the aligned cube of grid nodes evaluated together [nodes].
+TILE = 4
+
+Node = tuple[int, int, int]
+
+
+def lazy_available(robot: Robot, options: CspaceOptions) -> bool:
+    """Whether the arm can have a lazy Cspace (a closed form and a fixed orientation)."""
+    if options.orientation != "fixed":
+        return False
+    from robots.analytic_ik import analytic_solver
+
+    return analytic_solver(robot) is not None
+
+
+class LazyCspace:
+    """One arm's Cspace, evaluated on demand (see the module docstring).
+
+    Args:
+        robot: The arm at its base.
+        grid: The shared grid.
+        obstacles: The cell's obstacles.
+        start_q: Start configuration [rad] (its IK branch is every node's).
+        options: Construction options.
+        rotation: The fixed end-effector orientation (3 x 3); default the start's.
+
+    Raises:
+        PlannerError: The arm has no closed form or the orientation is free.
+    """
+
+    lazy = True
+
+    def __init__(self, robot: Robot, grid: Grid, obstacles: Obstacles, start_q: np.ndarray, *,
+                 options: CspaceOptions | None = None,
+                 rotation: np.ndarray | None = None) -> None:
+        """Set up the arm's solver and empty tables."""
+        from robots.analytic_ik import analytic_solver
+
+        opts = options or CspaceOptions()
+        solver = analytic_solver(robot) if opts.orientation == "fixed" else None
+        if solver is None:
+            raise PlannerError(f"{robot.name}: a lazy Cspace needs a closed-form IK and a fixed "
+                               "orientation; use the full build")
+        self.robot, self.grid, self.options, self.obstacles = robot, grid, opts, obstacles
+        self.start_q = np.asarray(start_q, dtype=float)
+        self.rotation = (robot.ee_pose(self.start_q)[:3, :3] if rotation is None
+                         else np.asarray(rotation, dtype=float))
+        self._solver = solver
+        self.branch = int(solver.branch_of(self.start_q[None])[0])
+        self.bodies: ArmBodies = arm_bodies(robot, opts.collision)
+        self._cutoff = max(opts.singularity_threshold,
+                           opts.singularity_ratio * singularity_reference(robot))
+        self._status = np.full(grid.size, NodeStatus.UNREACHED, dtype=np.int8)
+        self._q: dict[int, np.ndarray] = {}
+        self._margins: dict[int, np.ndarray] = {}
+        self._adj: dict[Node, tuple[tuple[Node, float], ...]] = {}
+        self._edges: dict[tuple[Node, Node], bool] = {}
+        self.evaluated = 0
+        self.certified = 0
+        self.rejected_edges = {"joint_step": 0, "motion": 0}
+
+    # -- nodes -----------------------------------------------------------------------------
+    def _flat(self, nodes: np.ndarray) -> np.ndarray:
+        return self.grid.flat(np.asarray(nodes, dtype=int).reshape(-1, 3))
+
+    def _evaluate(self, flat: np.ndarray) -> None:
+        """Evaluate the grid nodes (flat indices) not evaluated yet, with their tiles.
+
+        Every node asked for brings the whole aligned tile of ``TILE``^3 grid
+        nodes it lies in, all in one batch: a batch costs far more than a
+        node, and a search that needs a node soon needs its neighbours.
+        """
+        flat = flat[self._status[flat] == NodeStatus.UNREACHED]
+        if not flat.size:
+            return
+        shape = np.asarray(self.grid.shape)
+        tiles = np.unique(self.grid.unflat(flat) // TILE, axis=0)
+        cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"), -1).reshape(-1, 3)
+        nodes = (tiles[:, None, :] * TILE + cube[None]).reshape(-1, 3)
+        nodes = nodes[np.all(nodes < shape, axis=1)]
+        flat = self.grid.flat(nodes)
+        flat = np.unique(flat[self._status[flat] == NodeStatus.UNREACHED])
+        self.evaluated += flat.size
+        pos = self.grid.position(self.grid.unflat(flat))
+        poses = np.repeat(np.eye(4)[None], flat.size, axis=0)
+        poses[:, :3, :3] = self.rotation
+        poses[:, :3, 3] = pos
+        q, exists, valid = self._solver.on_branch(poses, self.branch, self.start_q)
+        status = np.where(valid, NodeStatus.KEPT,
+                          np.where(exists, NodeStatus.JOINT_LIMITS, NodeStatus.UNREACHABLE))
+        rows = np.flatnonzero(valid)
+        if rows.size:
+            qv = q[rows]
+            m = node_margins(self.bodies, qv, self.obstacles, self.options.clearance)
+            k = len(self.bodies)
+            bad_obs = m[:, :k].min(axis=1, initial=np.inf) < 0
+            bad_self = ~bad_obs & (m[:, k:].min(axis=1, initial=np.inf) < 0)
+            chain = self.robot.chain
+            _, _, jac = chain.frame_jacobians(qv, self.robot.ee_joint, self.robot.ee_placement)
+            bad_sing = ~bad_obs & ~bad_self & (singularity_measure(jac) <= self._cutoff)
+            st = np.full(rows.size, NodeStatus.KEPT, dtype=np.int8)
+            st[bad_obs] = NodeStatus.OBSTACLE
+            st[bad_self] = NodeStatus.SELF_COLLISION
+            st[bad_sing] = NodeStatus.SINGULAR
+            status[rows] = st
+            for r, f, qq, mm in zip(st, flat[rows], qv, m, strict=True):
+                if r == NodeStatus.KEPT:
+                    self._q[int(f)] = qq
+                    self._margins[int(f)] = mm
+        self._status[flat] = status
+
+    def status(self, node: Node) -> NodeStatus:
+        """The node's status (evaluating it)."""
+        f = self._flat(np.array(node))
+        self._evaluate(f)
+        return NodeStatus(int(self._status[f[0]]))
+
+    def __contains__(self, node: object) -> bool:
+        """Whether a grid node is kept (evaluating it)."""
+        try:
+            n = np.asarray(node, dtype=int).reshape(3)
+        except (TypeError, ValueError):
+            return False
+        if np.any(n < 0) or np.any(n >= np.asarray(self.grid.shape)):
+            return False
+        return self.status(tuple(int(v) for v in n)) == NodeStatus.KEPT
+
+    def __len__(self) -> int:
+        """Kept nodes among those evaluated so far."""
+        return len(self._q)
+
+    def config(self, node: Node) -> np.ndarray:
+        """The node's configuration [rad] (it must be kept)."""
+        f = int(self._flat(np.array(node))[0])
+        self._evaluate(np.array([f]))
+        q = self._q.get(f)
+        if q is None:
+            raise PlannerError(f"grid node {list(node)} is not in the Cspace "
+                               f"({self.why_not(node)})")
+        return q
+
+    def position(self, node: Node) -> np.ndarray:
+        """The node's end-effector position [m]."""
+        return self.grid.position(np.array([node]))[0]
+
+    def why_not(self, node: Node) -> str:
+        """Why a grid node is not in the Cspace."""
+        st = self.status(node)
+        if st == NodeStatus.KEPT:
+            return "it is in the Cspace"
+        return st.reason
+
+    def counts(self) -> dict[str, int]:
+        """Evaluated nodes per outcome, and the edges certified so far."""
+        st = self._status
+        out = {"evaluated": int(self.evaluated), "kept": len(self._q)}
+        for i, r in enumerate(REMOVAL_REASONS):
+            out[r] = int(np.sum(st == 1 + i))
+        out["edges_certified"] = int(self.certified)
+        out["edges_rejected"] = int(self.rejected_edges["motion"])
+        return out
+
+    # -- the graph -------------------------------------------------------------------------
+    def neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
+        """Optimistic edges of a kept node: kept neighbours within the joint step [m]."""
+        adj = self._adj.get(node)
+        if adj is not None:
+            return adj
+        shape = np.asarray(self.grid.shape)
+        nb = np.asarray(node, dtype=int)[None] + NEIGHBOR_OFFSETS
+        nb = nb[np.all((nb >= 0) & (nb < shape), axis=1)]
+        flat = self.grid.flat(nb)
+        self._evaluate(np.concatenate([flat, self._flat(np.array(node))]))
+        q0 = self._q.get(int(self._flat(np.array(node))[0]))
+        out = []
+        if q0 is not None:
+            step = self.options.max_joint_step
+            res = self.grid.resolution
+            for n, f in zip(nb, flat, strict=True):
+                q1 = self._q.get(int(f))
+                if q1 is None:
+                    continue
+                m = (int(n[0]), int(n[1]), int(n[2]))
+                if np.max(np.abs(q1 - q0)) > step:
+                    continue
+                if self._edges.get(_key(node, m)) is False:
+                    continue
+                d = n - np.asarray(node)
+                out.append((m, res * math.sqrt(float(d @ d))))
+        adj = tuple(out)
+        self._adj[node] = adj
+        return adj
+
+    def heuristic(self, node: Node, goal: Node) -> float:
+        """Euclidean distance between the nodes' positions [m] (consistent)."""
+        return self.grid.resolution * math.sqrt(
+            (node[0] - goal[0]) ** 2 + (node[1] - goal[1]) ** 2 + (node[2] - goal[2]) ** 2)
+
+    def known(self, a: Node, b: Node) -> bool | None:
+        """The certificate of edge a-b if it has run (True: free), else None."""
+        return self._edges.get(_key(a, b))
+
+    def certify(self, edges: Sequence[tuple[Node, Node]]) -> np.ndarray:
+        """Certify edges (optimistic ones, both ends kept) once each; (E,) True where free.
+
+        An edge that fails is removed from both ends' neighbour lists.
+        """
+        out = np.zeros(len(edges), dtype=bool)
+        todo = []
+        for i, (a, b) in enumerate(edges):
+            v = self._edges.get(_key(a, b))
+            if v is None:
+                todo.append(i)
+            else:
+                out[i] = v
+        if todo:
+            fa = [int(self._flat(np.array(edges[i][0]))[0]) for i in todo]
+            fb = [int(self._flat(np.array(edges[i][1]))[0]) for i in todo]
+            q0 = np.array([self._q[f] for f in fa])
+            q1 = np.array([self._q[f] for f in fb])
+            m0 = np.array([self._margins[f] for f in fa])
+            m1 = np.array([self._margins[f] for f in fb])
+            free = check_motions(self.bodies, q0, q1, self.obstacles, self.options.clearance,
+                                 margin0=m0, margin1=m1, max_depth=self.options.max_depth)
+            self.certified += len(todo)
+            for i, ok in zip(todo, free, strict=True):
+                a, b = edges[i]
+                self._edges[_key(a, b)] = bool(ok)
+                out[i] = bool(ok)
+                if not ok:
+                    self.rejected_edges["motion"] += 1
+                    for x, y in ((a, b), (b, a)):
+                        if x in self._adj:
+                            self._adj[x] = tuple(e for e in self._adj[x] if e[0] != y)
+        return out
+
+    def complete(self) -> LazyCspace:
+        """Evaluate every node reachable from the start's node and certify every edge.
+
+        The graph is then the full build under the same node rule (for tests and
+        for reports that need the total node count).
+        """
+        start = tuple(int(v) for v in self.grid.near(self.robot.ee_position(self.start_q))[0])
+        if start not in self:
+            return self
+        seen = {start}
+        todo = [start]
+        while todo:
+            n = todo.pop()
+            adj = self.neighbors(n)
+            ok = self.certify([(n, m) for m, _ in adj])
+            for (m, _), k in zip(adj, ok, strict=True):
+                if k and m not in seen:
+                    seen.add(m)
+                    todo.append(m)
+        return self
+
+
+def _key(a: Node, b: Node) -> tuple[Node, Node]:
+    return (a, b) if a <= b else (b, a)
+
+
+def lazy_search(cs: LazyCspace, search: Callable[[], SearchResult],
+                on_removed: Callable[[list[tuple[Node, Node, float]]], None] | None = None,
+                max_rounds: int = 100_000) -> SearchResult:
+    """LazySP: search on the optimistic graph, certify the path's edges, repeat until clear.
+
+    Args:
+        cs: The lazy Cspace.
+        search: One search on the current graph (A* from scratch, or an LPA* ``plan``).
+        on_removed: Told the edges (a, b, cost) that failed, before the next search
+            (LPA*: :meth:`planner.search.LPAStar.remove_edges`).
+        max_rounds: Budget of rounds.
+
+    Returns:
+        The result of the last search: every edge of its path is certified.
+        ``expanded`` and ``generated`` are summed over the rounds.
+
+    Raises:
+        NoPathFound: No path is left.
+    """
+    expanded = generated = 0
+    for _ in range(max_rounds):
+        res = search()
+        expanded += res.expanded
+        generated += res.generated
+        edges = list(itertools.pairwise(res.path))
+        ok = cs.certify(edges)
+        if ok.all():
+            return SearchResult(path=res.path, cost=res.cost, expanded=expanded,
+                                generated=generated, quantised_cost=res.quantised_cost,
+                                quantum=res.quantum)
+        if on_removed is not None:
+            bad = [(a, b, cs.heuristic(a, b)) for (a, b), k in zip(edges, ok, strict=True)
+                   if not k]
+            on_removed(bad)
+    raise NoPathFound(None, None, expanded, generated)

@@ -1,0 +1,239 @@
+"""The lazy Cspace (planner.cspace.lazy): soundness against the completed graph and dense sampling.
+
+Oracles:
+* the completed graph (every node evaluated, every edge certified up front): lazy A* and lazy
+  LPA* find paths of the same cost on random cells (or neither finds one);
+* dense sampling of every edge of every lazy path (64 configurations per edge, the exact SSV
+  distances to the obstacles and between the arm's self pairs): all clear, while the same
+  search without the edge certificate returns a path that is not (the negative control);
+* order independence: nodes evaluated in another order get the same configurations;
+* LPA*'s edge removal against Dijkstra on random graphs.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import planner
+from planner.cspace import CspaceOptions, node_margins
+from planner.cspace.lazy import LazyCspace, lazy_search
+from planner.errors import NoPathFound
+from planner.search import LPAStar, astar
+from planner.ssv import Sphere
+from planner.world import Obstacles
+from planner.world.grid import Grid
+from robots import load_robot
+
+
+def random_cell(rng: np.random.Generator, arm: str):
+    if arm == "ur5":
+        robot = load_robot("ur5")
+        grid = Grid(lower=(0.25, -0.35, 0.2), upper=(0.65, 0.35, 0.6), resolution=0.05)
+        start_q = np.radians([35.0, -90, 90, -90, -90, 0])
+        goal_q = np.radians([-35.0, -90, 90, -90, -90, 0])
+    else:
+        robot = load_robot("six_axis_arm_tool")
+        grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.05)
+        seed = np.radians([0.0, 97.0, -109.0, 180.0, -102.0, 0.0])
+        rot = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+        start_q = robot.ik(np.array([0.8, 0.3, 1.0]), rotation=rot, seed=seed).q
+        goal_q = robot.ik(np.array([0.8, -0.3, 1.0]), rotation=rot, seed=start_q).q
+    ends = np.array([robot.ee_position(start_q), robot.ee_position(goal_q)])
+    centres = []
+    while len(centres) < int(rng.integers(1, 4)) + 1:  # spheres away from the start and goal
+        c = rng.uniform(grid.lower, grid.upper)
+        if np.min(np.linalg.norm(ends - c, axis=1)) > 0.15:
+            centres.append(c)
+    obs = Obstacles([Sphere(c, float(rng.uniform(0.02, 0.06))) for c in centres])
+    return robot, grid, obs, start_q, goal_q
+
+
+def nodes_of(robot, grid, q):
+    return tuple(int(v) for v in grid.near(robot.ee_position(q))[0])
+
+
+def dense_clear(cs: LazyCspace, path) -> bool:
+    s = np.linspace(0, 1, 64)[:, None]
+    for a, b in itertools.pairwise(path):
+        qa, qb = cs.config(a), cs.config(b)
+        m = node_margins(cs.bodies, qa + s * (qb - qa), cs.obstacles, cs.options.clearance)
+        if m.min() < 0:
+            return False
+    return True
+
+
+CASES = [(arm, seed) for arm in ("six_axis", "ur5") for seed in range(6)]
+
+
+@pytest.mark.parametrize(("arm", "seed"), CASES)
+def test_lazy_paths_cost_what_the_completed_graph_gives(arm: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    opts = CspaceOptions(clearance=0.005)
+    for _ in range(10):  # draw until the obstacles leave the start and goal nodes free
+        robot, grid, obs, qs, qg = random_cell(rng, arm)
+        make = lambda: LazyCspace(robot, grid, obs, qs, options=opts)  # noqa: E731
+        lazy = make()
+        s, g = nodes_of(robot, grid, qs), nodes_of(robot, grid, qg)
+        if s in lazy and g in lazy:
+            break
+    else:
+        pytest.fail("no draw left the start and goal nodes free")
+    full = make().complete()
+    try:
+        want = astar(full, s, g).cost
+    except NoPathFound:
+        want = None
+    for kind in ("astar", "lpa"):
+        lz = make()
+        try:
+            if kind == "astar":
+                got = lazy_search(lz, lambda lz=lz: astar(lz, s, g))
+            else:
+                lpa = LPAStar(lz, s, g)
+                got = lazy_search(lz, lpa.plan, lpa.remove_edges)
+        except NoPathFound:
+            assert want is None, (kind, want)
+            continue
+        assert want is not None
+        assert got.cost == pytest.approx(want, rel=64 * np.finfo(float).eps), kind
+        assert all(lz.known(a, b) for a, b in itertools.pairwise(got.path))
+        assert dense_clear(lz, got.path)
+        assert lz.evaluated < full.evaluated or len(full) < 50
+
+
+def test_without_the_certificate_a_path_collides() -> None:
+    """The negative control: the optimistic graph alone (no edge certified) gives a path that
+    dense sampling rejects, on a cell where a thin obstacle lies between two grid nodes."""
+    robot = load_robot("six_axis_arm_tool")
+    grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.1)
+    seed = np.radians([0.0, 97.0, -109.0, 180.0, -102.0, 0.0])
+    rot = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+    qs = robot.ik(np.array([0.8, 0.3, 1.0]), rotation=rot, seed=seed).q
+    qg = robot.ik(np.array([0.8, -0.3, 1.0]), rotation=rot, seed=qs).q
+    found = 0
+    for x in np.linspace(0.72, 0.88, 5):
+        for z in np.linspace(0.92, 1.08, 5):
+            obs = Obstacles([Sphere(np.array([x, 0.05, z]), 0.02)])
+            lz = LazyCspace(robot, grid, obs, qs, options=CspaceOptions(clearance=0.005))
+            s, g = nodes_of(robot, grid, qs), nodes_of(robot, grid, qg)
+            if s not in lz or g not in lz:
+                continue
+            try:
+                res = astar(lz, s, g)  # optimistic: no certificate
+            except NoPathFound:
+                continue
+            if not dense_clear(lz, res.path):
+                found += 1
+                certified = lazy_search(lz, lambda lz=lz, s=s, g=g: astar(lz, s, g))
+                assert dense_clear(lz, certified.path)
+    assert found > 0, "no cell where the optimistic path collides: the control is vacuous"
+
+
+def test_node_configurations_do_not_depend_on_the_order() -> None:
+    rng = np.random.default_rng(7)
+    robot, grid, obs, qs, _ = random_cell(rng, "six_axis")
+    a = LazyCspace(robot, grid, obs, qs)
+    b = LazyCspace(robot, grid, obs, qs)
+    nodes = [tuple(int(v) for v in n) for n in grid.unflat(np.arange(grid.size))]
+    for n in nodes:
+        _ = n in a
+    for n in rng.permutation(len(nodes)):
+        _ = nodes[n] in b
+    for n in nodes:
+        assert (n in a) == (n in b)
+        if n in a:
+            np.testing.assert_array_equal(a.config(n), b.config(n))
+    q = a.config(next(n for n in nodes if n in a))
+    pose = robot.ee_pose(q)
+    np.testing.assert_allclose(pose[:3, :3], a.rotation, atol=1e3 * np.finfo(float).eps)
+
+
+class _Grid2D:
+    """A random weighted grid graph for LPA*'s edge removal (edges can be taken away)."""
+
+    def __init__(self, rng: np.random.Generator, n: int) -> None:
+        self.w: dict = {}
+        for i, j in itertools.product(range(n), repeat=2):
+            for di, dj in ((1, 0), (0, 1), (1, 1)):
+                a, b = (i, j), (i + di, j + dj)
+                if b[0] < n and b[1] < n:
+                    self.w[(a, b)] = float(rng.uniform(1.5, 3.0))
+        self.removed: set = set()
+
+    def cost(self, a, b):
+        return self.w.get((a, b), self.w.get((b, a)))
+
+    def neighbors(self, a):
+        out = []
+        for di, dj in itertools.product((-1, 0, 1), repeat=2):
+            b = (a[0] + di, a[1] + dj)
+            c = self.cost(a, b)
+            if c is not None and frozenset((a, b)) not in self.removed:
+                out.append((b, c))
+        return out
+
+    def heuristic(self, a, b):
+        return 1.5 * max(abs(a[0] - b[0]), abs(a[1] - b[1]))
+
+
+def _dijkstra(g: _Grid2D, s, t) -> float | None:
+    dist = {s: 0.0}
+    heap = [(0.0, s)]
+    while heap:
+        d, a = heapq.heappop(heap)
+        if a == t:
+            return d
+        if d > dist[a]:
+            continue
+        for b, c in g.neighbors(a):
+            if d + c < dist.get(b, np.inf):
+                dist[b] = d + c
+                heapq.heappush(heap, (d + c, b))
+    return None
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_lpa_edge_removal_matches_dijkstra(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    g = _Grid2D(rng, 9)
+    s, t = (0, 0), (8, 8)
+    lpa = LPAStar(g, s, t)
+    for _ in range(12):
+        want = _dijkstra(g, s, t)
+        try:
+            got = lpa.plan().cost
+        except NoPathFound:
+            assert want is None
+            break
+        assert got == pytest.approx(want, rel=1e-12)
+        path = _path(lpa, g, s, t)
+        k = int(rng.integers(len(path) - 1))  # cut an edge of the current path
+        a, b = path[k], path[k + 1]
+        c = g.cost(a, b)
+        g.removed.add(frozenset((a, b)))
+        lpa.remove_edges([(a, b, c)])
+
+
+def _path(lpa: LPAStar, g, s, t):
+    return list(lpa.plan().path)
+
+
+def test_pipeline_with_a_lazy_cspace() -> None:
+    scn = planner.load_scenario("example1")
+    scn = replace(scn, planner=replace(scn.planner, cspace="lazy"))
+    cell = planner.prepare_cell(scn)
+    assert all(getattr(a.cspace, "lazy", False) for a in cell.arms)
+    res = planner.plan(scn, "lpa", cell=cell)
+    assert res.ok and res.to_json()["cspace"] == "lazy"
+    full = planner.prepare_cell(planner.load_scenario("example1"))
+    for arm, lz in zip(full.arms, cell.arms, strict=True):
+        assert lz.cspace.evaluated < len(arm.cspace) * 1.5  # it touched part of the box
+    for a, arm in zip(res.arms, cell.arms, strict=True):
+        nodes = [n for n in a.path.nodes if n is not None]
+        assert dense_clear(arm.cspace, [n for k, n in enumerate(nodes)
+                                        if k == 0 or n != nodes[k - 1]])
