@@ -103,10 +103,15 @@ class LazyCspace:
         self._cutoff = max(opts.singularity_threshold,
                            opts.singularity_ratio * singularity_reference(robot))
         self._status = np.full(grid.size, NodeStatus.UNREACHED, dtype=np.int8)
-        self._q: dict[int, np.ndarray] = {}
-        self._margins: dict[int, np.ndarray] = {}
+        self._row = np.full(grid.size, -1, dtype=np.int64)  # flat index -> row of kept nodes
+        self._Q = np.zeros((64, robot.nq))  # kept configurations, grown by doubling
+        self._M: np.ndarray | None = None  # their margins (obstacles, then self pairs)
+        self._kept = 0
         self._adj: dict[Node, tuple[tuple[Node, float], ...]] = {}
         self._edges: dict[tuple[Node, Node], bool] = {}
+        self._shape = np.asarray(grid.shape)
+        self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
+        self._offset_cost = grid.resolution * np.sqrt((NEIGHBOR_OFFSETS ** 2).sum(axis=1))
         self.evaluated = 0
         self.certified = 0
         self.rejected_edges = {"joint_step": 0, "motion": 0}
@@ -155,11 +160,30 @@ class LazyCspace:
             st[bad_self] = NodeStatus.SELF_COLLISION
             st[bad_sing] = NodeStatus.SINGULAR
             status[rows] = st
-            for r, f, qq, mm in zip(st, flat[rows], qv, m, strict=True):
-                if r == NodeStatus.KEPT:
-                    self._q[int(f)] = qq
-                    self._margins[int(f)] = mm
+            good = st == NodeStatus.KEPT
+            self._store(flat[rows[good]], qv[good], m[good])
         self._status[flat] = status
+
+    def _store(self, flat: np.ndarray, q: np.ndarray, m: np.ndarray) -> None:
+        """Append kept nodes' configurations and margins."""
+        n = len(flat)
+        if not n:
+            return
+        need = self._kept + n
+        if self._M is None:
+            self._M = np.zeros((len(self._Q), m.shape[1]))
+        if need > len(self._Q):
+            cap = max(need, 2 * len(self._Q))
+            self._Q = np.vstack([self._Q, np.zeros((cap - len(self._Q), self._Q.shape[1]))])
+            self._M = np.vstack([self._M, np.zeros((cap - len(self._M), self._M.shape[1]))])
+        self._Q[self._kept:need] = q
+        self._M[self._kept:need] = m
+        self._row[flat] = np.arange(self._kept, need)
+        self._kept = need
+
+    def _config_of(self, f: int) -> np.ndarray | None:
+        r = self._row[f]
+        return None if r < 0 else self._Q[r]
 
     def status(self, node: Node) -> NodeStatus:
         """The node's status (evaluating it)."""
@@ -179,13 +203,13 @@ class LazyCspace:
 
     def __len__(self) -> int:
         """Kept nodes among those evaluated so far."""
-        return len(self._q)
+        return int(self._kept)
 
     def config(self, node: Node) -> np.ndarray:
         """The node's configuration [rad] (it must be kept)."""
         f = int(self._flat(np.array(node))[0])
         self._evaluate(np.array([f]))
-        q = self._q.get(f)
+        q = self._config_of(f)
         if q is None:
             raise PlannerError(f"grid node {list(node)} is not in the Cspace "
                                f"({self.why_not(node)})")
@@ -205,7 +229,7 @@ class LazyCspace:
     def counts(self) -> dict[str, int]:
         """Evaluated nodes per outcome, and the edges certified so far."""
         st = self._status
-        out = {"evaluated": int(self.evaluated), "kept": len(self._q)}
+        out = {"evaluated": int(self.evaluated), "kept": int(self._kept)}
         for i, r in enumerate(REMOVAL_REASONS):
             out[r] = int(np.sum(st == 1 + i))
         out["edges_certified"] = int(self.certified)
@@ -218,30 +242,34 @@ class LazyCspace:
         adj = self._adj.get(node)
         if adj is not None:
             return adj
-        shape = np.asarray(self.grid.shape)
-        nb = np.asarray(node, dtype=int)[None] + NEIGHBOR_OFFSETS
-        nb = nb[np.all((nb >= 0) & (nb < shape), axis=1)]
-        flat = self.grid.flat(nb)
-        self._evaluate(np.concatenate([flat, self._flat(np.array(node))]))
-        q0 = self._q.get(int(self._flat(np.array(node))[0]))
-        out = []
-        if q0 is not None:
-            step = self.options.max_joint_step
-            res = self.grid.resolution
-            for n, f in zip(nb, flat, strict=True):
-                q1 = self._q.get(int(f))
-                if q1 is None:
+        here = np.asarray(node, dtype=np.int64)
+        nb = here[None] + NEIGHBOR_OFFSETS
+        inside = np.all((nb >= 0) & (nb < self._shape), axis=1)
+        nb = nb[inside]
+        flat = nb @ self._strides
+        f0 = int(here @ self._strides)
+        if (self._status[flat] == NodeStatus.UNREACHED).any() \
+                or self._status[f0] == NodeStatus.UNREACHED:
+            self._evaluate(np.append(flat, f0))
+        r0 = self._row[f0]
+        out: tuple[tuple[Node, float], ...] = ()
+        if r0 >= 0:
+            rows = self._row[flat]
+            keep = rows >= 0
+            dq = np.abs(self._Q[rows[keep]] - self._Q[r0]).max(axis=1)
+            ok = dq <= self.options.max_joint_step
+            cand = nb[keep][ok]
+            cost = self._offset_cost[inside][keep][ok]
+            edges = self._edges
+            res = []
+            for (i, j, k), c in zip(cand.tolist(), cost.tolist(), strict=True):
+                m = (i, j, k)
+                if edges and edges.get(_key(node, m)) is False:
                     continue
-                m = (int(n[0]), int(n[1]), int(n[2]))
-                if np.max(np.abs(q1 - q0)) > step:
-                    continue
-                if self._edges.get(_key(node, m)) is False:
-                    continue
-                d = n - np.asarray(node)
-                out.append((m, res * math.sqrt(float(d @ d))))
-        adj = tuple(out)
-        self._adj[node] = adj
-        return adj
+                res.append((m, c))
+            out = tuple(res)
+        self._adj[node] = out
+        return out
 
     def heuristic(self, node: Node, goal: Node) -> float:
         """Euclidean distance between the nodes' positions [m] (consistent)."""
@@ -266,12 +294,11 @@ class LazyCspace:
             else:
                 out[i] = v
         if todo:
-            fa = [int(self._flat(np.array(edges[i][0]))[0]) for i in todo]
-            fb = [int(self._flat(np.array(edges[i][1]))[0]) for i in todo]
-            q0 = np.array([self._q[f] for f in fa])
-            q1 = np.array([self._q[f] for f in fb])
-            m0 = np.array([self._margins[f] for f in fa])
-            m1 = np.array([self._margins[f] for f in fb])
+            fa = self._flat(np.array([edges[i][0] for i in todo]))
+            fb = self._flat(np.array([edges[i][1] for i in todo]))
+            ra, rb = self._row[fa], self._row[fb]
+            q0, q1 = self._Q[ra], self._Q[rb]
+            m0, m1 = self._M[ra], self._M[rb]
             free = check_motions(self.bodies, q0, q1, self.obstacles, self.options.clearance,
                                  margin0=m0, margin1=m1, max_depth=self.options.max_depth)
             self.certified += len(todo)
