@@ -72,3 +72,36 @@ def segment_distances(p1, q1, p2, q2) -> np.ndarray:
     t = np.clip(t, 0, 1)
     gap = p1 + d1 * s[..., None] - p2 - d2 * t[..., None]
     return np.linalg.norm(gap, axis=-1)
+
+
+def dense_configurations(reach, leave, waypoints, samples_per_segment):
+    """Every arm's configuration along an execution, sampled densely in time.
+
+    Between two event times each arm moves linearly in its segment; every piece gets at
+    least ``samples_per_segment`` samples per segment the fastest arm crosses.
+
+    Returns:
+        The sample times, and per arm its configurations there (T, nq).
+    """
+    import itertools
+    import math
+
+    fns = [progress_fn(r, lv) for r, lv in zip(reach, leave, strict=True)]
+    bp = pieces(fns)
+    ts = []
+    for t0, t1 in itertools.pairwise(bp):
+        span = max(abs(f(t1) - f(t0)) for _, f in fns)
+        k = max(1, math.ceil(samples_per_segment * span))
+        ts.append(np.linspace(t0, t1, k, endpoint=False))
+    ts.append(bp[-1:])
+    t = np.concatenate(ts)
+    out = []
+    for (_, f), q in zip(fns, waypoints, strict=True):
+        q = np.asarray(q, dtype=float)
+        if len(q) == 1:
+            out.append(np.repeat(q, len(t), axis=0))
+            continue
+        s = f(t)
+        k = np.minimum(np.floor(s).astype(int), len(q) - 2)
+        out.append(q[k] + (s - k)[:, None] * (q[k + 1] - q[k]))
+    return t, out

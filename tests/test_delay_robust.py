@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from coal_oracle import coal_distance, coal_segment
-from executions import draw_timing, execute, pieces, progress_fn, segment_distances
+from executions import dense_configurations, draw_timing, execute, segment_distances
 
 from planner.coordination import plan, prepare_cell
 from planner.ssv.coal_backend import to_coal
@@ -74,24 +74,9 @@ class Planned:
 
     def replay(self, reach, leave, *, stop_at_first: bool = False) -> float:
         """Smallest arm-arm distance [m] over the dense replay of one execution."""
-        fns = [progress_fn(r, lv) for r, lv in zip(reach, leave, strict=True)]
-        bp = pieces(fns)
-        ts = []
-        for t0, t1 in itertools.pairwise(bp):
-            span = max(abs(f(t1) - f(t0)) for _, f in fns)
-            k = max(1, math.ceil(SAMPLES_PER_SEGMENT * span))
-            ts.append(np.linspace(t0, t1, k, endpoint=False))
-        ts.append(bp[-1:])
-        t = np.concatenate(ts)
-        caps = []
-        for (_, f), q, robot in zip(fns, self.waypoints, self.cell.robots, strict=True):
-            s = f(t)
-            if len(q) == 1:
-                qs = np.repeat(q, len(t), axis=0)
-            else:
-                k = np.minimum(np.floor(s).astype(int), len(q) - 2)
-                qs = q[k] + (s - k)[:, None] * (q[k + 1] - q[k])
-            caps.append(robot.capsules_in_world(qs))
+        _, qs = dense_configurations(reach, leave, self.waypoints, SAMPLES_PER_SEGMENT)
+        caps = [robot.capsules_in_world(q) for q, robot in zip(qs, self.cell.robots,
+                                                                strict=True)]
         best = math.inf
         for (sa, ra), (sb, rb) in itertools.combinations(caps, 2):
             d = segment_distances(sa[:, :, None, 0], sa[:, :, None, 1],

@@ -27,7 +27,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from coal_oracle import coal_distance, coal_segment
-from executions import draw_timing, execute, pieces, progress_fn, segment_distances
+from executions import (
+    dense_configurations,
+    draw_timing,
+    execute,
+    pieces,
+    progress_fn,
+    segment_distances,
+)
 
 from planner.coordination import plan, prepare_cell
 from planner.coordination.dependencies import (
@@ -391,20 +398,7 @@ class Cross:
 
     def replay(self, reach, leave, *, stop_at_first: bool = False) -> float:
         """Smallest arm-arm distance [m] over the dense replay of one execution."""
-        fns = [progress_fn(r, lv) for r, lv in zip(reach, leave, strict=True)]
-        bp = pieces(fns)
-        ts = []
-        for t0, t1 in itertools.pairwise(bp):
-            span = max(abs(f(t1) - f(t0)) for _, f in fns)
-            k = max(1, math.ceil(SAMPLES_PER_SEGMENT * span))
-            ts.append(np.linspace(t0, t1, k, endpoint=False))
-        ts.append(bp[-1:])
-        t = np.concatenate(ts)
-        qs = []
-        for (_, f), q in zip(fns, self.paths, strict=True):
-            s = f(t)
-            k = np.minimum(np.floor(s).astype(int), len(q) - 2)
-            qs.append(q[k] + (s - k)[:, None] * (q[k + 1] - q[k]))
+        t, qs = dense_configurations(reach, leave, self.paths, SAMPLES_PER_SEGMENT)
         (sa, ra), (sb, rb) = (r.capsules_in_world(q)
                               for r, q in zip(self.cell.robots, qs, strict=True))
         d_np = segment_distances(sa[:, :, None, 0], sa[:, :, None, 1],

@@ -30,6 +30,16 @@ from planner.world.grid import Grid
 from robots import load_robot
 
 
+def six_axis_task():
+    """The six-axis arm (tool pointing down along +x) moving its tool 0.6 m along -y."""
+    robot = load_robot("six_axis_arm_tool")
+    seed = np.radians([0.0, 97.0, -109.0, 180.0, -102.0, 0.0])
+    rot = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+    start_q = robot.ik(np.array([0.8, 0.3, 1.0]), rotation=rot, seed=seed).q
+    goal_q = robot.ik(np.array([0.8, -0.3, 1.0]), rotation=rot, seed=start_q).q
+    return robot, start_q, goal_q
+
+
 def random_cell(rng: np.random.Generator, arm: str):
     if arm == "ur5":
         robot = load_robot("ur5")
@@ -37,12 +47,8 @@ def random_cell(rng: np.random.Generator, arm: str):
         start_q = np.radians([35.0, -90, 90, -90, -90, 0])
         goal_q = np.radians([-35.0, -90, 90, -90, -90, 0])
     else:
-        robot = load_robot("six_axis_arm_tool")
+        robot, start_q, goal_q = six_axis_task()
         grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.05)
-        seed = np.radians([0.0, 97.0, -109.0, 180.0, -102.0, 0.0])
-        rot = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
-        start_q = robot.ik(np.array([0.8, 0.3, 1.0]), rotation=rot, seed=seed).q
-        goal_q = robot.ik(np.array([0.8, -0.3, 1.0]), rotation=rot, seed=start_q).q
     ends = np.array([robot.ee_position(start_q), robot.ee_position(goal_q)])
     centres = []
     while len(centres) < int(rng.integers(1, 4)) + 1:  # spheres away from the start and goal
@@ -109,12 +115,8 @@ def test_lazy_paths_cost_what_the_completed_graph_gives(arm: str, seed: int) -> 
 def test_without_the_certificate_a_path_collides() -> None:
     """The negative control: the optimistic graph alone (no edge certified) gives a path that
     dense sampling rejects, on a cell where a thin obstacle lies between two grid nodes."""
-    robot = load_robot("six_axis_arm_tool")
+    robot, qs, qg = six_axis_task()
     grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.1)
-    seed = np.radians([0.0, 97.0, -109.0, 180.0, -102.0, 0.0])
-    rot = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
-    qs = robot.ik(np.array([0.8, 0.3, 1.0]), rotation=rot, seed=seed).q
-    qg = robot.ik(np.array([0.8, -0.3, 1.0]), rotation=rot, seed=qs).q
     found = 0
     for x in np.linspace(0.72, 0.88, 5):
         for z in np.linspace(0.92, 1.08, 5):
