@@ -99,6 +99,36 @@ seeds, i.e. 80 % of the seeds run), ``cells_total``,
 executions over all cells and solved seeds), ``ompl_delay_executions``,
 ``target_ssvplan_covers_ompl``, ``target_delay_clear`` and ``target_met``.
 
+Cycle times (``--rate``, default 250 Hz; 0 skips them): ssvplan's plan timed by
+:func:`planner.trajectory.time_plan` (``timing="optimal"``: certified shortcuts of its
+composite path, parabolic blends, TOPP-RA at ``LIMIT_MARGIN`` (98 %) of every joint's
+velocity and acceleration limit, every sample chord certified), and every solved OMPL
+path (every variant run, its returned path as is) timed by
+:func:`planner.trajectory.timing.optimal_timing` with the same blends, TOPP-RA, limits
+and rate but nothing certified (``space=None``), in its worker process. Every timed
+trajectory, ssvplan's and OMPL's alike, is then checked densely by the path re-check's
+checker: its samples joined linearly, every chord sampled so that no body moves more
+than 1 mm (at least one sample per chord instead of 200), every pair of every kind
+against the clearance; and its velocities (finite differences of the samples) and
+accelerations against the real limits. (A blend of an OMPL path leaves its checked
+straight segments: only this check sees where it cuts a corner into a collision.) Per
+planner: ``cycle_time_s`` (ssvplan: its trajectory; OMPL: the median over the solved
+seeds), ``cycle_time_clear_s`` (the median over the timed trajectories that stay clear),
+``trajectory_violations`` of ``checked_trajectories``; per cell the same per planner,
+``best_ompl_planner`` (the smallest OMPL ``cycle_time_s``), ``cycle_over_best_ompl``
+(ssvplan's cycle time over it), ``cycle_over_best_clear_ompl`` (over the best
+``cycle_time_clear_s``), ``solo_cycle_s`` (:func:`planner.trajectory.solo_cycle_times`:
+every arm's own optimal motion with the other arms absent), ``coordination_overhead``
+(the cycle time over the slowest arm's solo cycle, the physical limit of any coordinated
+plan) and ``tasks_independent``: the arms' solo trajectories started together stay clear
+of each other (then nothing needs coordinating; the overhead target applies to those
+cells). Top level: ``cycle_over_best_ompl`` (worst cell), ``coordination_overhead_max``
+(and over the independent cells), ``ssvplan_trajectory_violations``,
+``ompl_trajectory_violations``, ``target_cycle_over_best_ompl`` (ratio <= 1 on every
+cell OMPL times, ssvplan's trajectories all checked and clear),
+``target_coordination_overhead`` (reported on every cell, < 1.25 on independent ones)
+and ``target_trajectory_met``.
+
 Known OMPL 2.0.1 behaviour handled here: when the straight start-goal motion
 is valid, AORRTC logs "Zero-length path found", returns the status "Invalid
 goal" and a two-state path goal -> goal, while ``haveExactSolutionPath()``
@@ -177,6 +207,14 @@ SSV_KEYS = ("cspace_s", "episodes", "repetitions", "coordination_requested", "co
             "delay_robust", "waypoints")
 #: OMPL solves a cell when it solves at least this share of the seeds (8 of 10).
 OMPL_SOLVES_SHARE = 0.8
+#: Cycle times: sample rate of every timed trajectory [Hz] (``--rate``).
+TRAJECTORY_RATE = 250.0
+#: Cycle times: a trajectory exceeds a joint limit above this share of it [-].
+LIMIT_TOL = 1.0 + 1e-6
+#: Cycle times: target of ``cycle_over_best_ompl`` (every cell), at most.
+TARGET_CYCLE_RATIO = 1.0
+#: Cycle times: target of ``coordination_overhead`` where the tasks are independent, below.
+TARGET_OVERHEAD = 1.25
 
 
 # -- cells ------------------------------------------------------------------------------
@@ -343,6 +381,18 @@ class CellModel:
         self.pair_counts = {k: len(v) for k, v in kinds.items()}
         self.n_pairs = len(pairs)
         self.levers = [motion_bounds(r).lever_arms for r in self.robots]
+        # joint limits of the timing (all arms, arm order), the same for every planner
+        self.vel = self.acc = None
+        self.limits_error: str | None = None
+        try:
+            from planner.trajectory import arm_limits
+
+            lims = [arm_limits(scn, i, spec, ca.robot)
+                    for i, (spec, ca) in enumerate(zip(scn.robots, cell.arms, strict=True))]
+            self.vel = np.concatenate([lim.velocity for lim in lims])
+            self.acc = np.concatenate([lim.acceleration for lim in lims])
+        except Exception as exc:  # noqa: BLE001 - e.g. a URDF without velocity limits
+            self.limits_error = f"{type(exc).__name__}: {exc}"
 
     def _geometry(self, geom: object, pairs: list[tuple[int, int]]) -> tuple[object, object]:
         """A copy of ``geom`` with exactly ``pairs`` and signed, tight distance requests."""
@@ -397,26 +447,34 @@ class CellModel:
                 best = min(best, float(pair_distances(s, rad, *segs[j]).min()))
         return best
 
-    def densify(self, path: np.ndarray) -> np.ndarray:
-        """Dense linear interpolation of a composite path (see the module docstring)."""
+    def densify(self, path: np.ndarray,
+                min_samples: int = RECHECK_MIN_SAMPLES) -> np.ndarray:
+        """Dense linear interpolation of a composite path (see the module docstring).
+
+        Per segment ``max(min_samples, ceil(B / RECHECK_STEP))`` samples, B the lever-arm
+        bound of the segment's body motion (a timed trajectory's samples are already
+        close: it passes ``min_samples=1``, so only the 1 mm bound counts).
+        """
         path = np.asarray(path, dtype=float)
         if len(path) < 2:
             return path.copy()
-        out = []
-        for q0, q1 in zip(path[:-1], path[1:], strict=True):
-            dq = np.abs(q1 - q0)
-            bound = max(float((d @ lev).max()) if lev.size else 0.0
-                        for d, lev in zip(self.split(dq), self.levers, strict=True))
-            n = max(RECHECK_MIN_SAMPLES, math.ceil(bound / RECHECK_STEP))
-            s = np.arange(n)[:, None] / n
-            out.append(q0 + s * (q1 - q0))
-        out.append(path[-1:])
-        return np.concatenate(out)
+        dq = np.abs(np.diff(path, axis=0))
+        bound = np.zeros(len(dq))
+        for d, lev in zip(self.split(dq), self.levers, strict=True):
+            if lev.size:
+                bound = np.maximum(bound, (d @ lev).max(axis=1))
+        counts = np.maximum(min_samples, np.ceil(bound / RECHECK_STEP)).astype(int)
+        counts = np.maximum(counts, 1)
+        seg = np.repeat(np.arange(len(dq)), counts)
+        s = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / \
+            np.repeat(counts, counts)
+        out = path[seg] + s[:, None] * (path[seg + 1] - path[seg])
+        return np.concatenate([out, path[-1:]])
 
-    def recheck(self, path: np.ndarray) -> dict:
-        """Dense re-check and lengths of a composite path."""
+    def recheck(self, path: np.ndarray, min_samples: int = RECHECK_MIN_SAMPLES) -> dict:
+        """Dense re-check and lengths of a composite path (``min_samples``: see densify)."""
         t0 = time.perf_counter()
-        dense = self.densify(path)
+        dense = self.densify(path, min_samples)
         best = {k: (math.inf, 0, 0) for k in self.by_kind}
         for i, q in enumerate(dense):
             for kind, (d, k) in self.kind_distances(q).items():
@@ -443,6 +501,174 @@ class CellModel:
             "joint_length_rad": joint,
             "recheck_s": time.perf_counter() - t0,
         }
+
+
+# -- cycle times ------------------------------------------------------------------------
+def drop_repeats(path: np.ndarray) -> np.ndarray:
+    """A composite polyline without rows equal to the previous one (nobody moves there)."""
+    path = np.asarray(path, dtype=float)
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(np.diff(path, axis=0) != 0, axis=1)
+    return path[keep]
+
+
+def check_trajectory(model: CellModel, t: np.ndarray, q: np.ndarray,
+                     qdd: np.ndarray | None = None) -> dict:
+    """Dense check of a timed composite trajectory: its samples joined linearly.
+
+    The distances are those of :meth:`CellModel.recheck` (every pair of every kind, coal,
+    the worst sample cross-checked with planner.ssv) along the chords between the samples,
+    each sampled so densely that no body moves more than :data:`RECHECK_STEP` (one sample
+    per chord at least, not 200: the chords are already short); the trajectory *violates*
+    the clearance as a path does. The joint limits are checked on the samples themselves:
+    velocities by finite differences (independent of what the timing reports), and, when
+    ``qdd`` is given, the accelerations the timing reports, each as a share of the real
+    limits (``exceeds_limits`` above :data:`LIMIT_TOL`).
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    chk = model.recheck(q, min_samples=1)
+    out = {
+        "cycle_time_s": float(t[-1] - t[0]),
+        "trajectory_samples": len(t),
+        "samples": chk["samples"],
+        "min_distance_mm": chk["min_distance_mm"],
+        "min_distance_ssv_mm": chk["min_distance_ssv_mm"],
+        "min_distance_by_kind_mm": chk["min_distance_by_kind_mm"],
+        "closest_pair": chk["closest_pair"],
+        "violates": chk["violates"],
+        "check_s": chk["recheck_s"],
+    }
+    if model.vel is not None and len(t) > 1:
+        dt = np.diff(t)
+        step = dt > 1e-6  # the last chord may be a sliver (the end lands off the clock)
+        fd = np.abs(np.diff(q, axis=0))[step] / dt[step, None]
+        vr = float((fd / model.vel).max()) if fd.size else 0.0
+        ar = (float((np.abs(np.asarray(qdd, dtype=float)) / model.acc).max())
+              if qdd is not None else None)
+        out.update({"max_velocity_ratio": vr, "max_acceleration_ratio": ar,
+                    "exceeds_limits": bool(vr > LIMIT_TOL
+                                           or (ar is not None and ar > LIMIT_TOL))})
+    return out
+
+
+def time_ompl_path(model: CellModel, path: np.ndarray, rate: float) -> dict:
+    """OMPL's composite path timed like ssvplan's and checked densely.
+
+    The same parabolic blends and TOPP-RA at the same limits (:data:`planner.trajectory.
+    LIMIT_MARGIN` of every joint's) as :func:`planner.trajectory.time_plan`, but nothing is
+    certified (``space=None``): the blends may leave OMPL's straight segments, which only
+    the dense check of the timed trajectory sees.
+    """
+    from planner.errors import PlannerError
+    from planner.trajectory.timing import optimal_timing
+
+    if model.vel is None:
+        return {"cycle_time_s": None, "failure": model.limits_error}
+    q = drop_repeats(path)
+    t0 = time.perf_counter()
+    try:
+        sampled, figures = optimal_timing(None, q, model.vel, model.acc, rate)
+    except PlannerError as exc:
+        return {"cycle_time_s": None, "failure": str(exc)}
+    timing_s = time.perf_counter() - t0
+    out = check_trajectory(model, sampled.t, sampled.q, sampled.qdd)
+    out.update(figures)
+    out.update({"vertices": len(q), "timing_s": timing_s})
+    return out
+
+
+def solo_trajectories(result: object, cell: object, rate: float) -> list[object]:
+    """Per arm, its own optimal trajectory with the other arms absent (``Sampled``).
+
+    What :func:`planner.trajectory.solo_cycle_times` times (the arm's phase-1 path
+    shortened with the certificate of the arm alone, blended, TOPP-RA), rebuilt here
+    because that function returns the durations only.
+    """
+    from planner.trajectory import arm_limits
+    from planner.trajectory.composite import CompositeSpace, shortcut
+    from planner.trajectory.timing import optimal_timing
+
+    scn = result.scenario
+    out = []
+    for i, (a, ca) in enumerate(zip(result.arms, cell.arms, strict=True)):
+        lim = arm_limits(scn, i, a.spec, ca.robot)
+        space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth,
+                               arms=[i])
+        short = shortcut(space, np.asarray(a.uncoordinated.q, dtype=float), seed=0)
+        out.append(optimal_timing(space, short, lim.velocity, lim.acceleration, rate)[0])
+    return out
+
+
+def solo_together(model: CellModel, solos: list[object], rate: float) -> dict:
+    """The arms' solo trajectories started together, every arm at its own optimal speed.
+
+    On one clock (every ``1 / rate`` s, an arm that has arrived holds its goal), checked
+    densely like any trajectory. When they stay clear of each other the arms' tasks are
+    *independent*: nothing needs coordinating, and a coordinated plan can match the
+    slowest arm's solo cycle (the reading of "the arms' tasks do not block each other"
+    behind the overhead target).
+    """
+    end = max(s.duration for s in solos)
+    t = np.arange(int(math.floor(end * rate + 1e-9)) + 1) / rate
+    if end - t[-1] > 1e-12:
+        t = np.append(t, end)
+    q = np.hstack([np.stack([np.interp(t, s.t, s.q[:, j]) for j in range(s.q.shape[1])],
+                            axis=1) for s in solos])
+    chk = check_trajectory(model, t, q)
+    arm_arm = chk["min_distance_by_kind_mm"].get("arm-arm")
+    return {"durations_s": [s.duration for s in solos], "cycle_time_s": chk["cycle_time_s"],
+            "min_distance_by_kind_mm": chk["min_distance_by_kind_mm"],
+            "min_arm_arm_mm": arm_arm,
+            "independent": bool(arm_arm is None
+                                or arm_arm >= (model.clearance - VIOLATION_TOL) * 1e3)}
+
+
+def time_ssvplan(result: object, cell: object, model: CellModel, rate: float,
+                 log: Callable[[str], None]) -> tuple[dict | None, dict]:
+    """The trajectory of ssvplan's plan (:func:`planner.trajectory.time_plan`), checked densely.
+
+    Returns:
+        The trajectory figures (None: not coordinated, or no timing), and the cell's
+        figures of the arms alone: ``solo_cycle_s`` (:func:`planner.trajectory.
+        solo_cycle_times`), ``coordination_overhead`` (the cycle time over the slowest
+        arm's solo cycle), ``tasks_independent`` and ``solo_together``.
+    """
+    from planner.trajectory import solo_cycle_times, time_plan
+
+    cellfig: dict = {"solo_cycle_s": None, "coordination_overhead": None,
+                     "tasks_independent": None, "solo_together": None}
+    if not result.ok or model.vel is None:
+        return None, cellfig
+    t0 = time.perf_counter()
+    try:
+        timed = time_plan(result, cell, timing="optimal", rate=rate)
+    except Exception as exc:  # noqa: BLE001 - reported, the rest of the benchmark goes on
+        log(f"  ssvplan trajectory: {type(exc).__name__}: {exc}")
+        return {"cycle_time_s": None, "failure": f"{type(exc).__name__}: {exc}"}, cellfig
+    timing_s = time.perf_counter() - t0
+    tr = timed.arms[0].trajectory
+    q = np.hstack([a.trajectory.q for a in timed.arms])
+    qdd = np.hstack([a.trajectory.qdd for a in timed.arms])
+    traj = check_trajectory(model, tr.t, q, qdd)
+    traj.update({k: timed.trajectory.get(k) for k in (
+        "stops", "blends", "halvings", "vertices", "composite_length_rad",
+        "smoothed_length_rad", "stop_and_go_s")})
+    traj["timing_s"] = timing_s
+    if abs(traj["cycle_time_s"] - float(timed.cycle_time_s)) > 1e-9:
+        log("  warning: ssvplan's trajectory samples and its cycle_time_s disagree")
+    solo = solo_cycle_times(result, cell, rate=rate)
+    together = solo_together(model, solo_trajectories(result, cell, rate), rate)
+    if max(abs(a - b) for a, b in zip(solo, together["durations_s"], strict=True)) > 1e-6:
+        log("  warning: the rebuilt solo trajectories differ from solo_cycle_times")
+    slowest = max(solo)
+    cellfig.update({
+        "solo_cycle_s": solo,
+        "coordination_overhead": traj["cycle_time_s"] / slowest if slowest > 0 else None,
+        "tasks_independent": together["independent"],
+        "solo_together": together,
+    })
+    return traj, cellfig
 
 
 # -- delayed executions -----------------------------------------------------------------
@@ -770,13 +996,14 @@ def lockstep(paths: list[np.ndarray]) -> np.ndarray:
 
 
 def run_ssvplan(scn: Scenario, reps: int, log: Callable[[str], None],
-                executions: int = 0) -> tuple[dict, dict, CellModel]:
+                executions: int = 0, rate: float = 0.0) -> tuple[dict, dict, CellModel]:
     """Plan with ssvplan ``reps`` times (fresh Cspaces) and with cached Cspaces.
 
     With the default coordination method (:data:`SSV_COORDINATION`, passed explicitly:
     some cells pin another one for their own tests); then the delay test of the plan
     (``executions`` random executions that keep its dependencies, and the same without
-    them, for contrast).
+    them, for contrast); with ``rate`` > 0 the timed trajectory of the plan (its run's
+    ``trajectory``, checked densely) and the cell's solo figures (:func:`time_ssvplan`).
     """
     runs, cached_runs = [], []
     res = cell = None
@@ -820,6 +1047,20 @@ def run_ssvplan(scn: Scenario, reps: int, log: Callable[[str], None],
     chk.update({"seed": None, "solved": res.ok, "episodes": res.episodes,
                 "time_s": statistics.median(r["time_s"] for r in runs),
                 "cpu_s": statistics.median(r["cpu_s"] for r in runs)})
+    solo: dict = {"solo_cycle_s": None, "coordination_overhead": None,
+                  "tasks_independent": None, "solo_together": None}
+    if rate > 0:
+        traj, solo = time_ssvplan(res, cell, model, rate, log)
+        if traj is not None:
+            chk["trajectory"] = traj
+            if traj.get("cycle_time_s") is not None:
+                st = solo["solo_together"]
+                log(f"  ssvplan trajectory: cycle {traj['cycle_time_s']:.3f} s, slowest arm "
+                    f"alone {max(solo['solo_cycle_s']):.3f} s (overhead "
+                    f"{solo['coordination_overhead']:.3f}; solo trajectories together: "
+                    f"arm-arm {_f(st['min_arm_arm_mm'], '.1f')} mm), dense check "
+                    f"{'VIOLATES' if traj['violates'] else 'clear'} "
+                    f"({traj['min_distance_mm']:.2f} mm), {traj['timing_s']:.1f} s")
     deps = dependencies_of(res)
     base = {"kind": "ssvplan", "deterministic": True, "algorithm": res.algorithm,
             "episodes": res.episodes, "repetitions": runs, "runs": [chk],
@@ -827,7 +1068,7 @@ def run_ssvplan(scn: Scenario, reps: int, log: Callable[[str], None],
             "status": res.status, "failure": res.failure.message if res.failure else None,
             "makespan_ticks": res.makespan_ticks, "n_dependencies": len(deps),
             "dependencies": list(res.dependencies), "delay_robust": bool(res.delay_robust),
-            "waypoints": [len(a.path.waypoints) for a in res.arms]}
+            "waypoints": [len(a.path.waypoints) for a in res.arms], **solo}
     delay = without = None
     if res.ok and executions > 0:
         waypoints = [np.asarray(a.path.waypoints) for a in res.arms]
@@ -864,6 +1105,7 @@ class OmplTask:
     time_limit: float
     simplify: bool
     executions: int = 0  # delay test: random executions of the solution path
+    rate: float = 0.0  # cycle time: sample rate of the timed solution path (0: not timed)
 
 
 def _ompl_run(task: OmplTask) -> dict:
@@ -954,6 +1196,9 @@ def _ompl_run(task: OmplTask) -> dict:
     out.update({"simplify_s": simplify_s, "time_s": plan_s + simplify_s,
                 "path": path.tolist()})
     out.update(m.recheck(path))
+    if task.rate > 0:
+        # timed like ssvplan's trajectory (same blends, TOPP-RA, limits), checked densely
+        out["trajectory"] = time_ompl_path(m, path, task.rate)
     if task.executions > 0:
         # each arm its own waypoints, its own random timing, no synchronisation
         out["delay"] = delay_test(m, arm_waypoints(m, path), [], task.executions,
@@ -962,13 +1207,15 @@ def _ompl_run(task: OmplTask) -> dict:
 
 
 def run_ompl(cell_key: str, planner: str, seeds: list[int], resolution: float,
-             time_limit: float, simplify: bool, jobs: int, executions: int = 0) -> list[dict]:
+             time_limit: float, simplify: bool, jobs: int, executions: int = 0,
+             rate: float = 0.0) -> list[dict]:
     """All seeds of one OMPL planner, one fresh process per run, ``jobs`` at a time.
 
-    With ``executions`` > 0 each solution also gets the delay test, in its process.
+    With ``executions`` > 0 each solution also gets the delay test, and with ``rate`` > 0
+    its timed trajectory (:func:`time_ompl_path`), in its process.
     """
-    tasks = [OmplTask(cell_key, planner, s, resolution, time_limit, simplify, executions)
-             for s in seeds]
+    tasks = [OmplTask(cell_key, planner, s, resolution, time_limit, simplify, executions,
+                      rate) for s in seeds]
     ctx = mp.get_context("fork")
     with ctx.Pool(processes=max(1, jobs), maxtasksperchild=1) as pool:
         return pool.map(_ompl_run, tasks, chunksize=1)
@@ -1009,9 +1256,43 @@ def summarize(label: str, runs: list[dict], n_arms: int, extra: dict | None = No
              if r["min_distance_mm"] > 0), default=None),
         "runs": runs,
     }
+    out.update(trajectory_summary(ok))
     if extra:
         out.update(extra)
     return out
+
+
+def trajectory_summary(ok: list[dict]) -> dict:
+    """Cycle-time figures of a planner over its solved runs' timed trajectories."""
+    timed = [r["trajectory"] for r in ok if r.get("trajectory")]
+    cyc = [d["cycle_time_s"] for d in timed if d.get("cycle_time_s") is not None]
+    chk = [d for d in timed if "violates" in d]
+    lim = [d for d in chk if "max_velocity_ratio" in d]
+    clear = [d["cycle_time_s"] for d in chk if not d["violates"]]
+
+    def med(vals: list[float]) -> float | None:
+        return statistics.median(vals) if vals else None
+
+    def worst(key: str) -> float | None:
+        vals = [d[key] for d in lim if d.get(key) is not None]
+        return max(vals) if vals else None
+
+    return {
+        "cycle_time_s": med(cyc),
+        "cycle_time_clear_s": med(clear),
+        "cycle_time_min_s": min(cyc) if cyc else None,
+        "timed_trajectories": len(cyc),
+        "timing_failures": len(timed) - len(cyc),
+        "trajectory_violations": int(sum(d["violates"] for d in chk)),
+        "checked_trajectories": len(chk),
+        "trajectory_min_clearance_mm": min((d["min_distance_mm"] for d in chk), default=None),
+        "trajectory_min_clearance_by_kind_mm": {
+            k: min((d["min_distance_by_kind_mm"][k] for d in chk
+                    if k in d["min_distance_by_kind_mm"]), default=None) for k in PAIR_KINDS},
+        "trajectory_max_velocity_ratio": worst("max_velocity_ratio"),
+        "trajectory_max_acceleration_ratio": worst("max_acceleration_ratio"),
+        "trajectory_limit_exceedances": int(sum(d["exceeds_limits"] for d in lim)),
+    }
 
 
 def delay_summary(runs: list[dict], executions: int) -> dict:
@@ -1040,6 +1321,10 @@ def _dependencies(n: int) -> str:
     return f"{n} dependenc{'y' if n == 1 else 'ies'}"
 
 
+def _yn(v: bool | None) -> str:
+    return "-" if v is None else ("yes" if v else "no")
+
+
 def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100 * v:.1f}%"
 
@@ -1058,7 +1343,7 @@ def format_table(name: str, cell: dict) -> str:
     hdr = (f"{'planner':<30} {'success':>7} {'time[s]':>7} {'cpu[s]':>6} {'Cspace':>6} "
            f"{'1st sol':>7} {ee_hdr:>{w_ee}} {'joint[rad]':>10} {'min clr[mm]':>11} "
            f"{'obst/arm-arm/self':>19} {'violating':>9} {'method':>11} {'mksp':>4} "
-           f"{'deps':>4} {'delay clr':>9}")
+           f"{'deps':>4} {'delay clr':>9} {'cycle[s]':>8} {'traj viol':>9}")
     lines += [hdr, "-" * len(hdr)]
     notes = []
     for p in cell["planners"].values():
@@ -1073,7 +1358,9 @@ def format_table(name: str, cell: dict) -> str:
             f"{_f(p['joint_length_rad'], '.2f'):>10} {_f(p['min_clearance_mm'], '.1f'):>11} "
             f"{kinds:>19} {p['violations']:>5}/{p['checked_paths']:<3} "
             f"{p.get('coordination') or '-':>11} {_f(p.get('makespan_ticks'), 'd'):>4} "
-            f"{'-' if deps is None else deps:>4} {_pct(p.get('delay_clear_share')):>9}")
+            f"{'-' if deps is None else deps:>4} {_pct(p.get('delay_clear_share')):>9} "
+            f"{_f(p.get('cycle_time_s'), '.3f'):>8} "
+            f"{p.get('trajectory_violations', 0):>5}/{p.get('checked_trajectories', 0):<3}")
         failed = [r for r in p["runs"] if not r["solved"]]
         if failed:
             why: dict[str, int] = {}
@@ -1096,6 +1383,18 @@ def format_table(name: str, cell: dict) -> str:
             f"{_dependencies(d['dependencies'])} stay clear (closest "
             f"{_f(d.get('min_distance_mm'), '.2f')} mm); without them "
             f"{w['clear']}/{w['executions']}")
+    if cell.get("coordination_overhead") is not None:
+        st = cell["solo_together"]
+        best = cell.get("best_ompl_planner")
+        notes.append(
+            f"   cycle time: ssvplan {_f(ssv.get('cycle_time_s'), '.3f')} s, best OMPL: "
+            + (f"{cell['planners'][best]['label']} {cell['best_ompl_cycle_time_s']:.3f} s "
+               f"(ratio {cell['cycle_over_best_ompl']:.3f})" if best else "-")
+            + f"; slowest arm alone {max(cell['solo_cycle_s']):.3f} s (solo "
+            + "/".join(f"{v:.3f}" for v in cell["solo_cycle_s"])
+            + f" s), coordination overhead {cell['coordination_overhead']:.3f}; the solo "
+            f"trajectories together: arm-arm {_f(st['min_arm_arm_mm'], '.1f')} mm, tasks "
+            f"{'independent' if st['independent'] else 'block each other'}")
     for key, p in cell["planners"].items():
         od = p.get("delay")
         if od and not key.startswith("ssvplan"):
@@ -1113,7 +1412,8 @@ def format_summary(doc: dict) -> str:
     w = max([4] + [len(n) for n in doc["cells"]])
     hdr = (f"{'cell':<{w}} | {'ssvplan':>7} {'method':>11} {'time[s]':>7} {'mksp':>4} "
            f"{'deps':>4} {'delay clr':>9} | {'OMPL':>5} {'time[s]':>7} {'violating':>9} "
-           f"{'delay collide':>13} {'clr share':>9}")
+           f"{'delay collide':>13} {'clr share':>9} | {'cycle':>6} {'OMPL':>6} "
+           f"{'ratio':>5} {'overhd':>6} {'indep':>5}")
     lines = [f"== summary: ssvplan coordination={SSV_COORDINATION!r}; OMPL = {key} "
              f"(solves a cell at >= {OMPL_SOLVES_SHARE:.0%} of the seeds); "
              f"{doc['config']['executions_per_path']} random executions per path",
@@ -1129,13 +1429,29 @@ def format_summary(doc: dict) -> str:
             f"{_f(o.get('median_time_s'), '.2f'):>7} "
             f"{o.get('violations', 0):>5}/{o.get('checked_paths', 0):<3} "
             f"{od.get('colliding', 0):>6}/{od.get('executions', 0):<6} "
-            f"{_pct(od.get('clear_share')):>9}")
+            f"{_pct(od.get('clear_share')):>9} | {_f(s.get('cycle_time_s'), '.3f'):>6} "
+            f"{_f(cell.get('best_ompl_cycle_time_s'), '.3f'):>6} "
+            f"{_f(cell.get('cycle_over_best_ompl'), '.2f'):>5} "
+            f"{_f(cell.get('coordination_overhead'), '.3f'):>6} "
+            f"{_yn(cell.get('tasks_independent')):>5}")
     lines.append(
         f"ssvplan coordinates {doc['schedule_success']}/{doc['cells_total']} cells, OMPL solves "
         f"{doc['ompl_success']}; ssvplan on every cell OMPL solves: "
         f"{doc['target_ssvplan_covers_ompl']}; smallest share of ssvplan's delayed executions "
         f"that stay clear: {_pct(doc['ssvplan_delay_clear_share_min'])}; OMPL's delayed "
         f"executions colliding: {doc['ompl_delay_collisions']}/{doc['ompl_delay_executions']}")
+    if doc.get("cycle_over_best_ompl") is not None or doc.get("coordination_overhead_max"):
+        lines.append(
+            f"cycle time over the best OMPL planner's (median over its seeds; every OMPL "
+            f"variant, best per cell), worst cell: {_f(doc['cycle_over_best_ompl'], '.3f')} "
+            f"({doc['cycle_over_best_ompl_cell']}; target <= {TARGET_CYCLE_RATIO:g}: "
+            f"{doc['target_cycle_over_best_ompl']}); timed trajectories violating: ssvplan "
+            f"{doc['ssvplan_trajectory_violations']}/{doc['ssvplan_checked_trajectories']}, "
+            f"OMPL {doc['ompl_trajectory_violations']}/{doc['ompl_checked_trajectories']}; "
+            f"coordination overhead max {_f(doc['coordination_overhead_max'], '.3f')}, on "
+            f"independent cells ({', '.join(doc['independent_cells']) or 'none'}) "
+            f"{_f(doc['coordination_overhead_max_independent'], '.3f')} (target < "
+            f"{TARGET_OVERHEAD:g}: {doc['target_coordination_overhead']})")
     return "\n".join(lines)
 
 
@@ -1167,6 +1483,87 @@ def headline(doc: dict, delay_key: str) -> dict:
     }
 
 
+def _limit_margin() -> float | None:
+    try:
+        from planner.trajectory import LIMIT_MARGIN
+    except ImportError:
+        return None
+    return float(LIMIT_MARGIN)
+
+
+def cycle_figures(planners: dict, fresh: dict) -> dict:
+    """A cell's cycle-time figures: per planner, against the best OMPL one, over the solo."""
+    cycles = {k: p.get("cycle_time_s") for k, p in planners.items()}
+    ompl = {k: v for k, v in cycles.items() if not k.startswith("ssvplan") and v is not None}
+    ompl_clear = {k: p["cycle_time_clear_s"] for k, p in planners.items()
+                  if not k.startswith("ssvplan") and p.get("cycle_time_clear_s") is not None}
+    ssv = cycles.get("ssvplan")
+    best = min(ompl, key=ompl.get) if ompl else None
+    best_clear = min(ompl_clear, key=ompl_clear.get) if ompl_clear else None
+    return {
+        "cycle_time_s": cycles,
+        "trajectory_violations": {k: p.get("trajectory_violations")
+                                  for k, p in planners.items()},
+        "checked_trajectories": {k: p.get("checked_trajectories")
+                                 for k, p in planners.items()},
+        "best_ompl_planner": best,
+        "best_ompl_cycle_time_s": ompl[best] if best else None,
+        "cycle_over_best_ompl": ssv / ompl[best] if ssv is not None and best else None,
+        "best_clear_ompl_planner": best_clear,
+        "cycle_over_best_clear_ompl": (ssv / ompl_clear[best_clear]
+                                       if ssv is not None and best_clear else None),
+        "solo_cycle_s": fresh.get("solo_cycle_s"),
+        "coordination_overhead": fresh.get("coordination_overhead"),
+        "tasks_independent": fresh.get("tasks_independent"),
+        "solo_together": fresh.get("solo_together"),
+    }
+
+
+def cycle_headline(doc: dict) -> dict:
+    """The top-level cycle-time figures and targets over the cells run."""
+    cells = doc["cells"]
+    ratios = {n: c["cycle_over_best_ompl"] for n, c in cells.items()
+              if c.get("cycle_over_best_ompl") is not None}
+    over = {n: c["coordination_overhead"] for n, c in cells.items()
+            if c.get("coordination_overhead") is not None}
+    indep = [n for n, c in cells.items() if c.get("tasks_independent")]
+    ssv = [c["planners"]["ssvplan"] for c in cells.values()]
+    ompl = [p for c in cells.values() for k, p in c["planners"].items()
+            if not k.startswith("ssvplan")]
+    ssv_viol = sum(p.get("trajectory_violations") or 0 for p in ssv)
+    # every cell with an OMPL cycle time needs ssvplan's, at most the best OMPL one
+    with_ompl = [n for n, c in cells.items() if c.get("best_ompl_planner")]
+    cycle_ok = (bool(cells) and ssv_viol == 0
+                and all(n in ratios and ratios[n] <= TARGET_CYCLE_RATIO + 1e-9
+                        for n in with_ompl)
+                and all(p.get("checked_trajectories") == 1 for p in ssv))
+    over_ok = (bool(cells) and len(over) == len(cells)
+               and all(over[n] < TARGET_OVERHEAD for n in indep))
+    worst = max(ratios, key=ratios.get) if ratios else None
+    return {
+        "cycle_over_best_ompl": ratios[worst] if worst else None,
+        "cycle_over_best_ompl_cell": worst,
+        "cycle_over_best_ompl_cells_above_target": sorted(
+            n for n, r in ratios.items() if r > TARGET_CYCLE_RATIO + 1e-9),
+        "coordination_overhead_max": max(over.values()) if over else None,
+        "coordination_overhead_max_independent": (max(over[n] for n in indep if n in over)
+                                                  if any(n in over for n in indep) else None),
+        "independent_cells": indep,
+        "ssvplan_trajectory_violations": int(ssv_viol),
+        "ssvplan_checked_trajectories": int(sum(p.get("checked_trajectories") or 0
+                                                for p in ssv)),
+        "ompl_trajectory_violations": int(sum(p.get("trajectory_violations") or 0
+                                              for p in ompl)),
+        "ompl_checked_trajectories": int(sum(p.get("checked_trajectories") or 0
+                                             for p in ompl)),
+        "trajectory_limit_exceedances": int(sum(p.get("trajectory_limit_exceedances") or 0
+                                                for p in ssv + ompl)),
+        "target_cycle_over_best_ompl": bool(cycle_ok),
+        "target_coordination_overhead": bool(over_ok),
+        "target_trajectory_met": bool(cycle_ok and over_ok),
+    }
+
+
 # -- main -------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -1191,6 +1588,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--executions", type=int, default=None,
                     help=f"delay test: random executions per path (default "
                          f"{DELAY_EXECUTIONS}; 20 with --quick; 0 skips the test)")
+    ap.add_argument("--rate", type=float, default=TRAJECTORY_RATE,
+                    help=f"cycle times: sample rate of every timed trajectory [Hz] (default "
+                         f"{TRAJECTORY_RATE:g}; 0 skips the cycle times)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     args = ap.parse_args(argv)
     quick = {"seeds": 2, "time_limit": 1.0, "reps": 1, "executions": 20}
@@ -1203,6 +1603,8 @@ def main(argv: list[str] | None = None) -> int:
         args.cell = args.cell or ["ur5_pair"]
     if args.seeds < 1 or args.time_limit <= 0 or args.reps < 1 or args.executions < 0:
         ap.error("--seeds and --reps must be >= 1, --time-limit > 0 and --executions >= 0")
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        ap.error("--rate must be >= 0")
     ao_list = [a.strip().lower() for a in args.ao.split(",") if a.strip()]
     if ao_list == ["none"]:
         ao_list = []
@@ -1250,6 +1652,32 @@ def main(argv: list[str] | None = None) -> int:
                 "ompl_planner": None,
             },
             "ompl_solves_share": OMPL_SOLVES_SHARE,
+            "trajectory": {
+                "rate_hz": args.rate,
+                "timing": "planner.trajectory: parabolic blends (half the shorter adjacent "
+                          "segment), TOPP-RA at LIMIT_MARGIN of every joint's velocity "
+                          "(URDF) and acceleration (scenario, else v / 0.25 s) limit, all "
+                          "arms on one clock; ssvplan: time_plan (certified shortcuts of its "
+                          "composite path, every sample chord certified); OMPL: every "
+                          "solved seed's returned path as is, nothing certified",
+                "limit_margin": _limit_margin(),
+                "check": "the samples joined linearly, every chord sampled so that no "
+                         f"body moves more than {RECHECK_STEP * 1e3:g} mm; every pair of "
+                         "every kind with coal (the path re-check's checker)",
+                "limits_check": f"finite-difference velocities and reported accelerations "
+                                f"over the real limits, exceeded above {LIMIT_TOL:.6f}",
+                "cycle_time_s": "ssvplan: its trajectory; OMPL: median over the solved "
+                                "seeds",
+                "cycle_over_best_ompl": "ssvplan's cycle time over the smallest OMPL "
+                                        "planner's (every OMPL variant run)",
+                "coordination_overhead": "ssvplan's cycle time over the slowest arm's own "
+                                         "optimal cycle with the other arms absent "
+                                         "(planner.trajectory.solo_cycle_times)",
+                "tasks_independent": "the arms' solo trajectories started together stay "
+                                     "clear of each other (dense check, arm-arm pairs)",
+                "targets": {"cycle_over_best_ompl_at_most": TARGET_CYCLE_RATIO,
+                            "coordination_overhead_below": TARGET_OVERHEAD},
+            },
         },
         "cells": {},
         "skipped": {},
@@ -1264,7 +1692,7 @@ def main(argv: list[str] | None = None) -> int:
             log(f"{label}: skipped, {source}")
             continue
         log(f"{label}: ssvplan ({source})")
-        fresh, cached, model = run_ssvplan(scn, args.reps, log, args.executions)
+        fresh, cached, model = run_ssvplan(scn, args.reps, log, args.executions, args.rate)
         _MODELS[label] = model
         n_arms = len(model.robots)
         planners = {
@@ -1286,7 +1714,7 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             n_exec = args.executions if key == delay_key else 0
             runs = run_ompl(label, planner, seeds, res, args.time_limit, simplify, args.jobs,
-                            n_exec)
+                            n_exec, args.rate)
             planners[key] = summarize(plabel, runs, n_arms, {
                 "planner": planner, "resolution": res, "simplified": simplify,
                 "median_state_checks": statistics.median(r["state_checks"] for r in runs)})
@@ -1298,6 +1726,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{s['violations']}/{s['checked_paths']} violating, "
                 + (f"delayed executions {s['delay']['colliding']}/{s['delay']['executions']} "
                    "colliding, " if n_exec else "")
+                + (f"cycle {_f(s['cycle_time_s'], '.3f')} s (median), timed trajectories "
+                   f"{s['trajectory_violations']}/{s['checked_trajectories']} violating, "
+                   if args.rate > 0 else "")
                 + f"{time.perf_counter() - t0:.1f} s wall")
         need = math.ceil(OMPL_SOLVES_SHARE * len(seeds) - 1e-9)
         ompl_solves = planners[delay_key]["successes"] >= need
@@ -1317,7 +1748,9 @@ def main(argv: list[str] | None = None) -> int:
                                   delay_key: planners[delay_key].get("delay_clear_share")},
             "planners": planners,
         }
+        doc["cells"][label].update(cycle_figures(planners, fresh))
     doc.update(headline(doc, delay_key))
+    doc.update(cycle_headline(doc))
     doc["total_wall_s"] = time.perf_counter() - t_all
     if args.json:
         print(json.dumps(doc, indent=1))

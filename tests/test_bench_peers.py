@@ -269,3 +269,122 @@ def test_replay_of_the_nominal_schedule_matches_the_dense_recheck(bench, cross_w
     replayed = bench.DelayReplay(model, waypoints).min_distance(reach, leave)
     chk = model.recheck(bench.lockstep([np.asarray(a.path.q) for a in res.arms]))
     assert replayed * 1e3 == pytest.approx(chk["min_distance_by_kind_mm"]["arm-arm"], abs=0.05)
+
+
+# -- cycle times ------------------------------------------------------------------------
+def test_quick_run_reports_cycle_times(quick_cross):
+    doc = quick_cross
+    cell = doc["cells"]["cross_wait"]
+    planners = cell["planners"]
+    assert doc["config"]["trajectory"]["rate_hz"] == 250.0
+    for name, p in planners.items():
+        assert isinstance(p["trajectory_violations"], int), name
+        assert isinstance(p["checked_trajectories"], int), name
+        assert p["trajectory_violations"] <= p["checked_trajectories"] <= p["successes"]
+        assert isinstance(p["trajectory_limit_exceedances"], int)
+        assert cell["cycle_time_s"][name] == p["cycle_time_s"]
+        assert cell["trajectory_violations"][name] == p["trajectory_violations"]
+        if p["successes"]:
+            assert p["cycle_time_s"] > 0, name
+            assert p["checked_trajectories"] == p["successes"] == p["timed_trajectories"]
+            # the same limits for everybody, and every timed trajectory keeps them
+            assert p["trajectory_limit_exceedances"] == 0
+            assert 0.9 < p["trajectory_max_velocity_ratio"] <= 1.0
+    ssv = planners["ssvplan"]
+    assert ssv["checked_trajectories"] == 1 and ssv["trajectory_violations"] == 0
+    assert ssv["trajectory_min_clearance_mm"] >= cell["clearance_mm"] - 1e-6
+    run = ssv["runs"][0]["trajectory"]
+    assert run["min_distance_ssv_mm"] == pytest.approx(run["min_distance_mm"], abs=1e-6)
+    assert run["samples"] >= run["trajectory_samples"]
+    # the slowest arm alone is the physical limit of any coordinated plan
+    solo = cell["solo_cycle_s"]
+    assert len(solo) == 2 and all(v > 0 for v in solo)
+    assert cell["coordination_overhead"] == pytest.approx(ssv["cycle_time_s"] / max(solo))
+    assert cell["coordination_overhead"] >= 1.0 - 1e-6
+    # cross_wait's tasks cross: the arms alone, started together, collide
+    assert cell["tasks_independent"] is False
+    assert cell["solo_together"]["min_arm_arm_mm"] < cell["clearance_mm"]
+    ompl = {k: v for k, v in cell["cycle_time_s"].items()
+            if not k.startswith("ssvplan") and v is not None}
+    if ompl:
+        best = cell["best_ompl_planner"]
+        assert ompl[best] == min(ompl.values()) == cell["best_ompl_cycle_time_s"]
+        assert cell["cycle_over_best_ompl"] == pytest.approx(ssv["cycle_time_s"] / ompl[best])
+        assert doc["cycle_over_best_ompl"] == cell["cycle_over_best_ompl"]
+    # top level
+    assert doc["ssvplan_trajectory_violations"] == 0
+    assert doc["ssvplan_checked_trajectories"] == 1
+    assert isinstance(doc["ompl_trajectory_violations"], int)
+    assert doc["ompl_checked_trajectories"] == planners["rrtconnect"]["checked_trajectories"]
+    assert doc["coordination_overhead_max"] == cell["coordination_overhead"]
+    assert doc["independent_cells"] == [] and doc["coordination_overhead_max_independent"] is None
+    assert doc["target_coordination_overhead"] is True
+    assert doc["target_cycle_over_best_ompl"] == (
+        not ompl or cell["cycle_over_best_ompl"] <= 1.0 + 1e-9)
+    assert doc["target_trajectory_met"] == doc["target_cycle_over_best_ompl"]
+
+
+def test_quick_default_run_has_the_cycle_times(quick):
+    cell = quick["cells"]["ur5_pair"]
+    assert cell["cycle_time_s"]["ssvplan"] > 0
+    assert cell["coordination_overhead"] >= 1.0 - 1e-6
+    assert isinstance(cell["tasks_independent"], bool)
+    for p in cell["planners"].values():
+        assert isinstance(p["trajectory_violations"], int)
+    assert isinstance(quick["ompl_trajectory_violations"], int)
+    assert quick["ssvplan_trajectory_violations"] == 0
+
+
+def test_trajectory_check_flags_collisions_and_speeding(bench, cross_wait):
+    """Negative controls of the trajectory check; ssvplan's own trajectory passes it."""
+    from planner.trajectory import time_plan
+
+    res, model = cross_wait
+    # straight composite start -> goal, timed like an OMPL path: the tools pass through
+    straight = bench.time_ompl_path(model, np.stack([model.start, model.start, model.goal]),
+                                    250.0)
+    assert straight["vertices"] == 2 and straight["cycle_time_s"] > 0
+    assert straight["violates"]
+    assert straight["min_distance_by_kind_mm"]["arm-arm"] < 0
+    assert straight["min_distance_ssv_mm"] == pytest.approx(straight["min_distance_mm"],
+                                                            abs=1e-6)
+    assert not straight["exceeds_limits"] and straight["max_velocity_ratio"] <= 1.0
+    # ssvplan's certified trajectory: clear and within the limits
+    timed = time_plan(res, model.cell)
+    t = timed.arms[0].trajectory.t
+    q = np.hstack([a.trajectory.q for a in timed.arms])
+    qdd = np.hstack([a.trajectory.qdd for a in timed.arms])
+    ok = bench.check_trajectory(model, t, q, qdd)
+    assert not ok["violates"] and not ok["exceeds_limits"]
+    assert ok["cycle_time_s"] == pytest.approx(timed.cycle_time_s)
+    assert ok["min_distance_mm"] >= 5.0 - 1e-6
+    # the same samples twice as fast: the finite differences exceed the velocity limits
+    fast = bench.check_trajectory(model, 0.5 * t, q)
+    assert fast["exceeds_limits"] and fast["max_velocity_ratio"] > 1.5
+    assert fast["min_distance_mm"] == pytest.approx(ok["min_distance_mm"])
+
+
+def test_densify_bounds_the_body_motion(bench, cross_wait):
+    _, model = cross_wait
+    path = np.stack([model.start, model.start, 0.5 * (model.start + model.goal), model.goal])
+    dense = model.densify(path, min_samples=1)
+    assert np.array_equal(dense[0], path[0]) and np.array_equal(dense[-1], path[-1])
+    assert len(dense) >= len(path) - 1  # at least one sample per chord, the repeat included
+    for p in path[1:]:  # every vertex is a sample
+        assert np.any(np.all(dense == p, axis=1))
+    step = np.abs(np.diff(dense, axis=0))
+    for d, lev in zip(model.split(step), model.levers, strict=True):
+        assert (d @ lev).max() <= bench.RECHECK_STEP * (1 + 1e-9)
+    assert len(model.densify(path)) >= 200 * (len(path) - 1)
+
+
+def test_solo_trajectories_match_solo_cycle_times(bench, cross_wait):
+    from planner.trajectory import solo_cycle_times
+
+    res, model = cross_wait
+    solos = bench.solo_trajectories(res, model.cell, 250.0)
+    want = solo_cycle_times(res, model.cell, rate=250.0)
+    assert [s.duration for s in solos] == pytest.approx(want, abs=1e-9)
+    together = bench.solo_together(model, solos, 250.0)
+    assert together["cycle_time_s"] == pytest.approx(max(want))
+    assert together["independent"] is False and together["min_arm_arm_mm"] < 0
