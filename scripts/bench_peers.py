@@ -160,7 +160,16 @@ if str(_REPO) not in sys.path:
 
 from planner.coordination import plan as ssv_plan  # noqa: E402
 from planner.coordination import prepare_cell  # noqa: E402
+from planner.coordination.executions import (  # noqa: E402
+    Gate,
+    execute,
+    gates_of,
+    progress,
+    random_timing,
+)
+from planner.errors import PlannerError  # noqa: E402
 from planner.ssv import Capsule  # noqa: E402
+from planner.trajectory.composite import drop_repeats  # noqa: E402
 from planner.world import motion_bounds, pair_distances, self_collision_pairs  # noqa: E402
 from planner.world.grid import Grid  # noqa: E402
 from planner.world.scenario import (  # noqa: E402
@@ -504,14 +513,6 @@ class CellModel:
 
 
 # -- cycle times ------------------------------------------------------------------------
-def drop_repeats(path: np.ndarray) -> np.ndarray:
-    """A composite polyline without rows equal to the previous one (nobody moves there)."""
-    path = np.asarray(path, dtype=float)
-    keep = np.ones(len(path), dtype=bool)
-    keep[1:] = np.any(np.diff(path, axis=0) != 0, axis=1)
-    return path[keep]
-
-
 def check_trajectory(model: CellModel, t: np.ndarray, q: np.ndarray,
                      qdd: np.ndarray | None = None) -> dict:
     """Dense check of a timed composite trajectory: its samples joined linearly.
@@ -579,25 +580,10 @@ def time_ompl_path(model: CellModel, path: np.ndarray, rate: float) -> dict:
 
 
 def solo_trajectories(result: object, cell: object, rate: float) -> list[object]:
-    """Per arm, its own optimal trajectory with the other arms absent (``Sampled``).
+    """Per arm, its own optimal trajectory with the other arms absent (``Sampled``)."""
+    from planner.trajectory import solo_trajectories as library_solo
 
-    What :func:`planner.trajectory.solo_cycle_times` times (the arm's phase-1 path
-    shortened with the certificate of the arm alone, blended, TOPP-RA), rebuilt here
-    because that function returns the durations only.
-    """
-    from planner.trajectory import arm_limits
-    from planner.trajectory.composite import CompositeSpace, shortcut
-    from planner.trajectory.timing import optimal_timing
-
-    scn = result.scenario
-    out = []
-    for i, (a, ca) in enumerate(zip(result.arms, cell.arms, strict=True)):
-        lim = arm_limits(scn, i, a.spec, ca.robot)
-        space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth,
-                               arms=[i])
-        short = shortcut(space, np.asarray(a.uncoordinated.q, dtype=float), seed=0)
-        out.append(optimal_timing(space, short, lim.velocity, lim.acceleration, rate)[0])
-    return out
+    return library_solo(result, cell, rate=rate)
 
 
 def solo_together(model: CellModel, solos: list[object], rate: float) -> dict:
@@ -672,21 +658,9 @@ def time_ssvplan(result: object, cell: object, model: CellModel, rate: float,
 
 
 # -- delayed executions -----------------------------------------------------------------
-@dataclass(frozen=True)
-class Dependency:
-    """Arm ``robot`` may leave its waypoint ``depart`` once arm ``after`` reached ``reached``."""
-
-    robot: int
-    depart: int
-    after: int
-    reached: int
-
-
-def dependencies_of(result: object) -> list[Dependency]:
+def dependencies_of(result: object) -> list[Gate]:
     """The dependencies of an ssvplan :class:`planner.results.PlanResult`, by arm index."""
-    idx = {a.name: i for i, a in enumerate(result.arms)}
-    return [Dependency(idx[d["robot"]], int(d["depart"]), idx[d["after"]["robot"]],
-                       int(d["after"]["reached"])) for d in result.dependencies]
+    return gates_of(result.dependencies, [a.name for a in result.arms])
 
 
 def arm_waypoints(model: CellModel, path: np.ndarray) -> list[np.ndarray]:
@@ -701,63 +675,6 @@ def arm_waypoints(model: CellModel, path: np.ndarray) -> list[np.ndarray]:
         keep[1:] = np.any(q[1:] != q[:-1], axis=1)
         out.append(q[keep])
     return out
-
-
-def draw_timing(rng: np.random.Generator,
-                lengths: list[int]) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Random durations per segment and pauses before leaving each waypoint, per arm.
-
-    Durations are uniform in 0.2..2; a pause is none with probability 1/2, else
-    exponential with mean 1.5 (the distribution of ssvplan's delay tests).
-    """
-    dur = [rng.uniform(0.2, 2.0, size=max(n - 1, 0)) for n in lengths]
-    pause = [np.where(rng.random(n) < 0.5, 0.0, rng.exponential(1.5, size=n)) for n in lengths]
-    return dur, pause
-
-
-def execute(lengths: list[int], deps: list[Dependency], dur: list[np.ndarray],
-            pause: list[np.ndarray]) -> tuple[list[list[float]], list[list[float]]]:
-    """Event times of one execution: ``reach[a][k]`` and ``leave[a][k]`` of waypoint k.
-
-    An arm leaves a waypoint once its pause there is over and every dependency on that
-    departure holds (the other arm has reached its waypoint), in continuous time.
-
-    Raises:
-        RuntimeError: The dependencies deadlock (no arm can move).
-    """
-    gate: dict[tuple[int, int], list[tuple[int, int]]] = {}
-    for d in deps:
-        gate.setdefault((d.robot, d.depart), []).append((d.after, d.reached))
-    reach: list[list[float | None]] = [[0.0] + [None] * (n - 1) for n in lengths]
-    leave: list[list[float | None]] = [[None] * max(n - 1, 0) for n in lengths]
-    at = [0] * len(lengths)
-    while any(at[a] < n - 1 for a, n in enumerate(lengths)):
-        moved = False
-        for a, n in enumerate(lengths):
-            while at[a] < n - 1:
-                k = at[a]
-                need = gate.get((a, k), [])
-                if any(reach[x][i] is None for x, i in need):
-                    break
-                leave[a][k] = max([reach[a][k] + pause[a][k]] + [reach[x][i] for x, i in need])
-                reach[a][k + 1] = leave[a][k] + dur[a][k]
-                at[a] += 1
-                moved = True
-        if not moved:
-            raise RuntimeError("the execution deadlocked: no arm may leave its waypoint")
-    return reach, leave  # type: ignore[return-value]
-
-
-def progress_function(reach: list[float], leave: list[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Breakpoints (times, progress) of one arm's progress s(t) along its waypoints.
-
-    s = k from ``reach[k]`` to ``leave[k]``, linear in between (``np.interp`` evaluates it).
-    """
-    ts, ss = [reach[0]], [0.0]
-    for k in range(len(leave)):
-        ts += [leave[k], reach[k + 1]]
-        ss += [float(k), float(k + 1)]
-    return np.asarray(ts), np.asarray(ss)
 
 
 def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray,
@@ -881,7 +798,7 @@ class DelayReplay:
         With ``stop_below``, return as soon as coal finds a distance below it.
         """
         m = self.model
-        fns = [progress_function(r, lv) for r, lv in zip(reach, leave, strict=True)]
+        fns = [progress(r, lv) for r, lv in zip(reach, leave, strict=True)]
         times = self.sample_times(fns)
         self.samples += len(times)
         band = m.clearance + DELAY_COAL_BAND
@@ -936,7 +853,7 @@ class DelayReplay:
         return best
 
 
-def delay_test(model: CellModel, waypoints: list[np.ndarray], deps: list[Dependency],
+def delay_test(model: CellModel, waypoints: list[np.ndarray], deps: list[Gate],
                executions: int, *, stop_at_first: bool = False) -> dict:
     """Replay ``executions`` random executions of per-arm waypoints that keep ``deps``.
 
@@ -953,10 +870,10 @@ def delay_test(model: CellModel, waypoints: list[np.ndarray], deps: list[Depende
     dists = []
     deadlocked = 0
     for _ in range(executions):
-        dur, pause = draw_timing(rng, replay.lengths)
+        dur, pause = random_timing(rng, replay.lengths)
         try:
             reach, leave = execute(replay.lengths, deps, dur, pause)
-        except RuntimeError:  # never with a delay-robust plan; counts as not clear
+        except PlannerError:  # a deadlock: never with a delay-robust plan; counts as not clear
             deadlocked += 1
             continue
         dists.append(replay.min_distance(reach, leave,

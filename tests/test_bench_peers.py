@@ -219,16 +219,16 @@ def test_delay_test_collides_without_the_dependencies(bench, cross_wait):
 def test_execute_keeps_dependencies_and_detects_deadlock(bench):
     rng = np.random.default_rng(1)
     lengths = [4, 3]
-    dep = bench.Dependency(robot=1, depart=0, after=0, reached=3)
+    dep = (1, 0, 0, 3)  # robot 1 leaves waypoint 0 once robot 0 has reached waypoint 3
     for _ in range(20):
-        dur, pause = bench.draw_timing(rng, lengths)
+        dur, pause = bench.random_timing(rng, lengths)
         reach, leave = bench.execute(lengths, [dep], dur, pause)
         assert leave[1][0] >= reach[0][3]
         for r, lv in zip(reach, leave, strict=True):
             assert all(r[k] <= lv[k] < r[k + 1] for k in range(len(lv)))
-    cycle = [dep, bench.Dependency(robot=0, depart=0, after=1, reached=2)]
-    with pytest.raises(RuntimeError, match="deadlock"):
-        bench.execute(lengths, cycle, *bench.draw_timing(rng, lengths))
+    cycle = [dep, (0, 0, 1, 2)]
+    with pytest.raises(bench.PlannerError, match="deadlock"):
+        bench.execute(lengths, cycle, *bench.random_timing(rng, lengths))
 
 
 def test_segment_distances_match_planner_ssv(bench):

@@ -50,6 +50,7 @@ __all__ = [
     "JointLimits",
     "arm_limits",
     "solo_cycle_times",
+    "solo_trajectories",
     "stop_and_go_time",
     "time_plan",
 ]
@@ -124,15 +125,13 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
                    timing=timing_info)
 
 
-def solo_cycle_times(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,
-                     seed: int = 0) -> list[float]:
-    """Per arm, its own time-optimal cycle [s] with the other arms absent.
+def solo_trajectories(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,
+                      seed: int = 0) -> list[Sampled]:
+    """Per arm, its own time-optimal trajectory with the other arms absent.
 
     The arm's phase-1 path (``uncoordinated``: planned alone, certified
     against the obstacles and itself) shortened, blended and timed exactly as
-    :func:`time_plan` does, in the arm's own joint space. The slowest of these
-    is the physical limit of any coordinated plan of the cell
-    (``coordination_overhead`` = cycle time over it).
+    :func:`time_plan` does, in the arm's own joint space.
     """
     scn = result.scenario
     out = []
@@ -141,9 +140,18 @@ def solo_cycle_times(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RA
         space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth,
                                arms=[i])
         short = shortcut(space, np.asarray(a.uncoordinated.q, dtype=float), seed=seed)
-        sampled, _ = optimal_timing(space, short, lim.velocity, lim.acceleration, rate)
-        out.append(sampled.duration)
+        out.append(optimal_timing(space, short, lim.velocity, lim.acceleration, rate)[0])
     return out
+
+
+def solo_cycle_times(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,
+                     seed: int = 0) -> list[float]:
+    """Per arm, the duration [s] of :func:`solo_trajectories`.
+
+    The slowest of these is the physical limit of any coordinated plan of the
+    cell (``coordination_overhead`` = cycle time over it).
+    """
+    return [s.duration for s in solo_trajectories(result, cell, rate=rate, seed=seed)]
 
 
 def _arm_trajectory(s: Sampled, sl: slice) -> ArmTrajectory:

@@ -27,7 +27,7 @@ from planner.coordination.prioritised import motions_free
 from planner.cspace import check_motions
 from planner.results import lockstep_rows
 
-__all__ = ["CompositeSpace", "composite_length", "shortcut"]
+__all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut"]
 
 
 class CompositeSpace:
@@ -96,7 +96,7 @@ def composite_length(q: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
 
 
-def _drop_repeats(q: np.ndarray) -> np.ndarray:
+def drop_repeats(q: np.ndarray) -> np.ndarray:
     """Rows equal to the previous one removed (nobody moves there)."""
     keep = np.ones(len(q), dtype=bool)
     keep[1:] = np.any(np.diff(q, axis=0) != 0, axis=1)
@@ -125,7 +125,7 @@ def shortcut(space: CompositeSpace, q: np.ndarray, *, rounds: int = 30, batch: i
     Returns:
         The shortened polyline.
     """
-    q = _drop_repeats(np.asarray(q, dtype=float))
+    q = drop_repeats(np.asarray(q, dtype=float))
     if len(q) <= 2:
         return q
     # greedy: from vertex i, the farthest j (tried from far to near, a batch at a time)

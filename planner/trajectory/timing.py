@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.trajectory.composite import CompositeSpace
+from planner.trajectory.composite import CompositeSpace, drop_repeats
 
 __all__ = [
     "LIMIT_MARGIN",
@@ -287,7 +287,7 @@ def optimal_timing(space: CompositeSpace | None, q: np.ndarray, vel: np.ndarray,
         PlannerError: No certified timing (not even with a stop at every corner).
     """
     vel, acc = LIMIT_MARGIN * np.asarray(vel, float), LIMIT_MARGIN * np.asarray(acc, float)
-    q = np.asarray(q, dtype=float)
+    q = drop_repeats(np.asarray(q, dtype=float))  # rows where nothing moves add nothing
     if len(q) < 2:
         t = np.array([0.0])
         z = np.zeros_like(q[:1])
