@@ -295,3 +295,17 @@ def test_acceleration_field(tmp_path: Path, timed) -> None:
     np.testing.assert_allclose(res.arms[1].limits["acceleration"], np.radians([90] * 6))
     assert res.arms[1].limits["acceleration_source"] == "scenario"
     assert res.cycle_time_s > tm.result.cycle_time_s  # slower acceleration, longer cycle
+
+
+def test_tighten_keeps_the_certificate_and_the_ends(timed) -> None:
+    from planner.trajectory.composite import shortcut, tighten, travel_time
+
+    tm = timed["table4"]
+    space = CompositeSpace(tm.cell, tm.clearance)
+    rows = space.stack([a.path.q for a in tm.plan.arms])
+    vel = np.concatenate([a.limits["velocity"] for a in tm.result.arms])
+    short = shortcut(space, rows)
+    tight = tighten(space, short, vel)
+    np.testing.assert_array_equal(tight[[0, -1]], short[[0, -1]])
+    assert space.certify(tight[:-1], tight[1:]).all()
+    assert travel_time(tight, vel) <= travel_time(short, vel)

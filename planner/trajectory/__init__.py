@@ -6,7 +6,8 @@ returns it with a trajectory for every arm on one shared clock:
 1. the nominal schedule as one polyline in the composite joint space of all
    arms (:mod:`planner.trajectory.composite`), so the schedule's who-moves-when
    is kept;
-2. shortened by certified straight shortcuts;
+2. shortened by certified straight shortcuts, then its vertices pulled towards
+   their neighbours where that saves travel time and stays certified;
 3. its corners rounded by parabolic blends and timed with TOPP-RA under every
    joint's velocity and acceleration limits (:mod:`planner.trajectory.limits`);
 4. sampled at ``rate`` Hz, every chord between samples certified again with
@@ -31,7 +32,7 @@ import numpy as np
 from planner.coordination.cell import Cell
 from planner.errors import PlannerError
 from planner.results import ArmTrajectory, PlanResult
-from planner.trajectory.composite import CompositeSpace, composite_length, shortcut
+from planner.trajectory.composite import CompositeSpace, composite_length, shortcut, tighten
 from planner.trajectory.limits import DEFAULT_TIME_TO_FULL_SPEED, JointLimits, arm_limits
 from planner.trajectory.timing import (
     LIMIT_MARGIN,
@@ -110,7 +111,7 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
         sampled = lockstep_timing(rows, vel, acc, rate)
         figures["smoothed_length_rad"] = figures["composite_length_rad"]
     else:
-        short = shortcut(space, rows, seed=seed)
+        short = tighten(space, shortcut(space, rows, seed=seed), vel)
         sampled, extra = optimal_timing(space, short, vel, acc, rate)
         figures.update(extra)
         figures["smoothed_length_rad"] = composite_length(short)
@@ -139,7 +140,8 @@ def solo_trajectories(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_R
         lim = arm_limits(scn, i, a.spec, ca.robot)
         space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth,
                                arms=[i])
-        short = shortcut(space, np.asarray(a.uncoordinated.q, dtype=float), seed=seed)
+        short = tighten(space, shortcut(space, np.asarray(a.uncoordinated.q, dtype=float),
+                                        seed=seed), lim.velocity)
         out.append(optimal_timing(space, short, lim.velocity, lim.acceleration, rate)[0])
     return out
 

@@ -27,7 +27,7 @@ from planner.coordination.prioritised import motions_free
 from planner.cspace import check_motions
 from planner.results import lockstep_rows
 
-__all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut"]
+__all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut", "tighten"]
 
 
 class CompositeSpace:
@@ -174,3 +174,54 @@ def shortcut(space: CompositeSpace, q: np.ndarray, *, rounds: int = 30, batch: i
             removed[x + 1:y] = True
         q = q[~removed]
     return q
+
+
+def travel_time(q: np.ndarray, vel: np.ndarray) -> float:
+    """Velocity-limited time [s] of a polyline: per segment, its slowest joint at full speed."""
+    q = np.asarray(q, dtype=float)
+    if len(q) < 2:
+        return 0.0
+    return float(np.sum(np.max(np.abs(np.diff(q, axis=0)) / vel, axis=1)))
+
+
+def tighten(space: CompositeSpace, q: np.ndarray, vel: np.ndarray, *, sweeps: int = 6,
+            steps: tuple[float, ...] = (1.0, 0.5, 0.25)) -> np.ndarray:
+    """Pull interior vertices towards their neighbours' midpoint while it saves travel time.
+
+    A vertex moves only when both segments at it stay certified and the
+    velocity-limited travel time (:func:`travel_time`, the time the timing is
+    bounded below by) drops, so the result is certified and no slower by that
+    measure; the ends never move.
+
+    Args:
+        space: The composite space and its certificate.
+        q: Certified composite polyline (K, dim) [rad].
+        vel: Velocity limits (dim,) [rad/s].
+        sweeps: Passes over the vertices.
+        steps: Fractions of the way to the midpoint tried, in order.
+
+    Returns:
+        The tightened polyline.
+    """
+    q = np.array(q, dtype=float)
+    vel = np.asarray(vel, dtype=float)
+    for _ in range(sweeps):
+        moved = False
+        for k in range(1, len(q) - 1):
+            mid = 0.5 * (q[k - 1] + q[k + 1])
+            base = travel_time(q[k - 1:k + 2], vel)
+            cands = [q[k] + a * (mid - q[k]) for a in steps]
+            gains = [base - travel_time(np.stack([q[k - 1], c, q[k + 1]]), vel) for c in cands]
+            order = [i for i in np.argsort(gains)[::-1] if gains[i] > 1e-9 * (base + 1e-300)]
+            if not order:
+                continue
+            c = np.array([cands[i] for i in order])
+            ok_a = space.certify(np.repeat(q[k - 1][None], len(c), axis=0), c)
+            ok_b = space.certify(c, np.repeat(q[k + 1][None], len(c), axis=0))
+            good = np.flatnonzero(ok_a & ok_b)
+            if good.size:
+                q[k] = c[good[0]]
+                moved = True
+        if not moved:
+            break
+    return drop_repeats(q)
