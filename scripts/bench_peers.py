@@ -1385,7 +1385,17 @@ def headline(doc: dict, delay_key: str) -> dict:
                 and len(ssv_shares) == sum(c["ssvplan_coordinated"] for c in cells))
     n_exec = sum(d["executions"] for d in ompl_delay)
     n_col = sum(d["colliding"] for d in ompl_delay)
+    # the speed issue's figure: ssvplan's cold wall time over RRTConnect at 0.1 % (per cell)
+    cold = {}
+    for name, c in doc["cells"].items():
+        ssv = c.get("planners", {}).get("ssvplan", {}).get("median_time_s")
+        rrt = c.get("planners", {}).get("rrtconnect_fine", {}).get("median_time_s")
+        if ssv is not None and rrt:
+            cold[name] = ssv / rrt
+            c["cold_over_rrtconnect"] = cold[name]
     return {
+        "cold_over_rrtconnect": max(cold.values()) if cold else None,
+        "cold_over_rrtconnect_cells": cold,
         "cells_total": len(doc["cells"]),
         "schedule_success": sum(c["ssvplan_coordinated"] for c in cells),
         "ompl_success": sum(c["ompl_solves"] for c in cells),

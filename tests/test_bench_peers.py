@@ -179,6 +179,13 @@ def test_quick_run_reports_coordination_and_delay_figures(quick_cross):
     assert doc["ompl_delay_executions"] == od["executions"]
     assert doc["target_ssvplan_covers_ompl"] is True
     assert doc["target_delay_clear"] is True and doc["target_met"] is True
+    # the speed issue's ratio: present, None when RRTConnect at 0.1 % did not run
+    fine = cell["planners"].get("rrtconnect_fine")
+    if fine is None:
+        assert doc["cold_over_rrtconnect"] is None
+    else:
+        want = cell["planners"]["ssvplan"]["median_time_s"] / fine["median_time_s"]
+        assert doc["cold_over_rrtconnect"] == pytest.approx(want)
 
 
 def test_quick_default_run_has_the_delay_figures(quick):
