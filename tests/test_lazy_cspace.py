@@ -239,3 +239,17 @@ def test_pipeline_with_a_lazy_cspace() -> None:
         nodes = [n for n in a.path.nodes if n is not None]
         assert dense_clear(arm.cspace, [n for k, n in enumerate(nodes)
                                         if k == 0 or n != nodes[k - 1]])
+
+
+def test_certify_refuses_edges_with_removed_ends() -> None:
+    from planner.errors import PlannerError
+
+    robot, qs, _ = six_axis_task()
+    grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.1)
+    obs = Obstacles([Sphere(np.array([0.8, 0.0, 1.0]), 0.03)])
+    lz = LazyCspace(robot, grid, obs, qs)
+    s = nodes_of(robot, grid, qs)
+    gone = next(tuple(int(v) for v in n) for n in grid.unflat(np.arange(grid.size))
+                if tuple(int(v) for v in n) not in lz)
+    with pytest.raises(PlannerError, match="kept nodes"):
+        lz.certify([(s, gone)])

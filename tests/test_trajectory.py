@@ -86,7 +86,7 @@ def check_clock(doc: dict) -> np.ndarray:
     assert all(np.array_equal(t, x) for x in ts)
     assert t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] == doc["cycle_time_s"]
     np.testing.assert_allclose(np.diff(t)[:-1], 1 / rate, rtol=1e-9)
-    assert np.diff(t)[-1] <= 1 / rate * (1 + 1e-9)
+    assert np.diff(t)[-1] <= 1.25 / rate * (1 + 1e-9)  # the end replaces a sample near it
     return t
 
 
@@ -309,3 +309,36 @@ def test_tighten_keeps_the_certificate_and_the_ends(timed) -> None:
     np.testing.assert_array_equal(tight[[0, -1]], short[[0, -1]])
     assert space.certify(tight[:-1], tight[1:]).all()
     assert travel_time(tight, vel) <= travel_time(short, vel)
+
+
+def test_blends_that_fail_late_still_become_stops() -> None:
+    """A blend whose chords start failing only after another blend was halved still gets all
+    its halvings and then a stop (a certifier that rejects chords leaving the polyline near
+    two corners, the second only from the second round on)."""
+    rng = np.random.default_rng(3)
+    q = np.cumsum(rng.normal(size=(6, 3)), axis=0)
+
+    def off_polyline(p):
+        d = np.full(len(p), np.inf)
+        for a, b in zip(q[:-1], q[1:], strict=True):
+            ab = b - a
+            s = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
+            d = np.minimum(d, np.linalg.norm(p - (a + s[:, None] * ab), axis=1))
+        return d
+
+    class Late:
+        calls = 0
+
+        def certify(self, q0, q1):
+            Late.calls += 1
+            dev = np.max([off_polyline(q0 + w * (q1 - q0)) for w in np.linspace(0, 1, 5)],
+                         axis=0)
+            mid = 0.5 * (q0 + q1)
+            bad = (np.linalg.norm(mid - q[2], axis=1) < 1.0) & (dev > 1e-3)
+            if Late.calls >= 2:
+                bad |= (np.linalg.norm(mid - q[3], axis=1) < 1.0) & (dev > 1e-3)
+            return ~bad
+
+    s, fig = optimal_timing(Late(), q, np.full(3, 2.0), np.full(3, 5.0), 250.0)
+    assert fig["stops"] >= 2
+    assert Late().certify(s.q[:-1], s.q[1:]).all()

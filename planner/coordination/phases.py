@@ -132,39 +132,23 @@ def plan(
     t0 = time.perf_counter()
     planners, phase1 = _phase1(scn, cell, algorithm)
     t1 = time.perf_counter()
-    timed = None
-    used = "paper"
-    failure = None
-    if method in ("paper", "auto"):
-        cap = scn.planner.max_episodes if method == "paper" else min(
-            scn.planner.max_episodes, AUTO_PAPER_EPISODES)
-        paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap)
+    if method == "auto":
+        used, timed, paths, episodes, planners, failure, phase1 = _auto(
+            scn, cell, algorithm, planners, phase1, progress, log)
+    elif method == "paper":
+        used, timed = "paper", None
+        paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log,
+                                           scn.planner.max_episodes)
         if failure is None:
-            timed = lockstep_dependencies(scn, cell, paths, retime=method == "auto")
-    kept = None  # auto: a schedule that is safe on its nominal timing only
-    if method == "schedule" or (method == "auto" and failure is not None):
-        if method == "auto":  # start again from the phase-1 paths, nothing removed
-            if log is not None:
-                log(f"auto: the paper's method failed ({failure.reason}); scheduling instead")
-            planners, phase1 = _phase1(scn, cell, algorithm)
+            timed = lockstep_dependencies(scn, cell, paths)
+    elif method == "schedule":
         used = "schedule"
         timed, paths, episodes, failure = schedule_method(scn, cell, planners, phase1,
                                                           progress, log)
-        if method == "auto" and failure is None and not timed.delay_robust:
-            kept = (timed, paths, episodes, planners)
-    if method == "prioritised" or (method == "auto" and (failure is not None or kept)):
-        if method == "auto" and log is not None:
-            log("auto: " + (failure.message if failure is not None else
-                            "the schedule is not delay-robust")
-                + "; prioritised planning instead")
-        if method == "auto":
-            planners, phase1 = _phase1(scn, cell, algorithm)
-        found = prioritised_method(scn, cell, planners, phase1, progress, log)
-        if found[3] is None or kept is None:
-            used = "prioritised"
-            timed, paths, episodes, failure = found
-        else:
-            timed, paths, episodes, planners = kept
+    else:
+        used = "prioritised"
+        timed, paths, episodes, failure = prioritised_method(scn, cell, planners, phase1,
+                                                             progress, log)
     t2 = time.perf_counter()
     final = list(timed.paths) if timed is not None else paths
     arms = tuple(
@@ -183,6 +167,47 @@ def plan(
         nominal_satisfies_dependencies=timed.nominal_satisfies_dependencies if timed else False,
         delay_robust=timed.delay_robust if timed else False,
     )
+
+
+def _auto(scn: Scenario, cell: Cell, algorithm: str, planners: list, phase1: list[ArmPath],
+          progress: ProgressFn | None, log: Callable[[str], None] | None) -> tuple:
+    """``coordination = "auto"``: the first delay-robust plan of paper, schedule, prioritised.
+
+    The paper's method runs with at most :data:`AUTO_PAPER_EPISODES` episodes (a
+    lockstep that cuts a section's box is retimed to its dependencies' schedule);
+    each later method starts again from the phase-1 paths. A plan that is safe
+    only on its nominal timing (no deadlock-free dependencies) is kept as the
+    fallback, the first such one, when no later method gives a delay-robust plan.
+
+    Returns:
+        ``(method, timed, paths, episodes, planners, failure, phase1)``.
+    """
+    fallback = None
+    cap = min(scn.planner.max_episodes, AUTO_PAPER_EPISODES)
+    paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap)
+    if failure is None:
+        timed = lockstep_dependencies(scn, cell, paths, retime=True)
+        if timed.delay_robust:
+            return "paper", timed, paths, episodes, planners, None, phase1
+        fallback = ("paper", timed, paths, episodes, planners, None, phase1)
+        why = "the paper's lockstep has no delay-robust dependencies"
+    else:
+        why = f"the paper's method failed ({failure.reason})"
+    for name, method in (("schedule", schedule_method), ("prioritised", prioritised_method)):
+        if log is not None:
+            log(f"auto: {why}; {name} instead")
+        planners, phase1 = _phase1(scn, cell, algorithm)  # from the phase-1 paths again
+        timed, paths, episodes, failure = method(scn, cell, planners, phase1, progress, log)
+        if failure is None and timed.delay_robust:
+            return name, timed, paths, episodes, planners, None, phase1
+        if failure is None:
+            fallback = fallback or (name, timed, paths, episodes, planners, None, phase1)
+            why = f"the {name} plan is not delay-robust"
+        else:
+            why = f"{name} failed ({failure.reason})"
+    if fallback is not None:
+        return fallback
+    return "prioritised", timed, paths, episodes, planners, failure, phase1
 
 
 def _phase1(scn: Scenario, cell: Cell,

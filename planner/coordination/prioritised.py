@@ -31,13 +31,20 @@ distance (one neighbour per tick), is consistent for the ticks.
 
 **Why the reservations**: they make the priority order itself a delay-robust
 ordering. For arms i before j, i's whole path is clear of j at its start and
-j's whole path of i at its goal, so "i first" in every critical section of
-the pair (:mod:`planner.coordination.dependencies`) passes its border checks,
-and one priority order for every section is acyclic. So the dependencies
-always exist for the paths found; they are chosen as for every method (the
-search prefers the priority order and keeps the fastest nominal schedule it
-finds), and the nominal schedule reported is the one they produce, simulated
-from them. The ticks of the space-time search only choose the paths.
+j's whole path of i at its goal, so "i first" in every critical section of the
+pair (:mod:`planner.coordination.dependencies`) passes its border checks, and
+one priority order for every section is acyclic. This holds for the grid part
+of the paths, which the search checks; the short connectors from the exact
+start configuration to its grid node and from the goal node to the exact goal
+configuration are checked against the reserved poses before an arm is searched
+(an order where they meet one is not tried further), but not timed against the
+moving earlier arms. So the dependencies exist for the paths found up to those
+connectors; the dependency search, which certifies the whole paths, decides,
+and when it finds none the next order is tried. The dependencies are chosen as
+for every method (the search prefers the priority order and keeps the fastest
+nominal schedule it finds), and the nominal schedule reported is the one they
+produce, simulated from them. The ticks of the space-time search only choose
+the paths.
 """
 
 from __future__ import annotations
@@ -296,6 +303,22 @@ def priority_order(cell: Cell, phase1: Sequence[ArmPath]) -> list[int]:
     return sorted(range(len(cell.arms)), key=lambda i: (-phase1[i].length, i))
 
 
+def _connector_conflict(cell: Cell, arm: int, resting: Sequence, clearance: float,
+                        depth: int) -> str | None:
+    """Why an arm's start or goal connector meets a reserved pose, or None."""
+    ca = cell.arms[arm]
+    moves = [("start", ca.start_q, ca.cspace.config(ca.start_node)),
+             ("goal", ca.cspace.config(ca.goal_node), ca.goal_q)]
+    for end, q0, q1 in moves:
+        for (other, pose), body, q in resting:
+            qb = np.asarray(q, dtype=float)[None]
+            if not motions_free(ca.bodies, q0[None], q1[None], body, qb, qb, clearance,
+                                max_depth=depth)[0]:
+                return (f"{ca.spec.name}: its {end} connector meets "
+                        f"{cell.arms[other].spec.name} at its {pose}")
+    return None
+
+
 def _next_order(want: list[int], tried: set[tuple[int, ...]],
                 others: itertools.permutations) -> list[int] | None:
     """The order a rule asks for, or when it was tried, the next untried permutation."""
@@ -349,6 +372,10 @@ def prioritised_method(
                        for e in order[:pos]]
             resting += [((e, "start"), cell.arms[e].bodies, cell.arms[e].start_q)
                         for e in order[pos + 1:]]
+            bad = _connector_conflict(cell, arm, resting, clearance, depth)
+            if bad is not None:
+                failed, why = arm, bad
+                break
             try:
                 st = space_time_search(cell, arm, movers, resting, clearance, max_depth=depth,
                                        memo=memo)

@@ -16,9 +16,9 @@ The same graph as a full build would give under one node rule, evaluated on dema
   ends kept and no joint moving more than ``max_joint_step``; the motion
   certificate of an edge (:func:`planner.cspace.check_motions`) runs only in
   :meth:`LazyCspace.certify`, when a path is about to be returned
-  (:func:`lazy_search`: LazySP with the forward selector, Dellin & Srinivasa
-  2016). An edge that fails is gone from then on; the searches see it as an
-  edge-cost change to infinity (A* on the next round, LPA* through
+  (:func:`lazy_search`: LazySP, Dellin & Srinivasa 2016, certifying every
+  edge of the path found at once). An edge that fails is gone from then on;
+  the searches see it as an edge-cost change to infinity (A* on the next round, LPA* through
   :meth:`planner.search.LPAStar.remove_edges`).
 
 Soundness: no path leaves :func:`lazy_search` with an edge that was not
@@ -28,6 +28,12 @@ certified): the same path costs.
 
 Arms without a closed form, or a free orientation, use the full build
 (:func:`planner.cspace.build_cspace`).
+
+Limitation of the node rule: a joint whose range exceeds 2 pi takes the copy
+nearest its start value, so the graph is cut where that joint is half a turn
+from its start (the configuration jumps by a full turn and the edge exceeds
+``max_joint_step``). A task that turns such a joint by more than pi needs the
+full build, whose flood fill follows the joint continuously.
 """
 
 from __future__ import annotations
@@ -287,6 +293,11 @@ class LazyCspace:
         """
         out = np.zeros(len(edges), dtype=bool)
         todo = []
+        if len(edges):
+            ends = self._flat(np.array([e[0] for e in edges] + [e[1] for e in edges]))
+            self._evaluate(ends)
+            if np.any(self._row[ends] < 0):
+                raise PlannerError("certify: both ends of every edge must be kept nodes")
         for i, (a, b) in enumerate(edges):
             v = self._edges.get(_key(a, b))
             if v is None:

@@ -239,9 +239,9 @@ def _sample(pieces: Sequence[tuple[BlendedPath, object]], rate: float) -> tuple[
     total = t0
     n = int(math.floor(total * rate + 1e-9))
     t = np.arange(n + 1) / rate
-    if total - t[-1] > 1e-12:
+    if total - t[-1] > 0.25 / rate:
         t = np.append(t, total)
-    else:
+    else:  # a last sample within a quarter period of the end would be all but a duplicate
         t[-1] = total
     dim = pieces[0][0].vertices.shape[1]
     q, qd, qdd = np.zeros((len(t), dim)), np.zeros((len(t), dim)), np.zeros((len(t), dim))
@@ -294,7 +294,8 @@ def optimal_timing(space: CompositeSpace | None, q: np.ndarray, vel: np.ndarray,
         return Sampled(t, q[:1].copy(), z, z.copy()), {"stops": 0, "blends": 0, "halvings": 0}
     share = np.full(len(q) - 2, BLEND_SHARE)
     halvings = np.zeros(len(q) - 2, dtype=int)
-    for _ in range(MAX_HALVINGS + 2):
+    # every vertex may need all its halvings, and a halving can move a failure elsewhere
+    for _ in range(len(share) * (MAX_HALVINGS + 1) + 2):
         parts = _split_at_stops(q, share)
         offsets = np.cumsum([0] + [len(v) - 1 for v, _ in parts])  # first vertex of each part
         timed = []
