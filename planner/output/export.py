@@ -16,6 +16,14 @@ are pieces of the certified ones; velocities and accelerations are
 interpolated linearly there. Any other rate would cut the corners between
 certified samples: plan again with ``ssvplan run --rate HZ`` instead.
 
+What is certified is the linear interpolation of the samples. A controller
+that instead splines through them with the exported velocities and
+accelerations (ROS's ``joint_trajectory_controller`` does) follows the
+smooth trajectory the samples were taken from; it leaves the chords by at most
+about ``a dt^2 / 8`` per joint (``a`` the joint's acceleration, ``dt`` the
+sample period: 2e-5 rad at 250 Hz and 10 rad/s^2), far below the clearance,
+but outside the certificate.
+
 Every file is written atomically; on bad input nothing is written.
 """
 
