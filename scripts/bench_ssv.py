@@ -21,16 +21,33 @@ target is a ratio of at least 5 in every section.
 ``--json`` prints one JSON object; ``batch_over_coal`` is the smallest ratio.
 To add a section (e.g. arm against arm), write a function
 ``(rng, n) -> Workload`` and append it to :data:`SECTIONS`.
+
+The batch functions run on the NumPy kernels unless ``SSVPLAN_KERNELS=numba``
+selects the compiled ones (:mod:`planner.ssv.compiled`, see
+:func:`planner.ssv.batch.kernel_backend`); ``kernels`` in the output says
+which. Each section also times both kernels side by side (``numpy_pairs_per_s``,
+``numba_pairs_per_s``, ``numba_over_numpy``, ``numba_max_ulps_vs_numpy``: 0
+when bit for bit), and ``compiled_kernels`` does so for the three kernels in
+the planner's shapes of call: pairs against pairs, many capsules against one
+obstacle (the obstacle path) and 49 pairs per call (per-call overhead), with
+top-level keys ``numba_over_numpy_segment_segment``,
+``numba_over_numpy_segment_point`` and ``numba_over_numpy_segment_rectangle``
+(pairs against pairs); ``compiled_kernels.first_call_s`` has the seconds of
+importing numba and of the first compiled call of each kernel (numba's CPU
+target start-up on the first, then the load from its on-disk cache, or the
+compilation when there is none).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +58,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner import ssv  # noqa: E402
+from planner.errors import PlannerError  # noqa: E402
+from planner.ssv.batch import KERNELS_ENV, kernel_backend  # noqa: E402
 from planner.ssv.coal_backend import capsule_frame, distance_request  # noqa: E402
 
 TARGET_RATIO = 5.0
@@ -200,7 +219,149 @@ def measure(work: Workload, repeats: int) -> dict[str, Any]:
         "separated": int(sep.sum()),
         "max_abs_diff": float(np.abs(ours[sep] - theirs[sep]).max()) if sep.any() else 0.0,
         "sign_agreement": float(np.mean((ours > 0) == (theirs > 0))),
+        **side_by_side(work.batch, n, repeats),
     }
+
+
+# --------------------------------------------------------------------------
+# NumPy against compiled (numba) kernels
+# --------------------------------------------------------------------------
+
+
+def have_numba() -> bool:
+    """True when the compiled kernels can run (numba importable)."""
+    with kernels("numba"):
+        try:
+            kernel_backend()
+        except PlannerError:  # numba cannot be imported
+            return False
+    return True
+
+
+@contextlib.contextmanager
+def kernels(value: str) -> Iterator[None]:
+    """Run the batch functions on ``value`` (``"numpy"`` or ``"numba"``) inside the block."""
+    old = os.environ.get(KERNELS_ENV)
+    os.environ[KERNELS_ENV] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ[KERNELS_ENV]
+        else:
+            os.environ[KERNELS_ENV] = old
+
+
+def max_ulps(a: np.ndarray, b: np.ndarray) -> int:
+    """Largest distance in ulps between two float64 arrays (-0.0 = 0.0; NaN skipped)."""
+    a, b = np.atleast_1d(a), np.atleast_1d(b)
+    keep = ~(np.isnan(a) | np.isnan(b))
+    if not keep.any():
+        return 0
+    ia, ib = (np.ascontiguousarray(x[keep]).view(np.int64) for x in (a, b))
+    low = np.iinfo(np.int64).min
+    oa = np.where(ia < 0, low - ia, ia).astype(object)
+    ob = np.where(ib < 0, low - ib, ib).astype(object)
+    return int(np.abs(oa - ob).max())
+
+
+def side_by_side(fn: Callable[[], np.ndarray], pairs: int, repeats: int) -> dict[str, Any]:
+    """The same batch call on the NumPy and the compiled kernels, alternately, best times.
+
+    Args:
+        fn: The batch call.
+        pairs: Pairs per call.
+        repeats: Alternating timing rounds.
+
+    Returns:
+        ``numpy_pairs_per_s``, ``numba_pairs_per_s``, ``numba_over_numpy`` and
+        ``numba_max_ulps_vs_numpy`` (None without numba).
+    """
+    with kernels("numpy"):
+        ref = fn()
+    out: dict[str, Any] = {"numpy_pairs_per_s": None, "numba_pairs_per_s": None,
+                           "numba_over_numpy": None, "numba_max_ulps_vs_numpy": None}
+    if not have_numba():
+        with kernels("numpy"):
+            out["numpy_pairs_per_s"] = pairs / _best(fn, repeats)
+        return out
+    with kernels("numba"):
+        got = fn()
+    t_np = t_nb = math.inf
+    for _ in range(repeats):
+        with kernels("numpy"):
+            t_np = min(t_np, _best(fn, 1))
+        with kernels("numba"):
+            t_nb = min(t_nb, _best(fn, 1))
+    out.update({
+        "numpy_pairs_per_s": pairs / t_np,
+        "numba_pairs_per_s": pairs / t_nb,
+        "numba_over_numpy": t_np / t_nb,
+        "numba_max_ulps_vs_numpy": max_ulps(ref, got),
+    })
+    return out
+
+
+def compiled_kernels(pairs: int = 100_000, repeats: int = 5, seed: int = 0) -> dict[str, Any]:
+    """Segment-segment, segment-point and segment-rectangle, NumPy against numba.
+
+    For each kernel (as the capsule-capsule, capsule-sphere and
+    capsule-rectangle SSV distances) three shapes of call: ``pairs`` pairs
+    (``pairs_*``), ``pairs`` capsules against one obstacle (``one_obstacle_*``,
+    the planner's obstacle path) and 49 pairs per call (``small_*``, 7 x 7
+    capsules of two arms; per-call overhead dominates).
+
+    Args:
+        pairs: Pairs per large call.
+        repeats: Alternating timing rounds.
+        seed: Random seed.
+
+    Returns:
+        ``{kernel: {shape_of_call: side_by_side(...)}}``.
+    """
+    rng = np.random.default_rng(seed)
+    a, b, r = _links(rng, pairs)
+    a1, b1, r1 = _links(rng, pairs)
+    c = rng.uniform(-0.75, 0.75, (pairs, 3))
+    rot = _rotations(rng, pairs)
+    h = rng.uniform(0.02, 0.4, (pairs, 2))
+    rr = rng.uniform(0.002, 0.02, pairs)
+    s = slice(0, 49)
+    calls: dict[str, dict[str, tuple[Callable[[], np.ndarray], int]]] = {
+        "segment_segment": {
+            "pairs": (lambda: ssv.capsule_capsule_batch(a, b, r, a1, b1, r1), pairs),
+            "one_obstacle": (lambda: ssv.capsule_capsule_batch(a, b, r, a1[0], b1[0], 0.05),
+                             pairs),
+            "small": (lambda: ssv.capsule_capsule_batch(a[s], b[s], r[s], a1[s], b1[s], r1[s]),
+                      49),
+        },
+        "segment_point": {
+            "pairs": (lambda: ssv.capsule_sphere_batch(a, b, r, c, r1), pairs),
+            "one_obstacle": (lambda: ssv.capsule_sphere_batch(a, b, r, c[0], 0.05), pairs),
+            "small": (lambda: ssv.capsule_sphere_batch(a[s], b[s], r[s], c[s], r1[s]), 49),
+        },
+        "segment_rectangle": {
+            "pairs": (lambda: ssv.capsule_rectangle_batch(a, b, r, c, rot, h, rr), pairs),
+            "one_obstacle": (lambda: ssv.capsule_rectangle_batch(a, b, r, c[0], rot[0], h[0],
+                                                                 0.01), pairs),
+            "small": (lambda: ssv.capsule_rectangle_batch(a[s], b[s], r[s], c[s], rot[s], h[s],
+                                                          rr[s]), 49),
+        },
+    }
+    out: dict[str, Any] = {}
+    for kernel, shapes in calls.items():
+        row = {}
+        for shape, (fn, n) in shapes.items():
+            # small calls: time 200 in a row so the clock resolution does not matter
+            many = fn if n == pairs else (lambda fn=fn: [fn() for _ in range(200)][-1])
+            res = side_by_side(many, n if n == pairs else 200 * n, repeats)
+            if n != pairs:
+                res = {**res, "numpy_us_per_call": 49e6 / res["numpy_pairs_per_s"],
+                       "numba_us_per_call": (49e6 / res["numba_pairs_per_s"]
+                                             if res["numba_pairs_per_s"] else None)}
+            row[shape] = res
+        out[kernel] = row
+    return out
 
 
 def run(pairs: int = 100_000, repeats: int = 5, seed: int = 0) -> dict[str, Any]:
@@ -225,6 +386,7 @@ def run(pairs: int = 100_000, repeats: int = 5, seed: int = 0) -> dict[str, Any]
         "pairs": pairs,
         "repeats": repeats,
         "seed": seed,
+        "kernels": kernel_backend(),
         "sections": sections,
         "batch_over_coal": ratio,
         "target": TARGET_RATIO,
@@ -269,6 +431,8 @@ def arm_vs_arm(calls: int = 200, repeats: int = 3, seed: int = 0) -> dict[str, A
         ba, bb = arm_bodies(ra), arm_bodies(rb)
         ours = bodies_distances(ba, qa, bb, qb).min(axis=1)
         t_ours = _best(lambda: bodies_distances(ba, qa, bb, qb).min(axis=1), repeats)
+        with kernels("numpy"):
+            t_numpy = _best(lambda: bodies_distances(ba, qa, bb, qb).min(axis=1), repeats)
         req = coal.DistanceRequest()
         res = coal.DistanceResult()
 
@@ -292,6 +456,7 @@ def arm_vs_arm(calls: int = 200, repeats: int = 3, seed: int = 0) -> dict[str, A
         row = {
             "capsule_pairs": len(ba) * len(bb),
             "ssv_batch_us_per_call": t_ours / calls * 1e6,
+            "ssv_batch_numpy_us_per_call": t_numpy / calls * 1e6,
             "coal_capsules_us_per_call": t_coal / calls * 1e6,
             "max_abs_diff": float(np.abs(ours - theirs).max()),
         }
@@ -314,6 +479,39 @@ def arm_vs_arm(calls: int = 200, repeats: int = 3, seed: int = 0) -> dict[str, A
     return out
 
 
+def first_compiled_calls() -> dict[str, float]:
+    """Seconds of the first compiled call of each kernel in this process [s].
+
+    Run before anything else: numba's start-up (import, CPU target) falls on
+    the first, then each loads from numba's on-disk cache (or compiles when
+    there is none). Empty without numba.
+    """
+    out: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if not have_numba():
+        return out
+    out["import_numba"] = time.perf_counter() - t0
+    a, b, r = np.zeros((49, 3)), np.ones((49, 3)), np.full(49, 0.01)
+    rot, h = np.tile(np.eye(3), (49, 1, 1)), np.full((49, 2), 0.1)
+    calls = {
+        "segment_segment": lambda: ssv.capsule_capsule_batch(a, b, r, b, a, r),
+        "segment_point": lambda: ssv.capsule_sphere_batch(a, b, r, b, r),
+        "segment_rectangle": lambda: ssv.capsule_rectangle_batch(a, b, r, b, rot, h, r),
+    }
+    with kernels("numba"):
+        for kernel, fn in calls.items():
+            t0 = time.perf_counter()
+            fn()
+            out[kernel] = time.perf_counter() - t0
+    return out
+
+
+def _first_calls(comp: dict[str, Any]) -> str:
+    """The first compiled calls of :func:`compiled_kernels`, for the table."""
+    first = comp["first_call_s"]
+    return ", ".join(f"{k} {v:.3f} s" for k, v in first.items()) if first else "no numba"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line; returns 0."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -324,8 +522,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.pairs < 1 or args.repeats < 1:
         parser.error("--pairs and --repeats must be >= 1")
+    first = first_compiled_calls()
     result = run(args.pairs, args.repeats, args.seed)
     result["arm_vs_arm"] = arm_vs_arm(repeats=min(args.repeats, 3), seed=args.seed)
+    comp = {"first_call_s": first, **compiled_kernels(args.pairs, args.repeats, args.seed)}
+    result["compiled_kernels"] = comp
+    for kernel in ("segment_segment", "segment_point", "segment_rectangle"):
+        result[f"numba_over_numpy_{kernel}"] = comp[kernel]["pairs"]["numba_over_numpy"]
     if args.json:
         print(json.dumps(result))
         return 0
@@ -354,6 +557,19 @@ def main(argv: list[str] | None = None) -> int:
                      f"{r['urdf_meshes_us_per_call']:8.1f} us = "
                      f"{r['capsules_over_meshes_speedup']:.0f}x slower than fitted capsules")
         print(line)
+    print(f"\nNumPy against compiled (numba) kernels [pairs/s]; max ulps numba vs numpy "
+          f"(first compiled call: {_first_calls(comp)})")
+    for kernel in ("segment_segment", "segment_point", "segment_rectangle"):
+        for shape, r in comp[kernel].items():
+            nb = r["numba_pairs_per_s"]
+            line = f"  {kernel:<18} {shape:<13} numpy {r['numpy_pairs_per_s']:10.3e}"
+            if nb is not None:
+                line += (f"  numba {nb:10.3e}  x{r['numba_over_numpy']:5.1f}"
+                         f"  ulps {r['numba_max_ulps_vs_numpy']}")
+            if "numpy_us_per_call" in r:
+                line += f"  ({r['numpy_us_per_call']:.1f} us per call with numpy"
+                line += f", {r['numba_us_per_call']:.1f} with numba)" if nb else ")"
+            print(line)
     verdict = "meets" if result["meets_target"] else "MISSES"
     print(
         f"batch_over_coal = {result['batch_over_coal']:.2f} ({verdict} the target "

@@ -17,19 +17,29 @@ floats, with the same IEEE operations in the same order, so batch and scalar
 results are bit for bit identical. Inputs are not validated beyond their
 shapes (NaN in, NaN out; rotations must be orthonormal); the shape classes
 validate.
+
+Compiled kernels: with the environment variable ``SSVPLAN_KERNELS=numba``
+(and numba installed: ``pip install ssvplan[fast]``), each call runs the same
+kernel compiled (:mod:`planner.ssv.compiled`, bit for bit the same results,
+2-4.5x faster per pair); see :func:`kernel_backend`. They are opt-in because
+importing numba and its first call cost about 0.6 s per process, more than a
+planning run of the shipped examples saves; long runs and sweeps gain. The
+NumPy evaluation above stays the reference and the default.
 """
 
 from __future__ import annotations
 
 import inspect
 import math
+import os
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.errors import GeometryError
+from planner.errors import GeometryError, PlannerError
 from planner.ssv.ops import ARRAY_OPS
 from planner.ssv.pairs import (
     PAIRS,
@@ -42,10 +52,12 @@ from planner.ssv.pairs import (
 from planner.ssv.validation import FloatArray
 
 __all__ = [
+    "KERNELS_ENV",
     "SSV_BATCH",
     "capsule_capsule_batch",
     "capsule_rectangle_batch",
     "capsule_sphere_batch",
+    "kernel_backend",
     "point_rectangle_sqdist",
     "point_segment_sqdist",
     "rectangle_rectangle_batch",
@@ -155,6 +167,56 @@ def _run_batch(
 
 
 # --------------------------------------------------------------------------
+# Compiled kernels (planner.ssv.compiled, numba), chosen by SSVPLAN_KERNELS
+# --------------------------------------------------------------------------
+
+#: Environment variable choosing the batch kernels, read at every call:
+#: ``numba`` (:mod:`planner.ssv.compiled`) or ``numpy`` (the reference evaluation of
+#: this module, the default).
+KERNELS_ENV = "SSVPLAN_KERNELS"
+_compiled: Any = None  # planner.ssv.compiled once imported; False: not importable
+
+
+def _compiled_module() -> Any:
+    """:mod:`planner.ssv.compiled`, or None when numba cannot be imported (tried once)."""
+    global _compiled
+    if _compiled is None:
+        try:
+            from planner.ssv import compiled
+        except ImportError as exc:
+            if not (isinstance(exc, ModuleNotFoundError) and exc.name == "numba"):
+                warnings.warn(f"planner.ssv: numba kernels unavailable ({exc}); using NumPy",
+                              RuntimeWarning, stacklevel=3)
+            compiled = False
+        _compiled = compiled
+    return _compiled or None
+
+
+def kernel_backend() -> str:
+    """The kernels the batch functions use now: ``"numba"`` or ``"numpy"``.
+
+    :data:`KERNELS_ENV` unset, empty or ``numpy``: the reference kernels;
+    ``numba``: the compiled ones (an error without numba).
+
+    Returns:
+        ``"numba"`` or ``"numpy"``.
+
+    Raises:
+        PlannerError: If :data:`KERNELS_ENV` has another value, or is
+            ``numba`` and numba cannot be imported.
+    """
+    want = os.environ.get(KERNELS_ENV, "").strip().lower()
+    if want in ("", "numpy"):
+        return "numpy"
+    if want != "numba":
+        raise PlannerError(f"{KERNELS_ENV} must be 'numba' or 'numpy', got {want!r}")
+    if _compiled_module() is None:
+        raise PlannerError(f"{KERNELS_ENV}=numba but numba cannot be imported "
+                           "(pip install numba, or ssvplan[fast])")
+    return "numba"
+
+
+# --------------------------------------------------------------------------
 # The factory
 # --------------------------------------------------------------------------
 
@@ -218,6 +280,8 @@ def _batch_function(
     def batch(*values: ArrayLike, **named: ArrayLike) -> FloatArray:
         if named or len(values) != nargs:
             values = signature.bind(*values, **named).args
+        if kernel_backend() == "numba":  # compiled kernels, see above
+            return _compiled.run(name, args, values, _prepare)
         lead, comps = _prepare(name, args, values)
         return _run_batch(lead, comps, kernel)
 

@@ -1,0 +1,692 @@
+"""Compiled (numba) batch kernels: the batch API's pairs in one machine-code loop.
+
+The NumPy batch path of :mod:`planner.ssv.batch` evaluates a kernel of
+:mod:`planner.ssv.kernels` as a few hundred whole-array operations per chunk
+of pairs, each of which writes a temporary: ~100-140 ns per segment-segment
+or segment-rectangle pair and ~40 ns per segment-point pair, plus ~100 us of
+per-call overhead, although the arithmetic is a few dozen floating point
+operations. The functions here run the same kernels pair by pair in one loop
+compiled by numba (``@numba.njit``, no build step), with everything in
+registers: ~35-40 ns per segment-segment pair (the latency of its chain of
+divisions and Newton steps), 2-4.5x faster on large batches and 7-12x on
+small ones (49 pairs: ~9 us per call instead of 60-120 us).
+:func:`capsule_pair_distances` also does the gather of
+:func:`planner.world.capsule_distances.pair_distances` in the loop (~40 ns
+per pair there instead of ~280 ns with NumPy, ~140 ns with the compiled
+batch function behind NumPy's gather).
+
+**Reference and accuracy.** The NumPy kernels stay the reference. Each
+function here is a transcription of its kernel that performs the same IEEE-754
+double operations (``+ - * /``, ``sqrt``, comparisons, NaN-propagating
+``min``/``max`` as ``np.minimum``/``np.maximum``) in the same order, including
+the bool-times-float products of the NumPy source, so the results are bit for
+bit identical: 0 ulp (``tests/test_ssv_compiled.py`` checks it on random and
+degenerate batches; the bitwise batch-versus-scalar tests of
+``tests/test_ssv.py`` run on these kernels by default). Results could differ
+only if the two stopped evaluating the same operation sequence:
+
+* FMA contraction: fusing ``a * b + c`` into one fused multiply-add rounds
+  once instead of twice (up to half an ulp of the product per fusion, which
+  the following operations carry on). LLVM fuses only operations that carry
+  the ``contract`` fast-math flag; numba sets it only with ``fastmath``,
+  which these kernels do not use (checked: separate ``vmulsd``/``vaddsd`` on
+  this AVX2/FMA CPU).
+* Reassociation, reciprocal or ``sqrt`` approximations, flush-to-zero:
+  ``fastmath`` only, too.
+* A change of either source: the transcription follows
+  :mod:`planner.ssv.kernels` line by line (keep it so); the tests fail on any
+  divergence.
+
+Signed zeros are the one freedom: ``np.maximum(-0.0, 0.0)`` is ``-0.0`` in
+NumPy's scalar loop and may be ``+0.0`` in its SIMD loops; a zero only ever
+reaches a result squared or through ``abs``, so the results do not depend on
+it. Division follows IEEE (``error_model="numpy"``), as NumPy does.
+
+**Calling convention.** :func:`run` takes the batch function's arguments:
+each becomes an ``(M, n_components)`` array, or ``(1, n_components)`` when it
+has no leading dimensions (one shape against many), read with row stride 1 or
+0; general broadcasting goes through :func:`planner.ssv.batch._prepare` first
+(:func:`run_prepared`). One signature per function (float64 2-D arrays of any
+layout, read-only) covers every input, so each function compiles once: on its
+first call, or it loads from numba's on-disk cache (``__pycache__`` beside
+this file, ``cache=True``; a change of this file invalidates it).
+
+**Costs that NumPy does not have** (measured on this 2-core machine):
+importing this module imports numba (~0.2-0.3 s); the first compiled call of a
+process initialises numba's CPU target (~0.1-0.3 s, which imports
+``scipy.linalg`` when it is not yet imported); then each kernel loads from the
+cache in ~3 ms, or compiles in 0.1-1.2 s when the cache is cold (~2 s for
+the three kernels of the planner, ~4.5 s for all twelve). A process that
+evaluates fewer than some 5-10 million pairs does not earn that back.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numba
+import numpy as np
+from numba import types
+from numpy.typing import ArrayLike
+
+from planner.ssv.validation import FloatArray
+
+__all__ = ["COMPILED", "capsule_pair_distances", "compiled_kernel", "run", "run_prepared"]
+
+# The constants of planner.ssv.kernels, copied: numba freezes globals into the
+# compiled code, and its cache tracks this file only (the tests compare them).
+_TINY = 1e-300
+_PARALLEL = 1e-24
+_FLAT = 1e-150
+_BIG = 1e300
+
+# error_model="numpy": IEEE division (x / 0 is inf or NaN, as in NumPy) instead
+# of a ZeroDivisionError check and branch per division.
+_jit = numba.njit(cache=True, error_model="numpy")
+
+
+# --------------------------------------------------------------------------
+# Elementary operations (planner.ssv.ops.ARRAY_OPS)
+# --------------------------------------------------------------------------
+
+
+@_jit
+def _max(x: float, y: float) -> float:
+    """``np.maximum`` on floats: NaN if either is NaN."""
+    return x if (x >= y or x != x) else y
+
+
+@_jit
+def _min(x: float, y: float) -> float:
+    """``np.minimum`` on floats: NaN if either is NaN."""
+    return x if (x <= y or x != x) else y
+
+
+@_jit
+def _clamp(x: float, lo: float, hi: float) -> float:
+    """``np.minimum(np.maximum(x, lo), hi)``."""
+    return _min(_max(x, lo), hi)
+
+
+@_jit
+def _clamp01(x: float) -> float:
+    """``np.minimum(np.maximum(x, 0.0), 1.0)``."""
+    return _min(_max(x, 0.0), 1.0)
+
+
+@_jit
+def _f(flag: bool) -> float:
+    """A bool as NumPy multiplies it with a float: 1.0 or 0.0."""
+    return 1.0 if flag else 0.0
+
+
+# --------------------------------------------------------------------------
+# Core kernels (planner.ssv.kernels / planner.ssv.pairs), one pair each
+# --------------------------------------------------------------------------
+
+
+@_jit
+def _point_point(p: tuple, q: tuple) -> float:
+    """:func:`planner.ssv.pairs.sqdist_point_point` [m^2]."""
+    ex = p[0] - q[0]
+    ey = p[1] - q[1]
+    ez = p[2] - q[2]
+    return ex * ex + ey * ey + ez * ez
+
+
+@_jit
+def _point_segment(p: tuple, a: tuple, b: tuple) -> float:
+    """:func:`planner.ssv.kernels.point_segment`, squared distance only [m^2]."""
+    px, py, pz = p
+    ax, ay, az = a
+    dx = b[0] - ax
+    dy = b[1] - ay
+    dz = b[2] - az
+    wx = px - ax
+    wy = py - ay
+    wz = pz - az
+    t = _clamp01((wx * dx + wy * dy + wz * dz) / _max(dx * dx + dy * dy + dz * dz, _TINY))
+    ex = wx - t * dx
+    ey = wy - t * dy
+    ez = wz - t * dz
+    return ex * ex + ey * ey + ez * ez
+
+
+@_jit
+def _segment_segment(p0: tuple, p1: tuple, q0: tuple, q1: tuple) -> float:
+    """:func:`planner.ssv.kernels.segment_segment`, squared distance only [m^2]."""
+    p0x, p0y, p0z = p0
+    q0x, q0y, q0z = q0
+    d1x = p1[0] - p0x
+    d1y = p1[1] - p0y
+    d1z = p1[2] - p0z
+    d2x = q1[0] - q0x
+    d2y = q1[1] - q0y
+    d2z = q1[2] - q0z
+    rx = p0x - q0x
+    ry = p0y - q0y
+    rz = p0z - q0z
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    c = d1x * rx + d1y * ry + d1z * rz
+    f = d2x * rx + d2y * ry + d2z * rz
+    nx = d1y * d2z - d1z * d2y
+    ny = d1z * d2x - d1x * d2z
+    nz = d1x * d2y - d1y * d2x
+    nn = nx * nx + ny * ny + nz * nz
+    thr = _PARALLEL * a * e + _TINY
+    inv = _f(nn > thr) / _max(nn, thr)
+    ie = 1.0 / _max(e, _TINY)
+    s = (b * f - c * e) * inv
+    for _ in range(2):
+        t = (b * s + f) * ie
+        ux = rx + s * d1x - t * d2x
+        uy = ry + s * d1y - t * d2y
+        uz = rz + s * d1z - t * d2z
+        cu = d1x * ux + d1y * uy + d1z * uz
+        fu = d2x * ux + d2y * uy + d2z * uz
+        s = s + (b * fu - cu * e) * inv
+    s = _clamp01(s)
+    t = _clamp01((b * s + f) * ie)
+    s = _clamp01((b * t - c) / _max(a, _TINY))
+    ux = rx + s * d1x - t * d2x
+    uy = ry + s * d1y - t * d2y
+    uz = rz + s * d1z - t * d2z
+    return ux * ux + uy * uy + uz * uz
+
+
+@_jit
+def _dir_to_local(wx: float, wy: float, wz: float, rot: tuple) -> tuple:
+    """:func:`planner.ssv.kernels.dir_to_local`: ``R^T d``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    return (
+        r00 * wx + r10 * wy + r20 * wz,
+        r01 * wx + r11 * wy + r21 * wz,
+        r02 * wx + r12 * wy + r22 * wz,
+    )
+
+
+@_jit
+def _to_local(p: tuple, c: tuple, rot: tuple) -> tuple:
+    """:func:`planner.ssv.kernels.to_local`: ``R^T (p - c)`` [m]."""
+    return _dir_to_local(p[0] - c[0], p[1] - c[1], p[2] - c[2], rot)
+
+
+@_jit
+def _point_rect_local(x: float, y: float, z: float, hx: float, hy: float) -> float:
+    """:func:`planner.ssv.kernels.point_rect_local` [m^2]."""
+    ex = _max(abs(x) - hx, 0.0)
+    ey = _max(abs(y) - hy, 0.0)
+    return ex * ex + ey * ey + z * z
+
+
+@_jit
+def _g(a: float, d: float, lo: float, hi: float, s: float, dzaz: float, dzdz: float) -> float:
+    """``_g_x`` / ``_g_y`` of :func:`planner.ssv.kernels.segment_rect_local`."""
+    y = a + s * d
+    return (y - _clamp(y, lo, hi)) * d + (dzaz + s * dzdz)
+
+
+@_jit
+def _segment_rect_local(a: tuple, d: tuple, hx: float, hy: float) -> float:
+    """:func:`planner.ssv.kernels.segment_rect_local`, squared distance only [m^2]."""
+    ax, ay, az = a
+    dx, dy, dz = d
+    nhx = -hx
+    nhy = -hy
+    dzaz = dz * az
+    dzdz = dz * dz
+    zx = _f(abs(dx) <= _FLAT)
+    zy = _f(abs(dy) <= _FLAT)
+    idx = (1.0 - zx) / (dx + zx)
+    idy = (1.0 - zy) / (dy + zy)
+    wxl = nhx - ax
+    wxh = hx - ax
+    wyl = nhy - ay
+    wyh = hy - ay
+    sxl = wxl * idx
+    sxh = wxh * idx
+    syl = wyl * idy
+    syh = wyh * idy
+    below_x = idx * _g(ay, dy, nhy, hy, sxl, dzaz, dzdz) + zx * wxl > 0.0
+    above_x = idx * _g(ay, dy, nhy, hy, sxh, dzaz, dzdz) + zx * wxh < 0.0
+    below_y = idy * _g(ax, dx, nhx, hx, syl, dzaz, dzdz) + zy * wyl > 0.0
+    above_y = idy * _g(ax, dx, nhx, hx, syh, dzaz, dzdz) + zy * wyh < 0.0
+    out_x = _f(below_x or above_x)
+    out_y = _f(below_y or above_y)
+    dxo = dx * out_x
+    dyo = dy * out_y
+    ex = ax - (hx * _f(above_x) - hx * _f(below_x))
+    ey = ay - (hy * _f(above_y) - hy * _f(below_y))
+    beta = dzaz + dxo * ex + dyo * ey
+    alpha = dzdz + dxo * dx + dyo * dy
+    s = -beta / _max(alpha, _TINY)
+    free_x = _f(zx != 0.0 or out_x != 0.0)
+    free_y = _f(zy != 0.0 or out_y != 0.0)
+    lo = _max(_min(sxl, sxh) - _BIG * free_x, _min(syl, syh) - _BIG * free_y)
+    hi = _min(_max(sxl, sxh) + _BIG * free_x, _max(syl, syh) + _BIG * free_y)
+    s = _clamp01(_clamp(s, lo, hi))
+    return _point_rect_local(ax + s * dx, ay + s * dy, az + s * dz, hx, hy)
+
+
+@_jit
+def _segment_rect(a: tuple, b: tuple, c: tuple, rot: tuple, h: tuple) -> float:
+    """:func:`planner.ssv.pairs.sqdist_segment_rect` [m^2]."""
+    al = _to_local(a, c, rot)
+    dl = _dir_to_local(b[0] - a[0], b[1] - a[1], b[2] - a[2], rot)
+    return _segment_rect_local(al, dl, h[0], h[1])
+
+
+@_jit
+def _point_rect(p: tuple, c: tuple, rot: tuple, h: tuple) -> float:
+    """:func:`planner.ssv.pairs.sqdist_point_rect` [m^2]."""
+    x, y, z = _to_local(p, c, rot)
+    return _point_rect_local(x, y, z, h[0], h[1])
+
+
+@_jit
+def _edge(va: tuple, vb: tuple, hf: tuple) -> float:
+    """Edge ``va -> vb`` (frame coordinates) against the plate ``hf`` [m^2]."""
+    return _segment_rect_local(va, (vb[0] - va[0], vb[1] - va[1], vb[2] - va[2]), hf[0], hf[1])
+
+
+@_jit
+def _edges_against(
+    best: float, first: bool, c: tuple, rot: tuple, h: tuple, cf: tuple, rotf: tuple, hf: tuple
+) -> float:
+    """The four edges of one rectangle against the other plate, folded into ``best``.
+
+    :func:`planner.ssv.kernels.rect_vertices_in` and one owner of
+    :func:`planner.ssv.kernels.rect_rect`, with :func:`~planner.ssv.kernels.min_d2`
+    (``first``: ``best`` is not yet set).
+    """
+    cx, cy, cz = _to_local(c, cf, rotf)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotf
+    u0, u1, u2 = rot[0], rot[3], rot[6]
+    v0, v1, v2 = rot[1], rot[4], rot[7]
+    hx, hy = h
+    ux = (r00 * u0 + r10 * u1 + r20 * u2) * hx
+    uy = (r01 * u0 + r11 * u1 + r21 * u2) * hx
+    uz = (r02 * u0 + r12 * u1 + r22 * u2) * hx
+    vx = (r00 * v0 + r10 * v1 + r20 * v2) * hy
+    vy = (r01 * v0 + r11 * v1 + r21 * v2) * hy
+    vz = (r02 * v0 + r12 * v1 + r22 * v2) * hy
+    px = cx + ux
+    py = cy + uy
+    pz = cz + uz
+    mx = cx - ux
+    my = cy - uy
+    mz = cz - uz
+    w0 = (px + vx, py + vy, pz + vz)
+    w1 = (mx + vx, my + vy, mz + vz)
+    w2 = (mx - vx, my - vy, mz - vz)
+    w3 = (px - vx, py - vy, pz - vz)
+    d = _edge(w0, w1, hf)
+    best = d if first else _min(best, d)
+    best = _min(best, _edge(w1, w2, hf))
+    best = _min(best, _edge(w2, w3, hf))
+    return _min(best, _edge(w3, w0, hf))
+
+
+@_jit
+def _rect_rect(
+    c0: tuple, rot0: tuple, h0: tuple, c1: tuple, rot1: tuple, h1: tuple
+) -> float:
+    """:func:`planner.ssv.pairs.sqdist_rect_rect` [m^2]."""
+    best = _edges_against(0.0, True, c0, rot0, h0, c1, rot1, h1)
+    return _edges_against(best, False, c1, rot1, h1, c0, rot0, h0)
+
+
+# --------------------------------------------------------------------------
+# Reading arguments: row i of an (M, k) array; an argument with one row (no
+# leading dimensions: one shape against many) is read with row stride 0
+# --------------------------------------------------------------------------
+
+
+@_jit
+def _step(x: Any) -> int:
+    """Row stride of an argument: 0 for a single row (broadcast), else 1."""
+    return 1 if x.shape[0] > 1 else 0
+
+
+@_jit
+def _v2(x: Any, i: int) -> tuple:
+    """Row ``i`` of an ``(n, 2)`` argument (half extents)."""
+    return (x[i, 0], x[i, 1])
+
+
+@_jit
+def _v3(x: Any, i: int) -> tuple:
+    """Row ``i`` of an ``(n, 3)`` argument (a point)."""
+    return (x[i, 0], x[i, 1], x[i, 2])
+
+
+@_jit
+def _v9(x: Any, i: int) -> tuple:
+    """Row ``i`` of an ``(n, 9)`` argument (a row-major rotation)."""
+    return (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8])
+
+
+# --------------------------------------------------------------------------
+# The batch loops, one per function of planner.ssv.batch (same argument order)
+# --------------------------------------------------------------------------
+
+
+def _sphere_sphere_batch(out: Any, c0: Any, r0: Any, c1: Any, r1: Any) -> None:
+    """Loop of :func:`~planner.ssv.batch.sphere_sphere_batch`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3 = _step(c0), _step(r0), _step(c1), _step(r1)
+    for i in range(out.shape[0]):
+        d2 = _point_point(_v3(c0, i * s0), _v3(c1, i * s2))
+        out[i] = math.sqrt(d2) - r0[i * s1, 0] - r1[i * s3, 0]
+
+
+def _capsule_sphere_batch(out: Any, a: Any, b: Any, r: Any, c: Any, rc: Any) -> None:
+    """Loop of :func:`~planner.ssv.batch.capsule_sphere_batch`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3, s4 = _step(a), _step(b), _step(r), _step(c), _step(rc)
+    for i in range(out.shape[0]):
+        d2 = _point_segment(_v3(c, i * s3), _v3(a, i * s0), _v3(b, i * s1))
+        out[i] = math.sqrt(d2) - r[i * s2, 0] - rc[i * s4, 0]
+
+
+def _capsule_capsule_batch(
+    out: Any, a0: Any, b0: Any, r0: Any, a1: Any, b1: Any, r1: Any
+) -> None:
+    """Loop of :func:`~planner.ssv.batch.capsule_capsule_batch`; ``out`` ``(M,)`` first."""
+    s0, s1, s2 = _step(a0), _step(b0), _step(r0)
+    s3, s4, s5 = _step(a1), _step(b1), _step(r1)
+    for i in range(out.shape[0]):
+        d2 = _segment_segment(_v3(a0, i * s0), _v3(b0, i * s1), _v3(a1, i * s3),
+                              _v3(b1, i * s4))
+        out[i] = math.sqrt(d2) - r0[i * s2, 0] - r1[i * s5, 0]
+
+
+def _capsule_rectangle_batch(
+    out: Any, a: Any, b: Any, r: Any, center: Any, rotation: Any, half: Any, rr: Any
+) -> None:
+    """Loop of :func:`~planner.ssv.batch.capsule_rectangle_batch`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3 = _step(a), _step(b), _step(r), _step(center)
+    s4, s5, s6 = _step(rotation), _step(half), _step(rr)
+    for i in range(out.shape[0]):
+        d2 = _segment_rect(_v3(a, i * s0), _v3(b, i * s1), _v3(center, i * s3),
+                           _v9(rotation, i * s4), _v2(half, i * s5))
+        out[i] = math.sqrt(d2) - r[i * s2, 0] - rr[i * s6, 0]
+
+
+def _sphere_rectangle_batch(
+    out: Any, c: Any, r: Any, center: Any, rotation: Any, half: Any, rr: Any
+) -> None:
+    """Loop of :func:`~planner.ssv.batch.sphere_rectangle_batch`; ``out`` ``(M,)`` first."""
+    s0, s1, s2 = _step(c), _step(r), _step(center)
+    s3, s4, s5 = _step(rotation), _step(half), _step(rr)
+    for i in range(out.shape[0]):
+        d2 = _point_rect(_v3(c, i * s0), _v3(center, i * s2), _v9(rotation, i * s3),
+                         _v2(half, i * s4))
+        out[i] = math.sqrt(d2) - r[i * s1, 0] - rr[i * s5, 0]
+
+
+def _rectangle_rectangle_batch(
+    out: Any, c0: Any, rot0: Any, h0: Any, r0: Any, c1: Any, rot1: Any, h1: Any, r1: Any
+) -> None:
+    """Loop of :func:`~planner.ssv.batch.rectangle_rectangle_batch`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3 = _step(c0), _step(rot0), _step(h0), _step(r0)
+    s4, s5, s6, s7 = _step(c1), _step(rot1), _step(h1), _step(r1)
+    for i in range(out.shape[0]):
+        d2 = _rect_rect(_v3(c0, i * s0), _v9(rot0, i * s1), _v2(h0, i * s2),
+                        _v3(c1, i * s4), _v9(rot1, i * s5), _v2(h1, i * s6))
+        out[i] = math.sqrt(d2) - r0[i * s3, 0] - r1[i * s7, 0]
+
+
+def _point_segment_sqdist(out: Any, p: Any, a: Any, b: Any) -> None:
+    """Loop of :func:`~planner.ssv.batch.point_segment_sqdist`; ``out`` ``(M,)`` first."""
+    s0, s1, s2 = _step(p), _step(a), _step(b)
+    for i in range(out.shape[0]):
+        out[i] = _point_segment(_v3(p, i * s0), _v3(a, i * s1), _v3(b, i * s2))
+
+
+def _segment_segment_sqdist(out: Any, p0: Any, p1: Any, q0: Any, q1: Any) -> None:
+    """Loop of :func:`~planner.ssv.batch.segment_segment_sqdist`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3 = _step(p0), _step(p1), _step(q0), _step(q1)
+    for i in range(out.shape[0]):
+        out[i] = _segment_segment(_v3(p0, i * s0), _v3(p1, i * s1), _v3(q0, i * s2),
+                                  _v3(q1, i * s3))
+
+
+def _point_rectangle_sqdist(out: Any, p: Any, center: Any, rotation: Any, half: Any) -> None:
+    """Loop of :func:`~planner.ssv.batch.point_rectangle_sqdist`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3 = _step(p), _step(center), _step(rotation), _step(half)
+    for i in range(out.shape[0]):
+        out[i] = _point_rect(_v3(p, i * s0), _v3(center, i * s1), _v9(rotation, i * s2),
+                             _v2(half, i * s3))
+
+
+def _segment_rectangle_sqdist(
+    out: Any, a: Any, b: Any, center: Any, rotation: Any, half: Any
+) -> None:
+    """Loop of :func:`~planner.ssv.batch.segment_rectangle_sqdist`; ``out`` ``(M,)`` first."""
+    s0, s1, s2, s3, s4 = _step(a), _step(b), _step(center), _step(rotation), _step(half)
+    for i in range(out.shape[0]):
+        out[i] = _segment_rect(_v3(a, i * s0), _v3(b, i * s1), _v3(center, i * s2),
+                               _v9(rotation, i * s3), _v2(half, i * s4))
+
+
+def _rectangle_rectangle_sqdist(
+    out: Any, c0: Any, rot0: Any, h0: Any, c1: Any, rot1: Any, h1: Any
+) -> None:
+    """Loop of :func:`~planner.ssv.batch.rectangle_rectangle_sqdist`; ``out`` ``(M,)`` first."""
+    s0, s1, s2 = _step(c0), _step(rot0), _step(h0)
+    s3, s4, s5 = _step(c1), _step(rot1), _step(h1)
+    for i in range(out.shape[0]):
+        out[i] = _rect_rect(_v3(c0, i * s0), _v9(rot0, i * s1), _v2(h0, i * s2),
+                            _v3(c1, i * s3), _v9(rot1, i * s4), _v2(h1, i * s5))
+
+
+#: The compiled batch loop of each function of :mod:`planner.ssv.batch`
+#: (plain Python until :func:`compiled_kernel` compiles it).
+COMPILED: dict[str, Callable[..., None]] = {
+    "sphere_sphere_batch": _sphere_sphere_batch,
+    "capsule_sphere_batch": _capsule_sphere_batch,
+    "capsule_capsule_batch": _capsule_capsule_batch,
+    "capsule_rectangle_batch": _capsule_rectangle_batch,
+    "sphere_rectangle_batch": _sphere_rectangle_batch,
+    "rectangle_rectangle_batch": _rectangle_rectangle_batch,
+    "point_segment_sqdist": _point_segment_sqdist,
+    "segment_segment_sqdist": _segment_segment_sqdist,
+    "point_rectangle_sqdist": _point_rectangle_sqdist,
+    "segment_rectangle_sqdist": _segment_rectangle_sqdist,
+    "rectangle_rectangle_sqdist": _rectangle_rectangle_sqdist,
+}
+
+# One signature per loop: the output, then read-only float64 (n, k) arrays of
+# any layout (C-contiguous, strided views, broadcasts all convert to it).
+_OUT = types.Array(types.float64, 1, "C")
+_ARG = types.Array(types.float64, 2, "A", readonly=True)
+_DISPATCHERS: dict[str, Any] = {}
+
+
+def compiled_kernel(name: str) -> Any:
+    """The compiled batch loop of a batch function, compiled on first use.
+
+    The first call per process compiles the loop or, usually, loads it from
+    numba's on-disk cache (see the module docstring).
+
+    Args:
+        name: Name of a function of :mod:`planner.ssv.batch`, a key of
+            :data:`COMPILED`.
+
+    Returns:
+        A numba dispatcher ``f(out, *args)`` that writes ``out`` ``(M,)``
+        from the ``(1 or M, n_components)`` argument arrays.
+
+    Raises:
+        KeyError: If ``name`` is not a key of :data:`COMPILED`.
+    """
+    disp = _DISPATCHERS.get(name)
+    if disp is None:
+        func = COMPILED[name]
+        nargs = func.__code__.co_argcount - 1
+        disp = numba.njit(types.void(_OUT, *([_ARG] * nargs)), cache=True,
+                          error_model="numpy")(func)
+        _DISPATCHERS[name] = disp
+    return disp
+
+
+def run(
+    name: str,
+    args: Sequence[Any],
+    values: Sequence[ArrayLike],
+    prepare: Callable[[str, Sequence[Any], Sequence[ArrayLike]], tuple[tuple[int, ...], list[Any]]],
+) -> FloatArray:
+    """Evaluate a batch function with its compiled loop.
+
+    The usual calls (every batched argument with the same leading shape, the
+    others without leading dimensions) need no broadcasting: each argument is
+    reshaped to ``(M or 1, n_components)`` and read with row stride 1 or 0,
+    at ~1 us per argument instead of the ~5 us of ``np.broadcast_to``. Others
+    (and wrong shapes, for the error) go through ``prepare``.
+
+    Args:
+        name: Batch function name (a key of :data:`COMPILED`).
+        args: The function's arguments (``planner.ssv.batch._Arg``: ``trail``,
+            the trailing shape, and ``ncomp``, its number of components).
+        values: The value of each argument.
+        prepare: :func:`planner.ssv.batch._prepare`.
+
+    Returns:
+        Distances [m] or squared distances [m^2], of the broadcast leading shape.
+    """
+    arrays = []
+    lead: tuple[int, ...] = ()
+    for arg, value in zip(args, values):
+        arr = np.asarray(value, dtype=np.float64)
+        k = len(arg.trail)
+        cut = arr.ndim - k
+        if cut < 0 or arr.shape[cut:] != arg.trail:
+            return run_prepared(name, *prepare(name, args, values))
+        if cut:
+            if not lead:
+                lead = arr.shape[:cut]
+            elif arr.shape[:cut] != lead:
+                return run_prepared(name, *prepare(name, args, values))
+        arrays.append(arr.reshape(-1, arg.ncomp))
+    m = math.prod(lead)
+    out = np.empty(m, dtype=np.float64)
+    if m:
+        compiled_kernel(name)(out, *arrays)
+    return out.reshape(lead)
+
+
+def run_prepared(name: str, lead: tuple[int, ...], comps: list[Any]) -> FloatArray:
+    """Evaluate a batch function with its compiled loop on prepared arguments.
+
+    Args:
+        name: Batch function name (a key of :data:`COMPILED`).
+        lead: Leading (broadcast) shape of the result.
+        comps: Arguments as :func:`planner.ssv.batch._prepare` returns them:
+            ``(M, n_components)`` arrays, or floats (tuples of floats) for an
+            argument without leading dimensions.
+
+    Returns:
+        Array of shape ``lead`` (distances [m] or squared distances [m^2]).
+    """
+    m = math.prod(lead)
+    out = np.empty(m, dtype=np.float64)
+    if m:
+        arrays = [c if isinstance(c, np.ndarray) else np.array(c, dtype=np.float64, ndmin=2)
+                  for c in comps]
+        compiled_kernel(name)(out, *arrays)
+    return out.reshape(lead)
+
+
+# --------------------------------------------------------------------------
+# Capsule pairs of two arms, gathered in the loop
+# --------------------------------------------------------------------------
+
+
+def _capsule_pairs(out: Any, seg_a: Any, radii_a: Any, seg_b: Any, radii_b: Any,
+                   pairs: Any) -> None:
+    """The loop of :func:`capsule_pair_distances` (``out`` ``(N, P)``)."""
+    for n in range(out.shape[0]):
+        for p in range(out.shape[1]):
+            i = pairs[p, 0]
+            k = pairs[p, 1]
+            d2 = _segment_segment(
+                (seg_a[n, i, 0, 0], seg_a[n, i, 0, 1], seg_a[n, i, 0, 2]),
+                (seg_a[n, i, 1, 0], seg_a[n, i, 1, 1], seg_a[n, i, 1, 2]),
+                (seg_b[n, k, 0, 0], seg_b[n, k, 0, 1], seg_b[n, k, 0, 2]),
+                (seg_b[n, k, 1, 0], seg_b[n, k, 1, 1], seg_b[n, k, 1, 2]),
+            )
+            out[n, p] = math.sqrt(d2) - radii_a[i] - radii_b[k]
+
+
+_PAIRS_SIG = types.void(
+    types.Array(types.float64, 2, "C"),
+    types.Array(types.float64, 4, "A", readonly=True),
+    types.Array(types.float64, 1, "A", readonly=True),
+    types.Array(types.float64, 4, "A", readonly=True),
+    types.Array(types.float64, 1, "A", readonly=True),
+    types.Array(types.int64, 2, "A", readonly=True),
+)
+
+
+def capsule_pair_distances(
+    seg_a: ArrayLike,
+    radii_a: ArrayLike,
+    seg_b: ArrayLike,
+    radii_b: ArrayLike,
+    pairs: ArrayLike | None = None,
+) -> FloatArray:
+    """SSV distances of index pairs of capsules of two sets, gathered in the compiled loop.
+
+    The same values as :func:`planner.world.capsule_distances.pair_distances`
+    (gather ``seg[..., i]``, then :func:`~planner.ssv.batch.capsule_capsule_batch`),
+    bit for bit, without the gathered copies of the end points and radii:
+    the loop reads the capsules by index.
+
+    Args:
+        seg_a: End points ``(..., Ka, 2, 3)`` [m].
+        radii_a: Radii ``(Ka,)`` [m].
+        seg_b: End points ``(..., Kb, 2, 3)`` [m], the same leading shape.
+        radii_b: Radii ``(Kb,)`` [m].
+        pairs: Index pairs ``(P, 2)`` into ``(a, b)`` (negative ones count
+            from the end); None for all ``Ka x Kb`` pairs in row-major order.
+
+    Returns:
+        Distances ``(..., P)`` [m].
+
+    Raises:
+        GeometryError: On wrong shapes or indices out of range.
+    """
+    from planner.errors import GeometryError
+
+    sa = np.asarray(seg_a, dtype=np.float64)
+    sb = np.asarray(seg_b, dtype=np.float64)
+    ra = np.asarray(radii_a, dtype=np.float64)
+    rb = np.asarray(radii_b, dtype=np.float64)
+    if (sa.ndim < 3 or sb.ndim < 3 or sa.shape[-2:] != (2, 3) or sb.shape[-2:] != (2, 3)
+            or sa.shape[:-3] != sb.shape[:-3] or ra.shape != sa.shape[-3:-2]
+            or rb.shape != sb.shape[-3:-2]):
+        raise GeometryError(f"capsule_pair_distances: shapes {sa.shape}, {ra.shape}, "
+                            f"{sb.shape}, {rb.shape} do not fit (..., K, 2, 3) and (K,)")
+    ka, kb = sa.shape[-3], sb.shape[-3]
+    if pairs is None:
+        ii, jj = np.meshgrid(np.arange(ka), np.arange(kb), indexing="ij")
+        idx = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    else:
+        idx = np.asarray(pairs).reshape(-1, 2).astype(np.int64)
+        if idx.size and ((idx < -np.array([ka, kb])) | (idx >= np.array([ka, kb]))).any():
+            raise GeometryError(f"capsule_pair_distances: pair index out of range "
+                                f"({ka} and {kb} capsules)")
+        idx = np.where(idx < 0, idx + np.array([ka, kb]), idx)
+    lead = sa.shape[:-3]
+    out = np.empty((math.prod(lead), len(idx)), dtype=np.float64)
+    if out.size:
+        disp = _DISPATCHERS.get("capsule_pairs")
+        if disp is None:
+            disp = numba.njit(_PAIRS_SIG, cache=True, error_model="numpy")(_capsule_pairs)
+            _DISPATCHERS["capsule_pairs"] = disp
+        disp(out, sa.reshape((-1,) + sa.shape[-3:]), ra, sb.reshape((-1,) + sb.shape[-3:]), rb,
+             idx)
+    return out.reshape(lead + (len(idx),))
