@@ -24,6 +24,7 @@ import coal
 import numpy as np
 import pytest
 from coal_oracle import coal_distance, coal_segment
+from test_ssv import random_rotations
 
 from planner import ssv
 from planner.errors import GeometryError, PlannerError
@@ -87,17 +88,7 @@ def assert_same(ref: np.ndarray, got: np.ndarray) -> None:
 
 def rotations(rng: np.random.Generator, n: int) -> np.ndarray:
     """Uniform random rotations (n, 3, 3)."""
-    q = rng.normal(size=(n, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
+    return random_rotations(rng, n)
 
 
 def stack(shapes: list) -> list[np.ndarray]:
