@@ -158,7 +158,7 @@ class CoordinationFailure:
     """Why phase 2 stopped without coordinated paths.
 
     Attributes:
-        reason: ``"no_path"``, ``"max_episodes"`` or ``"deadlock"``.
+        reason: One of :data:`FAILURE_REASONS`.
         robots: Arms involved.
         step: Lockstep step of the last collision (None if not applicable).
         links: Colliding capsules as ``(robot, capsule)`` names.
@@ -186,8 +186,9 @@ class PlanResult:
         timing: Wall time per phase [s].
         clearance: The clearance used [m].
         coordination: The method that produced the paths and their timing:
-            ``"paper"`` (phase 2, lockstep) or ``"schedule"`` (phase-1 paths
-            timed in coordination space, replanned where they block).
+            ``"paper"`` (phase 2, lockstep), ``"schedule"`` (phase-1 paths
+            timed in coordination space, replanned where they block) or
+            ``"prioritised"`` (the arms planned one after another in space-time).
         makespan_ticks: Ticks until every arm is at its goal (the nominal
             schedule: rows of ``path.q`` minus one, the longest arm).
         dependencies: Delay-robust synchronisation points, each
