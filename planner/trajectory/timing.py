@@ -57,7 +57,8 @@ LIMIT_MARGIN = 0.98
 #: Halvings of a blend that fails the certificate before it becomes a stop.
 MAX_HALVINGS = 5
 
-#: First blend size, as a share of the shorter adjacent segment [-] (0.5: blends meet).
+#: First blend size, as a share of the room beside a corner [-]: of the shorter adjacent
+#: segment, counting a segment that ends the path twice (0.5: neighbouring blends meet).
 BLEND_SHARE = 0.5
 
 #: TOPP-RA grid points per line of the path (a line's joint accelerations are constant
@@ -113,7 +114,11 @@ class BlendedPath:
             raise PlannerError("a composite path has two equal consecutive vertices")
         units = seg / lengths[:, None]
         d = np.zeros(len(q))  # blend size at each vertex (0 at the ends)
-        d[1:-1] = np.asarray(share, dtype=float) * np.minimum(lengths[:-1], lengths[1:])
+        # the room on each side: a whole segment towards an end of the path (no blend
+        # there), half of it towards another corner (whose blend takes the other half)
+        before = np.where(np.arange(len(seg) - 1) == 0, 2.0, 1.0) * lengths[:-1]
+        after = np.where(np.arange(1, len(seg)) == len(seg) - 1, 2.0, 1.0) * lengths[1:]
+        d[1:-1] = np.asarray(share, dtype=float) * np.minimum(before, after)
         self.vertices = q
         self.blend = d
         # pieces: ("line", p0, unit, length) and ("blend", a, corner, b, d)
