@@ -6,6 +6,7 @@ the tests' spellings of it (dependencies as objects with ``robot``, ``depart``,
 """
 
 import numpy as np
+from coal_oracle import coal_distance, coal_segment
 
 from planner.coordination import executions as _ex
 from planner.coordination.executions import dense_configurations  # noqa: F401 - re-export
@@ -46,3 +47,24 @@ def segment_distances(p1, q1, p2, q2) -> np.ndarray:
     t = np.clip(t, 0, 1)
     gap = p1 + d1 * s[..., None] - p2 - d2 * t[..., None]
     return np.linalg.norm(gap, axis=-1)
+
+
+def closest_pair(seg_a, ra, seg_b, rb, clearance, band, stop_below=None):
+    """Smallest distance [m] between two arms' capsules over samples (N, K, 2, 3).
+
+    Every capsule pair at every sample with the numpy segment distances; the pairs
+    closer than ``clearance + band`` again with coal, whose distance counts. With
+    ``stop_below``, the first coal distance below it is returned at once.
+    """
+    d = segment_distances(seg_a[:, :, None, 0], seg_a[:, :, None, 1],
+                          seg_b[:, None, :, 0], seg_b[:, None, :, 1])
+    d = d - ra[None, :, None] - rb[None, None, :]
+    best = float(d.min())
+    for n, ka, kb in zip(*np.nonzero(d < clearance + band), strict=True):
+        g0, t0 = coal_segment(seg_a[n, ka, 0], seg_a[n, ka, 1], ra[ka])
+        g1, t1 = coal_segment(seg_b[n, kb, 0], seg_b[n, kb, 1], rb[kb])
+        dc = coal_distance(g0, t0, g1, t1)
+        best = min(best, dc)
+        if stop_below is not None and dc < stop_below:
+            return dc
+    return best

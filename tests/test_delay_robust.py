@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from coal_oracle import coal_distance, coal_segment
-from executions import dense_configurations, draw_timing, execute, segment_distances
+from executions import closest_pair, dense_configurations, draw_timing, execute
 
 from planner.coordination import plan, prepare_cell
 from planner.ssv.coal_backend import to_coal
@@ -77,19 +77,13 @@ class Planned:
         _, qs = dense_configurations(reach, leave, self.waypoints, SAMPLES_PER_SEGMENT)
         caps = [robot.capsules_in_world(q) for q, robot in zip(qs, self.cell.robots,
                                                                 strict=True)]
+        stop = self.clearance - DIST_TOL if stop_at_first else None
         best = math.inf
         for (sa, ra), (sb, rb) in itertools.combinations(caps, 2):
-            d = segment_distances(sa[:, :, None, 0], sa[:, :, None, 1],
-                                  sb[:, None, :, 0], sb[:, None, :, 1])
-            d = d - ra[None, :, None] - rb[None, None, :]
-            best = min(best, float(d.min()))
-            for n, ka, kb in zip(*np.nonzero(d < self.clearance + COAL_BAND), strict=True):
-                g0, t0 = coal_segment(sa[n, ka, 0], sa[n, ka, 1], ra[ka])
-                g1, t1 = coal_segment(sb[n, kb, 0], sb[n, kb, 1], rb[kb])
-                dc = coal_distance(g0, t0, g1, t1)
-                best = min(best, dc)
-                if stop_at_first and dc < self.clearance - DIST_TOL:
-                    return dc
+            d = closest_pair(sa, ra, sb, rb, self.clearance, COAL_BAND, stop)
+            best = min(best, d)
+            if stop is not None and d < stop:
+                return d
         return best
 
 

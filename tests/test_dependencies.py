@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 from coal_oracle import coal_distance, coal_segment
 from executions import (
+    closest_pair,
     dense_configurations,
     draw_timing,
     execute,
@@ -413,15 +414,8 @@ class Cross:
                 g1, t1 = coal_segment(sb[n, kb, 0], sb[n, kb, 1], rb[kb])
                 assert abs(coal_distance(g0, t0, g1, t1) - d_np[n, ka, kb]) < 1e-6
             self.checked_prefilter = True
-        best = float(d_np.min())
-        for n, ka, kb in zip(*np.nonzero(d_np < self.clearance + COAL_BAND), strict=True):
-            g0, t0 = coal_segment(sa[n, ka, 0], sa[n, ka, 1], ra[ka])
-            g1, t1 = coal_segment(sb[n, kb, 0], sb[n, kb, 1], rb[kb])
-            d = coal_distance(g0, t0, g1, t1)
-            best = min(best, d)
-            if stop_at_first and d < self.clearance - DIST_TOL:
-                return d
-        return best
+        return closest_pair(sa, ra, sb, rb, self.clearance, COAL_BAND,
+                            self.clearance - DIST_TOL if stop_at_first else None)
 
 
 @pytest.fixture(scope="module")

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from coal_oracle import coal_distance, coal_segment
-from executions import segment_distances
+from executions import closest_pair
 
 from planner.coordination import plan, prepare_cell
 from planner.ssv.coal_backend import to_coal
@@ -126,18 +126,6 @@ def dense(q: np.ndarray) -> np.ndarray:
     return np.vstack([inner.reshape(-1, q.shape[1]), q[-1:]])
 
 
-def closest(seg_a, ra, seg_b, rb, clearance: float) -> float:
-    d = segment_distances(seg_a[:, :, None, 0], seg_a[:, :, None, 1],
-                          seg_b[:, None, :, 0], seg_b[:, None, :, 1])
-    d = d - ra[None, :, None] - rb[None, None, :]
-    best = float(d.min())
-    for n, ka, kb in zip(*np.nonzero(d < clearance + BAND), strict=True):
-        g0, t0 = coal_segment(seg_a[n, ka, 0], seg_a[n, ka, 1], ra[ka])
-        g1, t1 = coal_segment(seg_b[n, kb, 0], seg_b[n, kb, 1], rb[kb])
-        best = min(best, coal_distance(g0, t0, g1, t1))
-    return best
-
-
 def distance_report(cell, scn, qs: list[np.ndarray]) -> dict[str, float]:
     """Smallest arm-arm, arm-obstacle and self distance [m] along the dense interpolation."""
     out = {"arm_arm": math.inf, "arm_obstacle": math.inf, "self": math.inf}
@@ -169,7 +157,8 @@ def distance_report(cell, scn, qs: list[np.ndarray]) -> dict[str, float]:
                     out["arm_obstacle"] = min(out["arm_obstacle"],
                                               coal_distance(g0, t0, g1, t1))
     for (sa, ra), (sb, rb) in itertools.combinations(caps, 2):
-        out["arm_arm"] = min(out["arm_arm"], closest(sa, ra, sb, rb, scn.planner.clearance))
+        out["arm_arm"] = min(out["arm_arm"],
+                             closest_pair(sa, ra, sb, rb, scn.planner.clearance, BAND))
     return out
 
 

@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -112,14 +113,19 @@ ProgressFn = Callable[[int, int], None]
 _ANALYTIC: dict[int, object] = {}
 
 
-def _analytic(robot: Robot) -> object | None:
-    """The arm's closed-form IK solver (:mod:`robots.analytic_ik`), or None; one per robot."""
+def analytic(robot: Robot) -> object | None:
+    """The arm's closed-form IK solver (:mod:`robots.analytic_ik`), or None; one per robot.
+
+    Kept while the robot lives (dropped with it, so sweeps over many cells do not
+    accumulate solvers).
+    """
     key = id(robot)
     if key not in _ANALYTIC:
         from robots.analytic_ik import analytic_solver
 
-        _ANALYTIC[key] = (robot, analytic_solver(robot))
-    return _ANALYTIC[key][1]
+        _ANALYTIC[key] = analytic_solver(robot)
+        weakref.finalize(robot, _ANALYTIC.pop, key, None)
+    return _ANALYTIC[key]
 
 
 def _classify_ik(
@@ -137,7 +143,7 @@ def _classify_ik(
     node whose best configuration rests on a joint limit is counted as
     ``joint_limits`` (the limit stopped the solver), otherwise ``unreachable``.
     """
-    solver = _analytic(robot) if (rotation is not None and options.ik == "analytic") else None
+    solver = analytic(robot) if (rotation is not None and options.ik == "analytic") else None
     if solver is not None and len(targets):
         poses = np.repeat(np.eye(4)[None], len(targets), axis=0)
         poses[:, :3, :3] = rotation

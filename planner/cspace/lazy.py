@@ -44,7 +44,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from planner.cspace.build import singularity_reference
+from planner.cspace.build import analytic, singularity_reference
 from planner.cspace.graph import REMOVAL_REASONS, NodeStatus
 from planner.cspace.motions import check_motions, node_margins
 from planner.cspace.options import CspaceOptions
@@ -64,11 +64,7 @@ Node = tuple[int, int, int]
 
 def lazy_available(robot: Robot, options: CspaceOptions) -> bool:
     """Whether the arm can have a lazy Cspace (a closed form and a fixed orientation)."""
-    if options.orientation != "fixed":
-        return False
-    from robots.analytic_ik import analytic_solver
-
-    return analytic_solver(robot) is not None
+    return options.orientation == "fixed" and analytic(robot) is not None
 
 
 class LazyCspace:
@@ -92,10 +88,8 @@ class LazyCspace:
                  options: CspaceOptions | None = None,
                  rotation: np.ndarray | None = None) -> None:
         """Set up the arm's solver and empty tables."""
-        from robots.analytic_ik import analytic_solver
-
         opts = options or CspaceOptions()
-        solver = analytic_solver(robot) if opts.orientation == "fixed" else None
+        solver = analytic(robot) if opts.orientation == "fixed" else None
         if solver is None:
             raise PlannerError(f"{robot.name}: a lazy Cspace needs a closed-form IK and a fixed "
                                "orientation; use the full build")
