@@ -331,3 +331,155 @@ def test_blends_that_fail_late_still_become_stops() -> None:
     s, fig = optimal_timing(Late(), q, np.full(3, 2.0), np.full(3, 5.0), 250.0)
     assert fig["stops"] >= 2
     assert Late().certify(s.q[:-1], s.q[1:]).all()
+
+
+# -- time-scored refinement -----------------------------------------------------------------
+class BallSpace:
+    """A stand-in composite space: 3-D points, one ball to keep out of (exact certificate)."""
+
+    def __init__(self, centre, radius, *, honest: bool = True) -> None:
+        self.centre, self.radius, self.honest = np.asarray(centre, float), radius, honest
+
+    def gap(self, q0, q1):
+        ab = q1 - q0
+        s = np.clip(np.einsum("ij,ij->i", self.centre - q0, ab)
+                    / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+        return np.linalg.norm(q0 + s[:, None] * ab - self.centre, axis=1) - self.radius
+
+    def certify(self, q0, q1):
+        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+        return self.gap(q0, q1) > 0 if self.honest else np.ones(len(q0), dtype=bool)
+
+    def clear_at(self, q):
+        q = np.atleast_2d(q)
+        return bool(np.all(np.linalg.norm(q - self.centre, axis=1) > self.radius)
+                    or not self.honest)
+
+
+def ball_detour():
+    """A certified detour around a ball: the straight line through it is blocked."""
+    q = np.array([[0.0, 0.0, 0.0], [1.0, 2.5, 0.0], [2.0, 2.5, 0.3], [3.0, 0.0, 0.0]])
+    return q, np.full(3, 2.0), np.full(3, 5.0)
+
+
+def test_refine_is_faster_and_keeps_the_certificate() -> None:
+    """On the ball detour: the refined path keeps its ends, every segment clears the ball
+    (exact segment-point distances), its blends' chords too, and it is faster (score and
+    timed); a stand-in that certifies everything lets it cut through the ball (the check is
+    what keeps it out: the negative control)."""
+    from planner.trajectory.refine import BLEND_CHORDS, refine
+    from planner.trajectory.timing import BlendedPath
+
+    q, vel, acc = ball_detour()
+    space = BallSpace([1.5, 0.3, 0.0], 0.6)
+    assert space.certify(q[:-1], q[1:]).all() and not space.certify(q[:1], q[-1:]).any()
+    ref = refine(space, q, vel, acc, 250.0, seed=1)
+    np.testing.assert_array_equal(ref.q[[0, -1]], q[[0, -1]])
+    assert ref.moves > 0 and ref.score < ref.start_score
+    assert np.all(space.gap(ref.q[:-1], ref.q[1:]) > 0)
+    path = BlendedPath(ref.q, ref.share)
+    for k, piece in enumerate(path.pieces):
+        if piece[0] == "blend":
+            x = path(np.linspace(path.breaks[k], path.breaks[k + 1], BLEND_CHORDS + 1))
+            assert np.all(space.gap(x[:-1], x[1:]) > 0)
+    before, _ = optimal_timing(space, q, vel, acc, 250.0)
+    after, _ = optimal_timing(space, ref.q, vel, acc, 250.0, share=ref.share)
+    assert after.duration < before.duration
+    assert space.certify(after.q[:-1], after.q[1:]).all()
+    blind = refine(BallSpace([1.5, 0.3, 0.0], 0.6, honest=False), q, vel, acc, 250.0, seed=1)
+    assert np.any(space.gap(blind.q[:-1], blind.q[1:]) <= 0)
+    assert blind.score < ref.score
+
+
+def test_refine_keeps_the_input_when_nothing_passes() -> None:
+    from planner.trajectory.refine import refine
+
+    q, vel, acc = ball_detour()
+
+    class Nothing(BallSpace):
+        def certify(self, q0, q1):
+            return np.zeros(len(np.atleast_2d(q0)), dtype=bool)
+
+    ref = refine(Nothing([9.0, 9.0, 9.0], 0.1), q, vel, acc, 250.0)
+    np.testing.assert_array_equal(ref.q, q)
+    assert ref.moves == 0 and np.all(ref.share == 0) and ref.score == ref.start_score
+
+
+def test_timed_duration_is_the_timing_before_its_certificate() -> None:
+    """The score is the duration optimal_timing samples (same pieces, same rests)."""
+    from planner.trajectory.timing import BLEND_SHARE, timed_duration
+
+    q, vel, acc = ball_detour()
+    for share in (np.full(2, BLEND_SHARE), np.array([0.0, BLEND_SHARE])):
+        s, fig = optimal_timing(None, q, vel, acc, 250.0, share=share)
+        assert fig["halvings"] == 0
+        d = timed_duration(q, share, vel, acc, 250.0)
+        assert d == pytest.approx(s.duration, rel=64 * EPS)
+
+
+def test_blend_shares_that_fail_are_halved_to_stops() -> None:
+    """A certifier that rejects every chord leaving the polyline near the second corner: that
+    blend gets all its halvings and becomes a stop; the first corner keeps its full blend."""
+    from planner.trajectory.refine import blend_shares
+    from planner.trajectory.timing import BLEND_SHARE
+
+    q, _, _ = ball_detour()
+    assert np.all(blend_shares(BallSpace([9.0, 9.0, 9.0], 0.1), q) == BLEND_SHARE)
+
+    def off_polyline(p):
+        d = np.full(len(p), np.inf)
+        for a, b in zip(q[:-1], q[1:], strict=True):
+            ab = b - a
+            t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
+            d = np.minimum(d, np.linalg.norm(p - (a + t[:, None] * ab), axis=1))
+        return d
+
+    class Corner:
+        def certify(self, q0, q1):
+            mid = 0.5 * (q0 + q1)
+            return ~((np.linalg.norm(mid - q[2], axis=1) < 0.3) & (off_polyline(mid) > 1e-12))
+
+    share = blend_shares(Corner(), q)
+    assert share[0] == BLEND_SHARE and share[1] == 0.0
+
+
+def test_optimal_timing_rejects_blend_shares_of_the_wrong_length() -> None:
+    from planner.errors import PlannerError
+
+    q, vel, acc = ball_detour()
+    with pytest.raises(PlannerError, match="blend shares"):
+        optimal_timing(None, q, vel, acc, 250.0, share=np.zeros(3))
+
+
+def test_refinement_makes_the_test_cells_faster(timed) -> None:
+    """On the coordinated cells the time-scored refinement pays: the trajectory is faster than
+    the one timed without it (same shortcuts), and its moves are counted."""
+    from planner.trajectory import _smooth_and_time
+    from planner.trajectory.composite import shortcut, tighten
+
+    for name in ("cross_wait", "example1"):
+        tm = timed[name]
+        space = CompositeSpace(tm.cell, tm.clearance)
+        rows = space.stack([a.path.q for a in tm.plan.arms])
+        vel = np.concatenate([a.limits["velocity"] for a in tm.result.arms])
+        acc = np.concatenate([a.limits["acceleration"] for a in tm.result.arms])
+        plain, _ = optimal_timing(space, tighten(space, shortcut(space, rows), vel), vel, acc,
+                                  250.0)
+        _, refined, fig = _smooth_and_time(space, rows, vel, acc, 250.0, 0)
+        assert fig["refine_moves"] > 0
+        assert refined.duration < plain.duration
+        assert tm.result.cycle_time_s == refined.duration
+
+
+def test_refine_keeps_the_vertices_within_the_joint_limits() -> None:
+    """Bounds just around the detour: without them the moves leave the box, with them every
+    vertex (and hence every blend, a convex combination) stays inside."""
+    from planner.trajectory.refine import refine
+
+    q, vel, acc = ball_detour()
+    space = BallSpace([1.5, 0.3, 0.0], 0.6)
+    lo, hi = np.array([0.0, 0.0, -0.05]), np.array([3.0, 2.5, 0.3])
+    free = refine(space, q, vel, acc, 250.0, seed=1)
+    assert np.any(free.q < lo) or np.any(free.q > hi)
+    boxed = refine(space, q, vel, acc, 250.0, seed=1, bounds=(lo, hi))
+    assert np.all(boxed.q >= lo) and np.all(boxed.q <= hi) and boxed.moves > 0

@@ -7,7 +7,9 @@ returns it with a trajectory for every arm on one shared clock:
    arms (:mod:`planner.trajectory.composite`), so the schedule's who-moves-when
    is kept;
 2. shortened by certified straight shortcuts, then its vertices pulled towards
-   their neighbours where that saves travel time and stays certified;
+   their neighbours where that saves travel time and stays certified, then
+   moved where that shortens its timed duration with certified blends
+   (:mod:`planner.trajectory.refine`);
 3. its corners rounded by parabolic blends and timed with TOPP-RA under every
    joint's velocity and acceleration limits (:mod:`planner.trajectory.limits`);
 4. sampled at ``rate`` Hz, every chord between samples certified again with
@@ -32,8 +34,15 @@ import numpy as np
 from planner.coordination.cell import Cell
 from planner.errors import PlannerError
 from planner.results import ArmTrajectory, PlanResult
-from planner.trajectory.composite import CompositeSpace, composite_length, shortcut, tighten
+from planner.trajectory.composite import (
+    CompositeSpace,
+    composite_length,
+    drop_repeats,
+    shortcut,
+    tighten,
+)
 from planner.trajectory.limits import DEFAULT_TIME_TO_FULL_SPEED, JointLimits, arm_limits
+from planner.trajectory.refine import refine
 from planner.trajectory.timing import (
     LIMIT_MARGIN,
     Sampled,
@@ -46,6 +55,7 @@ __all__ = [
     "DEFAULT_RATE_HZ",
     "DEFAULT_TIME_TO_FULL_SPEED",
     "LIMIT_MARGIN",
+    "REFINE_ITERATIONS",
     "TIMINGS",
     "CompositeSpace",
     "JointLimits",
@@ -59,6 +69,10 @@ __all__ = [
 #: Accepted ``timing`` values (``ssvplan run --timing``).
 TIMINGS = ("optimal", "lockstep")
 
+#: Vertex moves the time-scored refinement scores at most, by default (about 1-4 s on the
+#: test cells; :func:`planner.trajectory.refine.refine`).
+REFINE_ITERATIONS = 300
+
 #: Default sample rate of the trajectory [Hz].
 DEFAULT_RATE_HZ = 250.0
 
@@ -71,7 +85,8 @@ def stop_and_go_time(q: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> float:
 
 
 def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
-              rate: float = DEFAULT_RATE_HZ, seed: int = 0) -> PlanResult:
+              rate: float = DEFAULT_RATE_HZ, seed: int = 0,
+              refine_iterations: int = REFINE_ITERATIONS) -> PlanResult:
     """The result with every arm's limits and, when coordinated, its timed trajectory.
 
     Args:
@@ -79,20 +94,26 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
         cell: The prepared cell it was planned on.
         timing: ``"optimal"`` (shortcuts, blends, TOPP-RA) or ``"lockstep"``.
         rate: Sample rate of the trajectory [Hz] (> 0).
-        seed: Seed of the random shortcuts.
+        seed: Seed of the random shortcuts and vertex moves.
+        refine_iterations: Vertex moves the time-scored refinement scores at
+            most (:func:`planner.trajectory.refine.refine`; 0: none, faster to
+            compute, slower to run).
 
     Returns:
         A new result with ``cycle_time_s``, ``trajectory`` and per arm
         ``limits`` and ``trajectory`` (a failed result gets the limits only).
 
     Raises:
-        PlannerError: An unknown timing or a bad rate.
+        PlannerError: An unknown timing, a bad rate or a negative number of iterations.
         ScenarioError: Bad limits (see :func:`arm_limits`).
     """
     if timing not in TIMINGS:
         raise PlannerError(f"unknown timing {timing!r}; valid: {', '.join(TIMINGS)}")
     if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
         raise PlannerError(f"rate must be a positive number of samples per second, got {rate!r}")
+    if not (isinstance(refine_iterations, int) and refine_iterations >= 0):
+        raise PlannerError(f"refine_iterations must be a whole number >= 0, "
+                           f"got {refine_iterations!r}")
     scn = result.scenario
     limits = [arm_limits(scn, i, a.spec, ca.robot)
               for i, (a, ca) in enumerate(zip(result.arms, cell.arms, strict=True))]
@@ -111,8 +132,8 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
         sampled = lockstep_timing(rows, vel, acc, rate)
         figures["smoothed_length_rad"] = figures["composite_length_rad"]
     else:
-        short = tighten(space, shortcut(space, rows, seed=seed), vel)
-        sampled, extra = optimal_timing(space, short, vel, acc, rate)
+        short, sampled, extra = _smooth_and_time(space, rows, vel, acc, rate, seed,
+                                                 refine_iterations)
         figures.update(extra)
         figures["smoothed_length_rad"] = composite_length(short)
         figures["vertices"] = int(len(short))
@@ -127,7 +148,8 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
 
 
 def solo_trajectories(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,
-                      seed: int = 0) -> list[Sampled]:
+                      seed: int = 0,
+                      refine_iterations: int = REFINE_ITERATIONS) -> list[Sampled]:
     """Per arm, its own time-optimal trajectory with the other arms absent.
 
     The arm's phase-1 path (``uncoordinated``: planned alone, certified
@@ -140,20 +162,43 @@ def solo_trajectories(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_R
         lim = arm_limits(scn, i, a.spec, ca.robot)
         space = CompositeSpace(cell, scn.planner.clearance, max_depth=scn.planner.max_depth,
                                arms=[i])
-        short = tighten(space, shortcut(space, np.asarray(a.uncoordinated.q, dtype=float),
-                                        seed=seed), lim.velocity)
-        out.append(optimal_timing(space, short, lim.velocity, lim.acceleration, rate)[0])
+        out.append(_smooth_and_time(space, np.asarray(a.uncoordinated.q, dtype=float),
+                                    lim.velocity, lim.acceleration, rate, seed,
+                                    refine_iterations)[1])
     return out
 
 
+def _smooth_and_time(space: CompositeSpace, rows: np.ndarray, vel: np.ndarray,
+                     acc: np.ndarray, rate: float, seed: int,
+                     iterations: int = REFINE_ITERATIONS) -> tuple[np.ndarray, Sampled, dict]:
+    """Shortcuts, tightening, time-scored refinement, then the certified timing.
+
+    Returns:
+        The smoothed polyline, its sampled trajectory and the figures of its timing.
+    """
+    short = tighten(space, shortcut(space, rows, seed=seed), vel)
+    ref = refine(space, short, vel, acc, rate, seed=seed, iterations=iterations,
+                 max_length=composite_length(rows), bounds=(space.lower, space.upper))
+    sampled, extra = optimal_timing(space, ref.q, vel, acc, rate, share=ref.share)
+    if ref.moves and extra["halvings"] and sampled.duration > ref.start_score:
+        # the certificate of the samples undid the gain: the path as it was, if faster
+        plain, plain_extra = optimal_timing(space, short, vel, acc, rate)
+        if plain.duration < sampled.duration:
+            return drop_repeats(short), plain, plain_extra | {"refine_moves": 0}
+    return ref.q, sampled, extra | {"refine_moves": ref.moves,
+                                    "refine_score_s": ref.score,
+                                    "refine_start_score_s": ref.start_score}
+
+
 def solo_cycle_times(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,
-                     seed: int = 0) -> list[float]:
+                     seed: int = 0, refine_iterations: int = REFINE_ITERATIONS) -> list[float]:
     """Per arm, the duration [s] of :func:`solo_trajectories`.
 
     The slowest of these is the physical limit of any coordinated plan of the
     cell (``coordination_overhead`` = cycle time over it).
     """
-    return [s.duration for s in solo_trajectories(result, cell, rate=rate, seed=seed)]
+    return [s.duration for s in solo_trajectories(result, cell, rate=rate, seed=seed,
+                                                  refine_iterations=refine_iterations)]
 
 
 def _arm_trajectory(s: Sampled, sl: slice) -> ArmTrajectory:

@@ -24,8 +24,9 @@ import numpy as np
 
 from planner.coordination.cell import Cell
 from planner.coordination.prioritised import motions_free
-from planner.cspace import check_motions
+from planner.cspace import check_motions, node_margins
 from planner.results import lockstep_rows
+from planner.world import bodies_distances
 
 __all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut", "tighten"]
 
@@ -52,6 +53,9 @@ class CompositeSpace:
         edges = np.concatenate([[0], np.cumsum(sizes)])
         self.slices = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
         self.dim = int(edges[-1])
+        #: Joint position limits of the composite vector (dim,) [rad].
+        self.lower = np.concatenate([cell.arms[a].robot.lower for a in self.arms])
+        self.upper = np.concatenate([cell.arms[a].robot.upper for a in self.arms])
 
     def stack(self, rows: Sequence[np.ndarray]) -> np.ndarray:
         """Composite rows (T, dim) from the arms' tick rows (lockstep-padded at the goals)."""
@@ -61,6 +65,25 @@ class CompositeSpace:
         """Per arm, its columns of composite rows."""
         q = np.atleast_2d(q)
         return [q[:, s] for s in self.slices]
+
+    def clear_at(self, q: np.ndarray) -> bool:
+        """Whether every composite configuration of ``q`` (N, dim) keeps the clearance.
+
+        A point check (every arm against the obstacles and itself, every arm
+        pair), necessary for the segments through these points to be certified
+        and much cheaper than :meth:`certify`: a quick way to reject them.
+        """
+        q = np.atleast_2d(q)
+        arms = [self.cell.arms[a] for a in self.arms]
+        parts = self.split(q)
+        for arm, x in zip(arms, parts, strict=True):
+            if np.any(node_margins(arm.bodies, x, self.cell.obstacles, self.clearance) < 0):
+                return False
+        for i, j in itertools.combinations(range(len(arms)), 2):
+            if np.any(bodies_distances(arms[i].bodies, parts[i], arms[j].bodies, parts[j])
+                      < self.clearance):
+                return False
+        return True
 
     def certify(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """Which straight composite segments ``q0[e] -> q1[e]`` are certified clear, (E,).

@@ -49,6 +49,7 @@ __all__ = [
     "lockstep_timing",
     "optimal_timing",
     "rest_to_rest_time",
+    "timed_duration",
 ]
 
 #: Share of the joint limits the timing plans with [-].
@@ -127,7 +128,7 @@ class BlendedPath:
         for k in range(len(seg)):
             start = q[k] + units[k] * d[k]
             length = lengths[k] - d[k] - d[k + 1]
-            if length > 0:
+            if length > 1e-9 * lengths[k]:  # not a rounding leftover of blends that meet
                 pieces.append(("line", start, units[k], length))
                 owners.append((k, k + 1))
             if k + 1 < len(q) - 1 and d[k + 1] > 0:
@@ -173,9 +174,10 @@ class BlendedPath:
                     out[m] = 2 * (a - 2 * c + b) / (2 * d) ** 2
         return out[0] if scalar else out
 
-    def gridpoints(self) -> np.ndarray:
+    def gridpoints(self, per_line: int = GRID_PER_LINE,
+                   per_blend: int = GRID_PER_BLEND) -> np.ndarray:
         """TOPP-RA grid: every piece's ends and points inside (per line, per blend)."""
-        pts = [np.linspace(a, b, (GRID_PER_LINE if p[0] == "line" else GRID_PER_BLEND) + 1)[:-1]
+        pts = [np.linspace(a, b, (per_line if p[0] == "line" else per_blend) + 1)[:-1]
                for a, b, p in zip(self.breaks[:-1], self.breaks[1:], self.pieces, strict=True)]
         return np.unique(np.concatenate(pts + [self.breaks[-1:]]))
 
@@ -198,8 +200,12 @@ def _toppra_path(path: BlendedPath) -> object:
     return _Path()
 
 
-def _time_piece(path: BlendedPath, vel: np.ndarray, acc: np.ndarray) -> object:
-    """TOPP-RA on one rest-to-rest path: a trajectory with ``duration`` and ``(t, order)``."""
+def _time_piece(path: BlendedPath, vel: np.ndarray, acc: np.ndarray,
+                grid: tuple[int, int] = (GRID_PER_LINE, GRID_PER_BLEND)) -> object:
+    """TOPP-RA on one rest-to-rest path: a trajectory with ``duration`` and ``(t, order)``.
+
+    ``grid`` is the TOPP-RA grid points per line and per blend.
+    """
     import logging
 
     import toppra
@@ -209,7 +215,8 @@ def _time_piece(path: BlendedPath, vel: np.ndarray, acc: np.ndarray) -> object:
         toppra.constraint.JointVelocityConstraint(np.stack([-vel, vel], axis=1)),
         toppra.constraint.JointAccelerationConstraint(np.stack([-acc, acc], axis=1)),
     ]
-    algo = toppra.algorithm.TOPPRA(constraints, _toppra_path(path), gridpoints=path.gridpoints(),
+    algo = toppra.algorithm.TOPPRA(constraints, _toppra_path(path),
+                                   gridpoints=path.gridpoints(*grid),
                                    parametrizer="ParametrizeConstAccel")
     traj = algo.compute_trajectory(0.0, 0.0)
     if traj is None:
@@ -273,7 +280,8 @@ def _sample(pieces: Sequence[tuple[BlendedPath, object]], rate: float) -> tuple[
 
 
 def optimal_timing(space: CompositeSpace | None, q: np.ndarray, vel: np.ndarray,
-                   acc: np.ndarray, rate: float) -> tuple[Sampled, dict]:
+                   acc: np.ndarray, rate: float,
+                   share: np.ndarray | None = None) -> tuple[Sampled, dict]:
     """Round the corners, time with TOPP-RA, sample, and certify the samples' chords.
 
     Args:
@@ -284,20 +292,32 @@ def optimal_timing(space: CompositeSpace | None, q: np.ndarray, vel: np.ndarray,
         vel: Velocity limits (dim,) [rad/s].
         acc: Acceleration limits (dim,) [rad/s^2].
         rate: Samples per second [Hz].
+        share: First blend size per interior vertex of ``q`` (K - 2,), as a
+            share of the room beside it (0: a stop); default
+            :data:`BLEND_SHARE` everywhere. ``q`` must then have no repeated
+            rows.
 
     Returns:
         The sampled trajectory, and figures (``stops``, ``blends``, ``halvings``).
 
     Raises:
-        PlannerError: No certified timing (not even with a stop at every corner).
+        PlannerError: No certified timing (not even with a stop at every corner),
+            or ``share`` of the wrong length.
     """
     vel, acc = LIMIT_MARGIN * np.asarray(vel, float), LIMIT_MARGIN * np.asarray(acc, float)
+    rows = len(q)
     q = drop_repeats(np.asarray(q, dtype=float))  # rows where nothing moves add nothing
+    if share is not None:
+        share = np.array(share, dtype=float)
+        if len(q) != rows or share.shape != (max(len(q) - 2, 0),):
+            raise PlannerError(f"blend shares: need one per interior vertex of a path without "
+                               f"repeated rows ({max(rows - 2, 0)}), got {share.shape}")
     if len(q) < 2:
         t = np.array([0.0])
         z = np.zeros_like(q[:1])
         return Sampled(t, q[:1].copy(), z, z.copy()), {"stops": 0, "blends": 0, "halvings": 0}
-    share = np.full(len(q) - 2, BLEND_SHARE)
+    share = np.full(len(q) - 2, BLEND_SHARE) if share is None else np.clip(share, 0.0,
+                                                                           BLEND_SHARE)
     halvings = np.zeros(len(q) - 2, dtype=int)
     # every vertex may need all its halvings, and a halving can move a failure elsewhere
     for _ in range(len(share) * (MAX_HALVINGS + 1) + 2):
@@ -334,6 +354,29 @@ def optimal_timing(space: CompositeSpace | None, q: np.ndarray, vel: np.ndarray,
             share[v] = 0.0 if halvings[v] > MAX_HALVINGS else share[v] / 2
     raise PlannerError("the timed composite path could not be certified at the sample rate "
                        f"({rate} Hz)")
+
+
+def timed_duration(q: np.ndarray, share: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                   rate: float, grid: tuple[int, int] = (GRID_PER_LINE, GRID_PER_BLEND)) -> float:
+    """Duration [s] :func:`optimal_timing` gives a blended path before its certificate.
+
+    Its pieces between stops timed by TOPP-RA on ``grid`` points per line and
+    per blend (coarser grids are faster and close: a score for optimisers),
+    plus a rest of one sample period at every stop.
+
+    Args:
+        q: Composite polyline (K, dim) [rad] without repeated rows.
+        share: Blend share per interior vertex (K - 2,) (0: a stop).
+        vel: Velocity limits (dim,) [rad/s] (the margin is applied here).
+        acc: Acceleration limits (dim,) [rad/s^2].
+        rate: Samples per second [Hz] (the length of a rest).
+        grid: TOPP-RA grid points per line and per blend.
+    """
+    vel, acc = LIMIT_MARGIN * np.asarray(vel, float), LIMIT_MARGIN * np.asarray(acc, float)
+    parts = _split_at_stops(np.asarray(q, dtype=float), np.asarray(share, dtype=float))
+    total = sum(float(_time_piece(BlendedPath(v, sh), vel, acc, grid).duration)
+                for v, sh in parts)
+    return total + (len(parts) - 1) / rate
 
 
 def rest_to_rest_time(d: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> float:
