@@ -257,6 +257,9 @@ def test_time_plan_rejects_bad_options(timed) -> None:
         time_plan(tm.plan, tm.cell, timing="fast")
     with pytest.raises(PlannerError, match="rate"):
         time_plan(tm.plan, tm.cell, rate=0)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(PlannerError, match="refine_iterations"):
+            time_plan(tm.plan, tm.cell, refine_iterations=bad)
 
 
 def test_acceleration_field(tmp_path: Path, timed) -> None:
@@ -469,6 +472,10 @@ def test_refinement_makes_the_test_cells_faster(timed) -> None:
         assert fig["refine_moves"] > 0
         assert refined.duration < plain.duration
         assert tm.result.cycle_time_s == refined.duration
+    off = time_plan(tm.plan, tm.cell, refine_iterations=0)
+    assert off.trajectory["refine_moves"] == 0 and off.cycle_time_s > tm.result.cycle_time_s
+    q = np.hstack([a.trajectory.q for a in off.arms])
+    assert space.certify(q[:-1], q[1:]).all()
 
 
 def test_refine_keeps_the_vertices_within_the_joint_limits() -> None:

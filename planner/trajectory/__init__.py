@@ -111,7 +111,8 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
         raise PlannerError(f"unknown timing {timing!r}; valid: {', '.join(TIMINGS)}")
     if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
         raise PlannerError(f"rate must be a positive number of samples per second, got {rate!r}")
-    if not (isinstance(refine_iterations, int) and refine_iterations >= 0):
+    if isinstance(refine_iterations, bool) or not (isinstance(refine_iterations, int)
+                                                   and refine_iterations >= 0):
         raise PlannerError(f"refine_iterations must be a whole number >= 0, "
                            f"got {refine_iterations!r}")
     scn = result.scenario
