@@ -32,6 +32,7 @@ samples' finite differences stay within the limits themselves.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -200,22 +201,37 @@ def _toppra_path(path: BlendedPath) -> object:
     return _Path()
 
 
+@functools.lru_cache(maxsize=16)
+def _constraints_of(vel: bytes, acc: bytes) -> list:
+    import logging
+
+    import toppra
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    v, a = np.frombuffer(vel), np.frombuffer(acc)
+    return [toppra.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
+            toppra.constraint.JointAccelerationConstraint(np.stack([-a, a], axis=1))]
+
+
+def _constraints(vel: np.ndarray, acc: np.ndarray) -> list:
+    """TOPP-RA's joint velocity and acceleration constraints, built once per pair of limits.
+
+    They hold only the limits (the path and grid come with each solve), and building them
+    costs about as much as a solve on a coarse grid.
+    """
+    return _constraints_of(np.ascontiguousarray(vel, dtype=float).tobytes(),
+                           np.ascontiguousarray(acc, dtype=float).tobytes())
+
+
 def _time_piece(path: BlendedPath, vel: np.ndarray, acc: np.ndarray,
                 grid: tuple[int, int] = (GRID_PER_LINE, GRID_PER_BLEND)) -> object:
     """TOPP-RA on one rest-to-rest path: a trajectory with ``duration`` and ``(t, order)``.
 
     ``grid`` is the TOPP-RA grid points per line and per blend.
     """
-    import logging
-
     import toppra
 
-    logging.getLogger("toppra").setLevel(logging.ERROR)
-    constraints = [
-        toppra.constraint.JointVelocityConstraint(np.stack([-vel, vel], axis=1)),
-        toppra.constraint.JointAccelerationConstraint(np.stack([-acc, acc], axis=1)),
-    ]
-    algo = toppra.algorithm.TOPPRA(constraints, _toppra_path(path),
+    algo = toppra.algorithm.TOPPRA(_constraints(vel, acc), _toppra_path(path),
                                    gridpoints=path.gridpoints(*grid),
                                    parametrizer="ParametrizeConstAccel")
     traj = algo.compute_trajectory(0.0, 0.0)
