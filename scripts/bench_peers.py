@@ -30,6 +30,11 @@ as ``coal.Box(2hx, 2hy, 0)`` with a swept-sphere radius), the pairs ssvplan
 checks (every capsule against every obstacle, the arm's self-collision pairs
 from :func:`planner.world.bodies.self_collision_pairs`, every capsule of one arm
 against every capsule of another), each at least ``planner.clearance`` apart.
+Self pairs of arms whose capsules are fitted to their meshes (UR, Panda) are judged as
+the planner judges them: where two capsules come closer than the clearance, on the
+links' hulls and then their URDF meshes (``CapsuleBodies.self_distances``); the capsule
+figure is reported beside it (``min_self_capsule_distance_mm``). OMPL plans with the
+capsules alone, which is stricter, so this only relaxes the re-check, for everybody.
 OMPL's state validity checker evaluates them with coal, through one Pinocchio
 model of all arms (``pinocchio.computeDistances``, about 25 us per state).
 
@@ -385,6 +390,12 @@ class CellModel:
         # one geometry model with every pair (the validity checker), one per kind (re-check)
         self.geom, self.gdata = self._geometry(geom, pairs)
         self.by_kind = {k: self._geometry(geom, v) for k, v in kinds.items() if v}
+        # per arm, its own self pairs (judging self pairs as the planner does: see
+        # mesh_self_distance)
+        self.self_by_arm = []
+        for i, r in enumerate(self.robots):
+            own = [(gids[i][a], gids[i][b]) for a, b in self_collision_pairs(r)]
+            self.self_by_arm.append(self._geometry(geom, own) if own else (None, None))
         self.pair_names = {k: [(geom.geometryObjects[a].name, geom.geometryObjects[b].name)
                                for a, b in v] for k, v in kinds.items()}
         self.pair_counts = {k: len(v) for k, v in kinds.items()}
@@ -439,6 +450,40 @@ class CellModel:
         """Every pair at least the clearance apart."""
         return self.min_distance(q)[0] >= self.clearance
 
+    @property
+    def refined_self(self) -> bool:
+        """Whether some arm's self pairs are judged on its meshes (fitted capsules)."""
+        return any(getattr(a.bodies, "refined", False) for a in self.cell.arms)
+
+    @property
+    def refine_below(self) -> float:
+        """Capsule self distance [m] below which those arms' meshes decide (>= clearance)."""
+        return max([self.clearance] + [a.bodies.refine_below for a in self.cell.arms
+                                       if getattr(a.bodies, "refined", False)])
+
+    def mesh_self_distance(self, q: np.ndarray) -> float:
+        """Smallest self-pair distance [m] at ``q`` as the planner judges it.
+
+        Arms with fitted capsules: capsules, then hulls, then coal on the URDF meshes
+        wherever the capsules are closer than the clearance
+        (:meth:`planner.world.bodies.CapsuleBodies.self_distances`, cross-checked with coal
+        in tests/test_self_pairs_exr.py); other arms: their capsules (coal).
+        """
+        best = math.inf
+        self.pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        for arm, qi, (g, gd) in zip(self.cell.arms, self.split(np.asarray(q, float)[None]),
+                                    self.self_by_arm, strict=True):
+            bodies = arm.bodies
+            if getattr(bodies, "refined", False):
+                bodies.refine_below = max(bodies.refine_below, self.clearance)
+                d = bodies.self_distances(qi)
+                best = min(best, float(d.min()) if d.size else math.inf)
+            elif g is not None:
+                self.pin.updateGeometryPlacements(self.model, self.data, g, gd)
+                k = self.pin.computeDistances(g, gd)
+                best = min(best, gd.distanceResults[k].min_distance)
+        return best
+
     def ssv_min_distance(self, q: np.ndarray) -> float:
         """The same minimum with the exact kernels of :mod:`planner.ssv` (cross-check)."""
         qs = self.split(np.asarray(q, dtype=float)[None])
@@ -449,7 +494,12 @@ class CellModel:
             s, rad = segs[i]
             if len(obs):
                 best = min(best, float(obs.distances(s, rad).min()))
-            d = pair_distances(s, rad, s, rad, self_collision_pairs(r))
+            bodies = self.cell.arms[i].bodies
+            if getattr(bodies, "refined", False):  # as the planner judges them
+                bodies.refine_below = max(bodies.refine_below, self.clearance)
+                d = bodies.self_distances(qs[i])
+            else:
+                d = pair_distances(s, rad, s, rad, self_collision_pairs(r))
             if d.size:
                 best = min(best, float(d.min()))
             for j in range(i + 1, len(self.robots)):
@@ -485,8 +535,13 @@ class CellModel:
         t0 = time.perf_counter()
         dense = self.densify(path, min_samples)
         best = {k: (math.inf, 0, 0) for k in self.by_kind}
+        capsule_self = math.inf
         for i, q in enumerate(dense):
             for kind, (d, k) in self.kind_distances(q).items():
+                if kind == "self":
+                    capsule_self = min(capsule_self, d)
+                    if self.refined_self and d < self.refine_below:
+                        d = self.mesh_self_distance(q)
                 if d < best[kind][0]:
                     best[kind] = (d, i, k)
         worst = min(best, key=lambda k: best[k][0])
@@ -503,6 +558,7 @@ class CellModel:
             "min_distance_mm": dmin * 1e3,
             "min_distance_ssv_mm": ssv_d * 1e3,
             "min_distance_by_kind_mm": {k: v[0] * 1e3 for k, v in best.items()},
+            "min_self_capsule_distance_mm": capsule_self * 1e3,
             "closest_pair": list(self.pair_names[worst][best_k]),
             "closest_at_fraction": best_i / max(len(dense) - 1, 1),
             "violates": bool(dmin < self.clearance - VIOLATION_TOL),
@@ -536,6 +592,7 @@ def check_trajectory(model: CellModel, t: np.ndarray, q: np.ndarray,
         "min_distance_mm": chk["min_distance_mm"],
         "min_distance_ssv_mm": chk["min_distance_ssv_mm"],
         "min_distance_by_kind_mm": chk["min_distance_by_kind_mm"],
+        "min_self_capsule_distance_mm": chk["min_self_capsule_distance_mm"],
         "closest_pair": chk["closest_pair"],
         "violates": chk["violates"],
         "check_s": chk["recheck_s"],
