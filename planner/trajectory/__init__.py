@@ -42,7 +42,7 @@ from planner.trajectory.composite import (
     tighten,
 )
 from planner.trajectory.limits import DEFAULT_TIME_TO_FULL_SPEED, JointLimits, arm_limits
-from planner.trajectory.refine import refine
+from planner.trajectory.refine import refine as _refine
 from planner.trajectory.timing import (
     LIMIT_MARGIN,
     Sampled,
@@ -178,7 +178,7 @@ def _smooth_and_time(space: CompositeSpace, rows: np.ndarray, vel: np.ndarray,
         The smoothed polyline, its sampled trajectory and the figures of its timing.
     """
     short = tighten(space, shortcut(space, rows, seed=seed), vel)
-    ref = refine(space, short, vel, acc, rate, seed=seed, iterations=iterations,
+    ref = _refine(space, short, vel, acc, rate, seed=seed, iterations=iterations,
                  max_length=composite_length(rows), bounds=(space.lower, space.upper))
     sampled, extra = optimal_timing(space, ref.q, vel, acc, rate, share=ref.share)
     if ref.moves and extra["halvings"] and sampled.duration > ref.start_score:

@@ -44,6 +44,9 @@ from planner.trajectory.timing import (
 
 __all__ = ["BLEND_CHORDS", "SCORE_GRID", "Refined", "blend_shares", "refine"]
 
+#: Vertices added, one at a time, in the middle of the slowest segment before the moves.
+INSERTS = 1
+
 #: Points along a blend whose chords are certified while refining [-].
 BLEND_CHORDS = 12
 
@@ -165,7 +168,8 @@ def refine(space: CompositeSpace, q: np.ndarray, vel: np.ndarray, acc: np.ndarra
     best = Refined(q, start_share, start_score, start_score, 0, 0)
     if iterations <= 0:
         return best
-    q = _longest_split(q, vel)
+    for _ in range(INSERTS):
+        q = _longest_split(q, vel)
     share = blend_shares(space, q)
     score = timed_duration(q, share, vel, acc, rate, SCORE_GRID)
     rng = np.random.default_rng(seed)
