@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
+from planner.cspace.build import analytic
 from planner.cspace.lazy import LazyCspace, lazy_available
 from planner.errors import ScenarioError
 from planner.world import ArmBodies, Obstacles, arm_bodies, bodies_distances
@@ -252,9 +253,11 @@ def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
 
     A goal position must lie inside the grid and be reachable (IK from the
     start configuration, then from pseudo-random seeds), and at least one of
-    the :data:`GOAL_SEEDS` IK solutions tried must be free of obstacles and of
-    the arm itself; a goal given in joints must be collision-free. Every two
-    arms must have goal configurations (among those found) that are apart.
+    the IK solutions tried (the start's and every closed-form branch for arms
+    that have one and a fixed orientation, else :data:`GOAL_SEEDS` seeded
+    ones) must be free of obstacles and of the arm itself; a goal given in
+    joints must be collision-free. Every two arms must have goal
+    configurations (among those found) that are apart.
     The configuration the plan uses is solved again after the Cspace exists,
     seeded on the Cspace's own IK branch (:func:`_goal_by_ik`), and checked
     again then.
@@ -295,8 +298,13 @@ def _check_goals(scn: Scenario, robots: list[Robot], bodies: list[ArmBodies],
 
 
 #: IK solutions tried per goal position before any Cspace exists (seeded from the start,
-#: then from pseudo-random seeds inside the limits).
+#: then from pseudo-random seeds inside the limits), for arms without a closed-form IK or
+#: with a free orientation; the others try the start's solution and every branch.
 GOAL_SEEDS = 12
+
+#: Position error [m] (and rotation-matrix entry error [-]) a closed-form goal solution may
+#: have: it is exact up to rounding, so this only guards against a frame mismatch.
+GOAL_REACH_TOL = 1e-6
 
 
 def _free_goal_solutions(scn: Scenario, fld: str, spec: RobotSpec, robot: Robot,
@@ -307,12 +315,24 @@ def _free_goal_solutions(scn: Scenario, fld: str, spec: RobotSpec, robot: Robot,
     Raises:
         ScenarioError: Every solution found collides with an obstacle or the arm.
     """
-    rng = np.random.default_rng(7)
     found = [first]
-    for seed in rng.uniform(robot.lower, robot.upper, size=(GOAL_SEEDS - 1, robot.nq)):
-        res = robot.ik(gpos, rotation=rotation, seed=seed, restarts=0)
-        if res.success and min(np.abs(res.q - q).max() for q in found) > 1e-6:
-            found.append(res.q)
+    solver = analytic(robot) if rotation is not None else None
+    if solver is not None:  # every branch at once, in closed form (cross-checked with FK)
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = rotation, gpos
+        br = solver.branches(pose)
+        qs = br.q[0][br.valid[0]]
+        if len(qs):
+            rot, pos = robot.chain.frame_poses(qs, robot.ee_joint, robot.ee_placement)
+            qs = qs[(np.linalg.norm(pos - gpos, axis=1) <= GOAL_REACH_TOL)
+                    & (np.abs(rot - rotation).max(axis=(1, 2)) <= GOAL_REACH_TOL)]
+        found += [q for q in qs if np.abs(q - first).max() > 1e-6]
+    else:
+        rng = np.random.default_rng(7)
+        for seed in rng.uniform(robot.lower, robot.upper, size=(GOAL_SEEDS - 1, robot.nq)):
+            res = robot.ik(gpos, rotation=rotation, seed=seed, restarts=0)
+            if res.success and min(np.abs(res.q - q).max() for q in found) > 1e-6:
+                found.append(res.q)
     qs = np.array(found)
     m = node_margins(bodies, qs, obstacles, scn.planner.clearance)
     free = qs[m.min(axis=1) >= 0]
