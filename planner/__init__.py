@@ -15,6 +15,8 @@ Typical use::
     timed = planner.time_plan(result, cell)     # the trajectory: cycle_time_s, per arm
     print(planner.table_ii([result]))
     timed.to_json()
+    table = planner.sweep("example1", ["robot.R2.base_xyz[1]=linspace(1.3, 1.6, 4)"],
+                          out="out/sweep")  # many variants on Ray: planner.sweep
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ _EXPORTS = {
     "PlanResult": "planner.results",
     "table_ii": "planner.results",
     "time_plan": "planner.trajectory",
+    "sweep": "planner.sweeps",
     "Capsule": "planner.ssv",
     "Rectangle": "planner.ssv",
     "Sphere": "planner.ssv",
@@ -75,6 +78,7 @@ __all__ = [
     "load_scenario",
     "plan",
     "prepare_cell",
+    "sweep",
     "table_ii",
     "time_plan",
 ]
@@ -93,4 +97,3 @@ def __getattr__(name: str) -> Any:
 def __dir__() -> list[str]:
     """The public names, for completion."""
     return sorted(set(globals()) | set(_EXPORTS))
-

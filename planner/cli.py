@@ -135,18 +135,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _figures(results: list, od: object) -> None:
-    from planner.output.figures import figure_names, write_figures
-    from planner.output.joint_plot import write_joint_plot
-    from planner.output.viewer import write_html
+    from planner.output.result_figures import write_result_figures
 
-    data = results[0].to_json()
-    for name in figure_names([r["name"] for r in data["robots"]]):
-        od.path(f"figures/{name}")
-    for path in write_figures(data, od.root / "figures"):
-        od.wrote(path)
-    if data.get("cycle_time_s") is not None:
-        od.wrote(write_joint_plot(data, od.path("figures/joints.png")))
-    od.wrote(write_html(data, od.path("view.html")))
+    write_result_figures(results[0].to_json(), od)
 
 
 class _RunState:
@@ -186,6 +177,74 @@ def _cmd_export(args: argparse.Namespace, rest: list[str]) -> int:
     from planner.output.export import export_main
 
     return export_main(rest)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+class _SweepKept:
+    """The variant files a sweep has written so far, for the line printed on an interrupt.
+
+    Listed from the folder when asked, so a file renamed into place an instant
+    before the interrupt counts too (every file there is complete: atomic writes).
+    """
+
+    def __init__(self, root: object) -> None:
+        import time
+
+        self.root = root
+        self._since = time.time_ns() - 1_000_000_000  # [ns], with slack for coarse mtimes
+
+    @property
+    def written(self) -> list:
+        """The record files written since the sweep started, complete ones only."""
+        out = []
+        try:
+            for p in sorted(self.root.glob("*.json")):
+                if not p.name.startswith(".") and p.stat().st_mtime_ns >= self._since:
+                    out.append(p)
+        except OSError:  # the folder, or a file, went away meanwhile
+            pass
+        return out
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from planner.progress import Progress
+    from planner.sweeps import sweep
+
+    progress = Progress(enabled=not args.quiet)
+    _RUN.out = _SweepKept(Path(args.out).expanduser().absolute() / "variants")
+    table = sweep(args.scenario, args.vary, out=args.out, address=args.address,
+                  jobs=args.jobs, engine=args.engine, algorithm=args.algorithm,
+                  coordination=args.coordination, timing=args.timing, rate=args.rate,
+                  cache=False if args.no_cache else args.cache, retries=args.retries,
+                  figures=not args.no_figures, progress=progress)
+    counts = table.counts()
+    print(f"{len(table)} variants ({table.computed} planned, {table.skipped} done before): "
+          + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+    best = next((r for r in table if r["variant"] == table.best), None)
+    if best is not None:
+        vals = ", ".join(f"{f}={best[f]}" for f in table.fields)
+        print(f"best: variant {best['variant']} ({vals}): cycle time "
+              f"{best['cycle_time_s']:.3f} s, {best['method']}")
+    else:
+        print("best: no variant was coordinated")
+    print("wrote " + ", ".join(str(p) for p in table.files))
+    lost = sum(n for s, n in counts.items() if s == "lost") + sum(
+        1 for r in table if str(r.get("error") or "").startswith("internal error"))
+    if lost:
+        print(f"ssvplan: {lost} variants did not complete (lost or internal error); "
+              "run the same sweep again to retry them", file=sys.stderr)
+    return 1 if lost else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -234,6 +293,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--verbose", action="store_true", help="log each replanning episode")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("sweep", help="plan many variants of a scenario (on Ray) and "
+                       "tabulate them: sweep.csv, sweep.png, best/")
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="a shipped name, a scenario TOML, or a sweep file ([[vary]] tables)")
+    p.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC",
+                   help="a field (robot.R2.base_xyz, robot.R2.base_rpy[2], "
+                   "obstacle.block.center, grid.resolution, robot.R1.arm, ...) and its values: "
+                   "[v1, v2, ...], linspace(a, b, n), arange(a, b, step), or grid(c0, c1, c2) "
+                   "for a vector; several --vary make the product")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="sweep folder: variants/, sweep.csv, sweep.png, best/ (a rerun resumes)")
+    p.add_argument("--address", metavar="ADDR", default=None,
+                   help="join this Ray cluster (default: start a local Ray instance)")
+    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="CPUs of the local Ray instance (default: all)")
+    p.add_argument("--engine", choices=["ray", "serial"], default="ray",
+                   help="ray (default) or serial: one variant after another in this process")
+    p.add_argument("--retries", type=int, default=3, metavar="N",
+                   help="reruns of a variant whose worker dies (default 3)")
+    p.add_argument("--algorithm", choices=["lpa", "astar"], default="lpa",
+                   help="phase-2 replanning (default lpa)")
+    p.add_argument("--coordination", choices=["paper", "schedule", "prioritised", "auto"],
+                   default="auto", help="coordination method of every variant (default auto: "
+                   "coordination in time; varying planner.coordination overrides it)")
+    p.add_argument("--timing", choices=["optimal", "lockstep"], default="optimal",
+                   help="how each trajectory is timed (default optimal)")
+    p.add_argument("--rate", type=_positive_rate, default=250.0, metavar="HZ",
+                   help="sample rate of the trajectories [Hz] (default 250)")
+    p.add_argument("--cache", metavar="DIR", help="Cspace cache folder (default DIR/cache)")
+    p.add_argument("--no-cache", action="store_true", help="always rebuild the Cspaces")
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip the best variant's figures and view")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("schema", help="print the JSON Schema of the result files "
                        "(planner.result/1)")
     p.add_argument("--out", metavar="FILE", help="write the schema to FILE instead")

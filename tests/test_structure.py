@@ -55,6 +55,7 @@ LAYERS = (
     ("planner.coordination",),
     ("planner.trajectory",),
     ("planner.output",),
+    ("planner.sweeps",),
     ("planner.cli", "planner.__main__", "planner"),
 )
 

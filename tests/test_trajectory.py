@@ -303,6 +303,16 @@ def test_tighten_keeps_the_certificate_and_the_ends(timed) -> None:
     assert travel_time(tight, vel) <= travel_time(short, vel)
 
 
+def off_polyline(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Distance of each point of p from the polyline q (its nearest segment)."""
+    d = np.full(len(p), np.inf)
+    for a, b in zip(q[:-1], q[1:], strict=True):
+        ab = b - a
+        t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
+        d = np.minimum(d, np.linalg.norm(p - (a + t[:, None] * ab), axis=1))
+    return d
+
+
 def test_blends_that_fail_late_still_become_stops() -> None:
     """A blend whose chords start failing only after another blend was halved still gets all
     its halvings and then a stop (a certifier that rejects chords leaving the polyline near
@@ -310,20 +320,12 @@ def test_blends_that_fail_late_still_become_stops() -> None:
     rng = np.random.default_rng(3)
     q = np.cumsum(rng.normal(size=(6, 3)), axis=0)
 
-    def off_polyline(p):
-        d = np.full(len(p), np.inf)
-        for a, b in zip(q[:-1], q[1:], strict=True):
-            ab = b - a
-            s = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
-            d = np.minimum(d, np.linalg.norm(p - (a + s[:, None] * ab), axis=1))
-        return d
-
     class Late:
         calls = 0
 
         def certify(self, q0, q1):
             Late.calls += 1
-            dev = np.max([off_polyline(q0 + w * (q1 - q0)) for w in np.linspace(0, 1, 5)],
+            dev = np.max([off_polyline(q, q0 + w * (q1 - q0)) for w in np.linspace(0, 1, 5)],
                          axis=0)
             mid = 0.5 * (q0 + q1)
             bad = (np.linalg.norm(mid - q[2], axis=1) < 1.0) & (dev > 1e-3)
@@ -429,18 +431,10 @@ def test_blend_shares_that_fail_are_halved_to_stops() -> None:
     q, _, _ = ball_detour()
     assert np.all(blend_shares(BallSpace([9.0, 9.0, 9.0], 0.1), q) == BLEND_SHARE)
 
-    def off_polyline(p):
-        d = np.full(len(p), np.inf)
-        for a, b in zip(q[:-1], q[1:], strict=True):
-            ab = b - a
-            t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
-            d = np.minimum(d, np.linalg.norm(p - (a + t[:, None] * ab), axis=1))
-        return d
-
     class Corner:
         def certify(self, q0, q1):
             mid = 0.5 * (q0 + q1)
-            return ~((np.linalg.norm(mid - q[2], axis=1) < 0.3) & (off_polyline(mid) > 1e-12))
+            return ~((np.linalg.norm(mid - q[2], axis=1) < 0.3) & (off_polyline(q, mid) > 1e-12))
 
     share = blend_shares(Corner(), q)
     assert share[0] == BLEND_SHARE and share[1] == 0.0

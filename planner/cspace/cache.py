@@ -29,6 +29,7 @@ them may change the kinematics, distances or floating-point results.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib
@@ -223,23 +224,32 @@ class CspaceCache:
             rotation = robot.ee_pose(start_q)[:3, :3]  # what build_cspace would use
         key = cspace_key(robot, grid, obstacles, start_q, options, rotation)
         path = self.path(key)
-        if path.is_file():
+        with self.entry_lock(key):
+            if path.is_file():
+                try:
+                    with np.load(path, allow_pickle=False) as z:
+                        arrays = {k: z[k] for k in z.files}
+                    cs = cspace_from_arrays(robot, grid, options, start_q, rotation, arrays)
+                    self.hits += 1
+                    return cs
+                except Exception:  # noqa: BLE001 - any unreadable entry is rebuilt
+                    path.unlink(missing_ok=True)
+            cs = build_cspace(robot, grid, obstacles, start_q, options=options,
+                              rotation=rotation, progress=progress)
+            self.misses += 1
             try:
-                with np.load(path, allow_pickle=False) as z:
-                    arrays = {k: z[k] for k in z.files}
-                cs = cspace_from_arrays(robot, grid, options, start_q, rotation, arrays)
-                self.hits += 1
-                return cs
-            except Exception:  # noqa: BLE001 - any unreadable entry is rebuilt
-                path.unlink(missing_ok=True)
-        cs = build_cspace(robot, grid, obstacles, start_q, options=options, rotation=rotation,
-                          progress=progress)
-        self.misses += 1
-        try:
-            self._store(path, cs)
-        except OSError as exc:
-            print(f"ssvplan: warning: Cspace cache not written ({exc})", file=sys.stderr)
-        return cs
+                self._store(path, cs)
+            except OSError as exc:
+                print(f"ssvplan: warning: Cspace cache not written ({exc})", file=sys.stderr)
+            return cs
+
+    def entry_lock(self, key: str) -> contextlib.AbstractContextManager:
+        """Held while one entry is looked up and, if missing, built and stored.
+
+        None here (one process); :class:`planner.sweeps.locked_cache.LockedCspaceCache`
+        makes it a lock between the processes that share the folder.
+        """
+        return contextlib.nullcontext()
 
     def _store(self, path: Path, cs: ArmCspace) -> None:
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:

@@ -1,0 +1,75 @@
+"""The Cspace disk cache shared by the workers of one machine: each entry built once.
+
+:class:`LockedCspaceCache` is a :class:`planner.cspace.cache.CspaceCache`
+whose look-up-or-build of one key runs under an exclusive ``fcntl.flock`` on
+``cspace-KEY.lock`` in the cache folder. Two workers that need the same arm's
+Cspace at the same moment therefore do not both build it: the second waits,
+then reads the entry the first stored. The lock is the kernel's, so it is
+released when its holder's process dies (a killed worker never leaves a
+stale lock), and it serialises only builders of the same key.
+
+It also records, per call, whether the entry was read or built, so a worker
+can report which arms' Cspaces it built.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from planner.cspace.cache import CspaceCache
+from planner.cspace.graph import ArmCspace
+
+__all__ = ["LockedCspaceCache"]
+
+
+class LockedCspaceCache(CspaceCache):
+    """A Cspace cache whose entries are built by one process at a time per key.
+
+    Args:
+        folder: The cache folder (created if missing).
+
+    Attributes:
+        events: One entry per :meth:`get_or_build` call, in call order:
+            ``"hit"`` (read from the folder) or ``"miss"`` (built and stored).
+    """
+
+    def __init__(self, folder: Path) -> None:
+        """Use ``folder``."""
+        super().__init__(Path(folder))
+        self.events: list[str] = []
+
+    def lock_path(self, key: str) -> Path:
+        """The lock file of an entry."""
+        return self.folder / f"cspace-{key}.lock"
+
+    @contextlib.contextmanager
+    def entry_lock(self, key: str) -> Iterator[None]:
+        """An exclusive ``flock`` on the entry's lock file while it is read or built.
+
+        Without a lock file (a read-only folder) it holds nothing: the plan never
+        depends on the cache.
+        """
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.lock_path(key), os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError:
+            fd = None
+        try:
+            if fd is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            if fd is not None:
+                os.close(fd)  # closing the descriptor releases the lock
+
+    def get_or_build(self, *args: Any, **kwargs: Any) -> ArmCspace:
+        """:meth:`CspaceCache.get_or_build`, recording whether it read or built."""
+        hits = self.hits
+        cs = super().get_or_build(*args, **kwargs)
+        self.events.append("hit" if self.hits > hits else "miss")
+        return cs
