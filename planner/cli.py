@@ -81,6 +81,21 @@ def _positive_rate(text: str) -> float:
     return v
 
 
+def _whole_number(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    return v
+
+
+def _refine_default() -> int:
+    """The refinement's default number of moves (kept in sync with planner.trajectory)."""
+    return 300
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -109,7 +124,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.timing != "none":
             from planner.trajectory import time_plan
 
-            results = [time_plan(r, cell, timing=args.timing, rate=args.rate) for r in results]
+            results = [time_plan(r, cell, timing=args.timing, rate=args.rate,
+                                 refine_iterations=args.refine_iterations) for r in results]
     finally:
         progress.close()
     text = table_ii(results)
@@ -226,6 +242,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     table = sweep(args.scenario, args.vary, out=args.out, address=args.address,
                   jobs=args.jobs, engine=args.engine, algorithm=args.algorithm,
                   coordination=args.coordination, timing=args.timing, rate=args.rate,
+                  refine_iterations=args.refine_iterations,
                   cache=False if args.no_cache else args.cache, retries=args.retries,
                   figures=not args.no_figures, progress=progress)
     counts = table.counts()
@@ -284,6 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "slowest; none: no trajectory")
     p.add_argument("--rate", type=_positive_rate, default=250.0, metavar="HZ",
                    help="sample rate of the trajectory [Hz] (default 250)")
+    p.add_argument("--refine-iterations", type=_whole_number, default=_refine_default(),
+                   metavar="N", help="vertex moves of the time-scored refinement of the "
+                   "trajectory (default %(default)s; 0: none, faster to plan, slower to run)")
     p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
                    "figures and view.html here")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and HTML view")
@@ -321,6 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how each trajectory is timed (default optimal)")
     p.add_argument("--rate", type=_positive_rate, default=250.0, metavar="HZ",
                    help="sample rate of the trajectories [Hz] (default 250)")
+    p.add_argument("--refine-iterations", type=_whole_number, default=None, metavar="N",
+                   help="vertex moves of each trajectory's time-scored refinement "
+                   f"(default {_refine_default()}; 0: none, faster to plan, slower to run)")
     p.add_argument("--cache", metavar="DIR", help="Cspace cache folder (default DIR/cache)")
     p.add_argument("--no-cache", action="store_true", help="always rebuild the Cspaces")
     p.add_argument("--no-figures", action="store_true",

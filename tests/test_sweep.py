@@ -402,3 +402,21 @@ def test_ctrl_c_on_the_command_line_keeps_complete_files_only(tmp_path) -> None:
     assert done.returncode == 0, done.stderr
     assert f"6 variants ({6 - len(first)} planned, {len(first)} done before)" in done.stdout
     assert len((out / "sweep.csv").read_text().splitlines()) == 7
+
+
+def test_refine_iterations_is_an_option_that_keeps_default_ids() -> None:
+    """The default leaves the options' JSON (and so every variant id) as it was; another
+    value changes the ids; a bad value is refused."""
+    from planner.trajectory import REFINE_ITERATIONS
+
+    assert "refine_iterations" not in SweepOptions().to_json()
+    assert SweepOptions(refine_iterations=REFINE_ITERATIONS).to_json() == SweepOptions().to_json()
+    assert SweepOptions(refine_iterations=0).to_json()["refine_iterations"] == 0
+    base = load_base(SMALL)
+    vary = (as_vary(VARY_Y),)
+    ids = [v.id for v in build_variants(base, vary, SweepOptions())]
+    other = [v.id for v in build_variants(base, vary, SweepOptions(refine_iterations=0))]
+    assert not set(ids) & set(other)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(PlannerError, match="refine_iterations"):
+            SweepOptions(refine_iterations=bad)

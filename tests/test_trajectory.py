@@ -484,3 +484,22 @@ def test_refine_keeps_the_vertices_within_the_joint_limits() -> None:
     assert np.any(free.q < lo) or np.any(free.q > hi)
     boxed = refine(space, q, vel, acc, 250.0, seed=1, bounds=(lo, hi))
     assert np.all(boxed.q >= lo) and np.all(boxed.q <= hi) and boxed.moves > 0
+
+
+def test_cli_refine_iterations(tmp_path: Path, capsys) -> None:
+    """``ssvplan run --refine-iterations 0`` skips the moves (and the result says so); a
+    negative count is a usage error; the help's default is the library's."""
+    from planner.cli import _refine_default, build_parser, main
+    from planner.trajectory import REFINE_ITERATIONS
+
+    assert _refine_default() == REFINE_ITERATIONS
+    scn = SCENARIOS / "cross_wait.toml"
+    out = tmp_path / "run"
+    assert main(["run", str(scn), "--refine-iterations", "0", "--no-figures", "--quiet",
+                 "--no-cache", "--out", str(out)]) == 0
+    doc = json.loads((out / "result-lpa.json").read_text())
+    assert doc["trajectory"]["refine_moves"] == 0
+    with pytest.raises(SystemExit) as err:
+        build_parser().parse_args(["run", str(scn), "--refine-iterations", "-1"])
+    assert err.value.code == 2
+    assert "whole number" in capsys.readouterr().err

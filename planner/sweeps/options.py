@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from planner.errors import PlannerError
+from planner.trajectory import REFINE_ITERATIONS
 
 __all__ = ["SweepOptions"]
 
@@ -24,12 +25,16 @@ class SweepOptions:
             variant's ``[planner] coordination`` (used when that field is varied).
         timing: How the trajectory is timed, ``"optimal"`` or ``"lockstep"``.
         rate: Trajectory sample rate [Hz].
+        refine_iterations: Vertex moves of the trajectory's time-scored
+            refinement (:func:`planner.time_plan`; 0: none, faster to plan,
+            slower to run).
     """
 
     algorithm: str = "lpa"
     coordination: str | None = "auto"
     timing: str = "optimal"
     rate: float = 250.0
+    refine_iterations: int = REFINE_ITERATIONS
 
     def __post_init__(self) -> None:
         """Check every option against its valid values."""
@@ -45,7 +50,17 @@ class SweepOptions:
                 or rate == float("inf"):
             raise PlannerError(f"sweep rate must be a positive number of samples per second "
                                f"[Hz], got {rate!r}")
+        n = self.refine_iterations
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise PlannerError(f"sweep refine_iterations must be a whole number >= 0, got {n!r}")
 
     def to_json(self) -> dict:
-        """The options as JSON (part of every variant's id)."""
-        return asdict(self) | {"rate": float(self.rate)}
+        """The options as JSON (part of every variant's id).
+
+        ``refine_iterations`` appears only when it is not the default, so the
+        variants of sweeps started before it existed keep their ids.
+        """
+        out = asdict(self) | {"rate": float(self.rate)}
+        if self.refine_iterations == REFINE_ITERATIONS:
+            del out["refine_iterations"]
+        return out

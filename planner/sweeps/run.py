@@ -49,6 +49,7 @@ def sweep(
     coordination: str | None = "auto",
     timing: str = "optimal",
     rate: float = 250.0,
+    refine_iterations: int | None = None,
     cache: str | Path | bool | None = None,
     retries: int = 3,
     figures: bool = True,
@@ -73,6 +74,9 @@ def sweep(
             varied, the variant's value is used.
         timing: ``"optimal"`` or ``"lockstep"``.
         rate: Trajectory sample rate [Hz].
+        refine_iterations: Vertex moves of each trajectory's time-scored
+            refinement (default :data:`planner.trajectory.REFINE_ITERATIONS`;
+            0 skips it, which is faster to plan but slower to run).
         cache: Cspace cache folder; None for ``out/cache``, False for none.
         retries: Times Ray reruns a variant whose worker died.
         figures: Write the best variant's figures and view.
@@ -98,8 +102,9 @@ def sweep(
     base = load_base(ref)
     if any(v.field.table == "planner" and v.field.key == "coordination" for v in varies):
         coordination = None
+    extra = {} if refine_iterations is None else {"refine_iterations": refine_iterations}
     options = SweepOptions(algorithm=algorithm, coordination=coordination, timing=timing,
-                           rate=rate)
+                           rate=rate, **extra)
     variants = build_variants(base, tuple(varies), options)
     runner = RayEngine(address, jobs, retries) if engine == "ray" else SerialEngine()
     if cache is True or cache is None:

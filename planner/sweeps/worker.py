@@ -148,7 +148,8 @@ def run_variant(task: VariantTask) -> VariantOutcome:
         scn = Scenario.from_dict(task.data, task.source, Path(task.base_dir))
         cell = prepare_cell(scn, cache=cache)
         result = plan(scn, opts.algorithm, cell=cell, coordination=opts.coordination)
-        result = time_plan(result, cell, timing=opts.timing, rate=opts.rate)
+        result = time_plan(result, cell, timing=opts.timing, rate=opts.rate,
+                           refine_iterations=opts.refine_iterations)
         row["planning_time_s"] = time.perf_counter() - t0
         clear = min_clearance(result, cell)
         row.update({
