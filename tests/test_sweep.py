@@ -138,7 +138,10 @@ def _check_against_oracle(table: SweepTable, oracle: dict, out: Path) -> None:
 
 
 def _no_temporary_files(root: Path) -> None:
-    left = [p for p in root.rglob("*") if p.name.endswith(".tmp") or ".tmp." in p.name]
+    """No half-written file of the sweep's own (the Cspace cache may hold one that a worker
+    killed by a cancellation left; the next builder of that entry removes it)."""
+    left = [p for p in root.rglob("*") if (p.name.endswith(".tmp") or ".tmp." in p.name)
+            and "cache" not in p.relative_to(root).parts]
     assert not left, left
 
 
@@ -175,6 +178,10 @@ def test_spec_forms() -> None:
      r"linspace, arange, grid\)"),
     ("robot.R2.base_xyz[0]", r"expected FIELD=SPEC"),
     ("robot.R2.base_xyz[0]=[1.5, 1.6, 1.5]", r"gives the value 1.5 more than once"),
+    ("robot.R2.base_xyz[-1]=[0.0]", r"component indices count from 0"),
+    ("robot.R2.base_xyz[0]=arange(0, 1e308 * 10, 1)", r"OverflowError"),
+    ("robot.R2.base_xyz[0]=[1e308 * 10]", r"not a finite number: inf"),
+    ("robot.R2.base_xyz[0]=[" + "-" * 5000 + "1]", r"cannot parse"),
 ])
 def test_bad_vary_is_a_clear_error_and_nothing_is_written(tmp_path, vary, expect) -> None:
     out = tmp_path / "sweep"
@@ -404,14 +411,12 @@ def test_ctrl_c_on_the_command_line_keeps_complete_files_only(tmp_path) -> None:
     assert len((out / "sweep.csv").read_text().splitlines()) == 7
 
 
-def test_refine_iterations_is_an_option_that_keeps_default_ids() -> None:
-    """The default leaves the options' JSON (and so every variant id) as it was; another
-    value changes the ids; a bad value is refused."""
+def test_refine_iterations_is_an_option_of_every_variant_id() -> None:
+    """The count is part of the options' JSON, so another value gives other ids (a result
+    timed otherwise is never reused); a bad value is refused."""
     from planner.trajectory import REFINE_ITERATIONS
 
-    assert "refine_iterations" not in SweepOptions().to_json()
-    assert SweepOptions(refine_iterations=REFINE_ITERATIONS).to_json() == SweepOptions().to_json()
-    assert SweepOptions(refine_iterations=0).to_json()["refine_iterations"] == 0
+    assert SweepOptions().to_json()["refine_iterations"] == REFINE_ITERATIONS
     base = load_base(SMALL)
     vary = (as_vary(VARY_Y),)
     ids = [v.id for v in build_variants(base, vary, SweepOptions())]
@@ -420,3 +425,43 @@ def test_refine_iterations_is_an_option_that_keeps_default_ids() -> None:
     for bad in (-1, 1.5, True):
         with pytest.raises(PlannerError, match="refine_iterations"):
             SweepOptions(refine_iterations=bad)
+
+
+def test_an_edited_urdf_gives_new_variant_ids(tmp_path) -> None:
+    """Variant ids cover the arms' URDF bytes: after an edit a rerun plans again instead of
+    reusing results planned with the old arm; the same bytes give the same ids."""
+    import shutil
+
+    from robots.registry import resolve
+
+    arms = {r.arm for r in planner.load_scenario(SMALL).robots}
+    assert len(arms) == 1
+    src = resolve(next(iter(arms))).urdf
+    urdf = tmp_path / "arm.urdf"
+    shutil.copy(src, urdf)
+    text = Path(SMALL).read_text()
+    scn = tmp_path / "cell.toml"
+    for arm in arms:
+        text = text.replace(f'arm = "{arm}"', 'arm = "arm.urdf"')
+    scn.write_text(text)
+    vary = (as_vary(VARY_Y),)
+    ids = [v.id for v in build_variants(load_base(scn), vary, SweepOptions())]
+    assert ids == [v.id for v in build_variants(load_base(scn), vary, SweepOptions())]
+    urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
+    again = [v.id for v in build_variants(load_base(scn), vary, SweepOptions())]
+    assert not set(ids) & set(again)
+
+
+def test_an_address_where_nothing_answers_is_one_line_and_writes_nothing(tmp_path) -> None:
+    """Ray itself would wait minutes on a dead address; the sweep says so at once."""
+    import socket
+
+    with socket.socket() as s:  # a free port: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "sweep"
+    t0 = time.monotonic()
+    with pytest.raises(PlannerError, match=rf"cannot join the Ray cluster at 127.0.0.1:{port}"):
+        sweep(SMALL, [VARY_Y], out=out, address=f"127.0.0.1:{port}", figures=False)
+    assert time.monotonic() - t0 < 30
+    assert not (out / "variants").exists()

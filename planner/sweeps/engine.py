@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import logging
 import os
-import time
+import socket
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -79,6 +79,27 @@ class SerialEngine:
             done(task, outcome)
 
 
+#: Longest wait for cancelled tasks to be gone when a sweep is left early [s].
+_CANCEL_WAIT_S = 10.0
+
+
+def _reachable(address: str) -> None:
+    """Raise a one-line error when a cluster address does not answer (Ray would hang).
+
+    ``ray://`` client addresses and ``auto`` are left to Ray.
+    """
+    if address == "auto" or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5):
+            pass
+    except (OSError, ValueError) as exc:
+        raise PlannerError(f"cannot join the Ray cluster at {address}: nothing answers there "
+                           f"({exc}); start it with 'ray start --head' and give its "
+                           "HOST:PORT") from exc
+
+
 class RayEngine:
     """Variants as Ray tasks, on a local instance or a cluster.
 
@@ -121,21 +142,27 @@ class RayEngine:
             raise PlannerError("the sweep engine is Ray, which is not installed: "
                                "pip install 'ssvplan[cluster]' (or pip install ray)") from exc
         self._ray = ray
+        if self.address is not None:
+            _reachable(self.address)
         if ray.is_initialized():
             return self
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                                   "logging_level": logging.WARNING,
                                   "configure_logging": True}
+        where = f"join the Ray cluster at {self.address}" if self.address \
+            else "start a local Ray instance"
         try:
             if self.address is None:
                 ray.init(address="local", num_cpus=self.jobs or os.cpu_count() or 1,
                          _node_ip_address="127.0.0.1", **kwargs)
             else:
                 ray.init(address=self.address, **kwargs)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            where = f"join the Ray cluster at {self.address}" if self.address \
-                else "start a local Ray instance"
-            raise PlannerError(f"cannot {where} ({exc})") from exc
+        except BaseException as exc:
+            if ray.is_initialized():  # half started: leave nothing running
+                ray.shutdown()
+            if isinstance(exc, (ConnectionError, RuntimeError, ValueError, TimeoutError)):
+                raise PlannerError(f"cannot {where} ({exc})") from exc
+            raise
         self._started = True
         return self
 
@@ -167,8 +194,11 @@ class RayEngine:
                     ray.cancel(ref, force=True)
                 except Exception:  # noqa: BLE001 - best effort on the way out
                     pass
-            if pending:
-                time.sleep(0.1)  # let the cancellations reach the workers
+            if pending:  # cancelled tasks resolve (with TaskCancelledError) once they are
+                try:     # gone: wait for that, so none still runs when this returns
+                    ray.wait(list(pending), num_returns=len(pending), timeout=_CANCEL_WAIT_S)
+                except Exception:  # noqa: BLE001 - best effort on the way out
+                    pass
 
     def _get(self, ref: Any, task: VariantTask) -> VariantOutcome | TaskFailure:
         ray = self._ray

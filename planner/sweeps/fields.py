@@ -98,6 +98,9 @@ def parse_field(text: str) -> FieldPath:
         raise FieldError(f"{text!r}: an obstacle's shape cannot be varied (its other "
                          f"fields depend on it); vary its dimensions instead")
     index = None if m["index"] is None else int(m["index"])
+    if index is not None and index < 0:  # one value, one name: [-1] would hide a duplicate
+        raise FieldError(f"{text!r}: component indices count from 0 ([0], [1], ...), "
+                         f"got [{index}]")
     return FieldPath(text.strip(), table, name, key, index)
 
 

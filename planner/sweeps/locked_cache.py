@@ -62,6 +62,10 @@ class LockedCspaceCache(CspaceCache):
         try:
             if fd is not None:
                 fcntl.flock(fd, fcntl.LOCK_EX)
+                # the lock holder is the entry's only writer: a temporary file of it now is
+                # what a killed worker left mid-write
+                for tmp in self.folder.glob(f".cspace-{key}.npz.*.tmp.npz"):
+                    tmp.unlink(missing_ok=True)
             yield
         finally:
             if fd is not None:

@@ -55,12 +55,5 @@ class SweepOptions:
             raise PlannerError(f"sweep refine_iterations must be a whole number >= 0, got {n!r}")
 
     def to_json(self) -> dict:
-        """The options as JSON (part of every variant's id).
-
-        ``refine_iterations`` appears only when it is not the default, so the
-        variants of sweeps started before it existed keep their ids.
-        """
-        out = asdict(self) | {"rate": float(self.rate)}
-        if self.refine_iterations == REFINE_ITERATIONS:
-            del out["refine_iterations"]
-        return out
+        """The options as JSON (part of every variant's id)."""
+        return asdict(self) | {"rate": float(self.rate)}

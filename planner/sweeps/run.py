@@ -117,8 +117,6 @@ def sweep(
     fields = tuple(v.field.text for v in varies)
     store = VariantStore(out_dir)
 
-    # -- everything is checked: from here on files are written --------------------------
-    store.folder.mkdir(parents=True, exist_ok=True)
     done = {v.id for v in variants if store.load(v) is not None}
     todo = [v for v in variants if v.id not in done]
     by_id = {v.id: v for v in variants}
@@ -143,8 +141,12 @@ def sweep(
 
     tasks = [_task(v, base, options, cache_dir) for v in todo]
     try:
-        with runner:
-            runner.run(tasks, on_done)
+        if tasks:
+            with runner:  # Ray up (or a one-line error): only then is anything written
+                store.folder.mkdir(parents=True, exist_ok=True)
+                runner.run(tasks, on_done)
+        else:  # everything was done before: no engine needed
+            store.folder.mkdir(parents=True, exist_ok=True)
     finally:
         bar.close()
     return _finish(variants, store, kept, arms, fields, out_dir,

@@ -34,6 +34,9 @@ SPEC_FORMS = ("[v1, v2, ...]", "linspace(start, stop, n)", "arange(start, stop, 
 #: Most values one SPEC may give (a guard against a typo such as ``linspace(0, 1, 1e9)``).
 MAX_VALUES = 100_000
 
+#: Longest SPEC text [characters] (longer lists belong in a sweep file).
+MAX_SPEC_CHARS = 10_000
+
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv}
 _NAMES = {"pi": math.pi}
@@ -56,24 +59,46 @@ def parse_spec(text: str) -> tuple[Any, ...]:
         SpecError: It does not parse, uses a form that is not allowed, or gives
             no values (an empty list or range).
     """
+    if len(text) > MAX_SPEC_CHARS:
+        raise SpecError(f"a SPEC of {len(text)} characters (limit {MAX_SPEC_CHARS}); use a "
+                        "range or a sweep file")
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise SpecError(f"cannot parse {text!r} ({exc.msg}); a SPEC is one of "
                         f"{', '.join(SPEC_FORMS)}") from exc
+    except (RecursionError, MemoryError, ValueError) as exc:
+        raise SpecError(f"cannot parse {text!r} ({type(exc).__name__})") from exc
     node = tree.body
-    if isinstance(node, ast.Call):
-        values = _call(node, top=True)
-    elif isinstance(node, ast.List | ast.Tuple):
-        values = [_value(e) for e in node.elts]
-    else:
-        raise SpecError(f"{text!r} is a single value; give a list ([{text.strip()}]) or a "
-                        f"range: {', '.join(SPEC_FORMS)}")
+    try:
+        if isinstance(node, ast.Call):
+            values = _call(node, top=True)
+        elif isinstance(node, ast.List | ast.Tuple):
+            values = [_value(e) for e in node.elts]
+        else:
+            raise SpecError(f"{text!r} is a single value; give a list ([{text.strip()}]) or "
+                            f"a range: {', '.join(SPEC_FORMS)}")
+    except (RecursionError, OverflowError, ValueError, TypeError) as exc:
+        if isinstance(exc, SpecError):
+            raise
+        raise SpecError(f"{text!r}: {type(exc).__name__}: {exc}") from exc
+    bad = [v for v in values if not _finite(v)]
+    if bad:
+        raise SpecError(f"{text!r} gives a value that is not a finite number: {bad[0]!r}")
     if not values:
         raise SpecError(f"{text!r} gives no values (an empty list or range)")
     if len(values) > MAX_VALUES:
         raise SpecError(f"{text!r} gives {len(values)} values (limit {MAX_VALUES})")
     return tuple(values)
+
+
+def _finite(v: Any) -> bool:
+    """Whether a value is a string or finite number(s)."""
+    if isinstance(v, str):
+        return True
+    if isinstance(v, list):
+        return all(_finite(x) for x in v)
+    return isinstance(v, int) or math.isfinite(v)
 
 
 def _value(node: ast.expr) -> Any:
@@ -120,7 +145,8 @@ def _call(node: ast.Call, top: bool) -> list[Any]:
             raise SpecError(f"linspace's count must be >= 0, got {n}")
         if n > MAX_VALUES:
             raise SpecError(f"linspace(..., {n}) gives more than {MAX_VALUES} values")
-        return [_clean(v) for v in np.linspace(start, stop, n)]
+        with np.errstate(all="ignore"):  # an inf or nan end is refused by the caller
+            return [_clean(v) for v in np.linspace(start, stop, n)]
     if name == "arange":
         start, stop, step = _args(node, name, 3)
         if step == 0:

@@ -10,6 +10,7 @@ which is what lets an interrupted sweep resume.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
@@ -91,10 +92,51 @@ def load_base(ref: str | Path) -> BaseScenario:
     return BaseScenario(str(path), path.resolve().parent, data, digest, scenario)
 
 
-def variant_id(base: BaseScenario, values: dict[str, Any], options: SweepOptions) -> str:
-    """The stable id of a variant (independent of the order the fields were given in)."""
-    key = {"base": base.digest, "values": sorted(values.items()), "options": options.to_json()}
+def variant_id(base: BaseScenario, values: dict[str, Any], options: SweepOptions,
+               inputs: str = "") -> str:
+    """The stable id of a variant (independent of the order the fields were given in).
+
+    Args:
+        base: The base scenario (its data's digest counts).
+        values: The variant's values.
+        options: The planning options.
+        inputs: Digest of what else the plan reads (:func:`input_digest`).
+    """
+    key = {"base": base.digest, "values": sorted(values.items()), "options": options.to_json(),
+           "inputs": inputs}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=256)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def input_digest(data: dict[str, Any], base_dir: Path) -> str:
+    """SHA-256 of what a variant's plan reads besides its TOML.
+
+    That is ssvplan's version and the bytes of every arm's URDF (and SRDF). A
+    variant file written by another version, or before an arm's URDF was
+    edited, therefore has another id and is planned again, never reused. An
+    arm that does not resolve counts by its name (the plan then reports it).
+    """
+    from planner._version import __version__
+    from robots.registry import resolve
+
+    parts = [__version__]
+    for entry in data.get("robot", []):
+        arm = entry.get("arm") if isinstance(entry, dict) else None
+        if not isinstance(arm, str):
+            continue
+        try:
+            src = resolve(arm, relative_to=base_dir)
+            for f in (src.urdf, getattr(src, "srdf", None)):
+                if f is not None and Path(f).is_file():
+                    st = Path(f).stat()
+                    parts.append(_file_digest(str(f), st.st_mtime_ns, st.st_size))
+        except Exception:  # noqa: BLE001 - an unknown arm is the plan's error to report
+            parts.append(f"unresolved:{arm}")
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
 def build_variants(base: BaseScenario, varies: tuple[Vary, ...],
@@ -141,7 +183,9 @@ def build_variants(base: BaseScenario, varies: tuple[Vary, ...],
             scenario = Scenario.from_dict(data, base.source, base.base_dir)
         except ScenarioError as exc:
             raise _blame(varies, base.data, values, exc) from exc
-        out.append(Variant(index, variant_id(base, values, options), values, data, scenario))
+        out.append(Variant(index, variant_id(base, values, options,
+                                             input_digest(data, base.base_dir)),
+                           values, data, scenario))
     return tuple(out)
 
 
