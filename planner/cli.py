@@ -237,6 +237,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from planner.progress import Progress
     from planner.sweeps import sweep
 
+    if args.no_cache and args.cache:
+        raise PlannerError("--cache DIR and --no-cache contradict each other; give one")
     progress = Progress(enabled=not args.quiet)
     _RUN.out = _SweepKept(Path(args.out).expanduser().absolute() / "variants")
     table = sweep(args.scenario, args.vary, out=args.out, address=args.address,

@@ -465,3 +465,39 @@ def test_an_address_where_nothing_answers_is_one_line_and_writes_nothing(tmp_pat
         sweep(SMALL, [VARY_Y], out=out, address=f"127.0.0.1:{port}", figures=False)
     assert time.monotonic() - t0 < 30
     assert not (out / "variants").exists()
+
+
+def test_options_that_do_not_apply_are_refused(tmp_path) -> None:
+    from planner.cli import main
+
+    with pytest.raises(PlannerError, match="options of the ray engine"):
+        sweep(SMALL, [VARY_Y], out=tmp_path / "s", engine="serial", jobs=2)
+    assert main(["sweep", str(SMALL), "--vary", VARY_Y, "--out", str(tmp_path / "t"),
+                 "--cache", str(tmp_path / "c"), "--no-cache", "--engine", "serial"]) == 2
+    assert not (tmp_path / "s").exists() and not (tmp_path / "t").exists()
+
+
+def test_cspace_built_names_the_arm_whose_cspace_was_built(tmp_path) -> None:
+    """With a lazy Cspace for R1 (closed-form IK) only R2 goes through the cache, and the
+    row names R2, not the first arm in the scenario."""
+    from planner.sweeps.worker import VariantTask, run_variant
+    from planner.world.scenario import load_scenario
+
+    base = load_base(SMALL)
+    data = json.loads(json.dumps(base.data))
+    data.setdefault("planner", {})["cspace"] = "lazy"
+    scn = load_scenario(SMALL)
+    lazy_arms = {r.name for r in scn.robots}
+    out = run_variant(VariantTask("x", data, base.source, str(base.base_dir), SweepOptions(
+        refine_iterations=0), str(tmp_path / "cache")))
+    assert out.row["status"] == "coordinated", out.row
+    # every arm of this cell has a closed-form IK: all lazy, none built through the cache
+    assert out.row["cspace_built"] == [] and out.row["cache_misses"] == 0, lazy_arms
+    # the second arm with a free orientation has no lazy Cspace: it alone is built, through
+    # the cache, and the row names it (call order alone would name the first arm)
+    data["robot"][1]["orientation"] = "free"
+    data["robot"][1].pop("orientation_rpy", None)
+    mixed = run_variant(VariantTask("y", data, base.source, str(base.base_dir), SweepOptions(
+        refine_iterations=0), str(tmp_path / "cache2")))
+    assert mixed.row["cache_misses"] == 1, mixed.row
+    assert mixed.row["cspace_built"] == [scn.robots[1].name]

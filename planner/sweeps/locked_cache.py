@@ -36,12 +36,15 @@ class LockedCspaceCache(CspaceCache):
     Attributes:
         events: One entry per :meth:`get_or_build` call, in call order:
             ``"hit"`` (read from the folder) or ``"miss"`` (built and stored).
+        robot_ids: ``id()`` of the robot of each call (arms with a lazy Cspace
+            make no call, so call order alone does not name the arm).
     """
 
     def __init__(self, folder: Path) -> None:
         """Use ``folder``."""
         super().__init__(Path(folder))
         self.events: list[str] = []
+        self.robot_ids: list[int] = []
 
     def lock_path(self, key: str) -> Path:
         """The lock file of an entry."""
@@ -71,9 +74,13 @@ class LockedCspaceCache(CspaceCache):
             if fd is not None:
                 os.close(fd)  # closing the descriptor releases the lock
 
-    def get_or_build(self, *args: Any, **kwargs: Any) -> ArmCspace:
-        """:meth:`CspaceCache.get_or_build`, recording whether it read or built."""
+    def get_or_build(self, robot: Any, *args: Any, **kwargs: Any) -> ArmCspace:
+        """:meth:`CspaceCache.get_or_build`, recording whether it read or built.
+
+        The robot object of each call goes to ``robot_ids``, parallel to ``events``.
+        """
         hits = self.hits
-        cs = super().get_or_build(*args, **kwargs)
+        cs = super().get_or_build(robot, *args, **kwargs)
         self.events.append("hit" if self.hits > hits else "miss")
+        self.robot_ids.append(id(robot))
         return cs

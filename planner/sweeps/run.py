@@ -93,6 +93,9 @@ def sweep(
     """
     if engine not in ENGINES:
         raise PlannerError(f"unknown sweep engine {engine!r}; valid: {', '.join(ENGINES)}")
+    if engine == "serial" and (address is not None or jobs is not None):
+        raise PlannerError("--address and --jobs are options of the ray engine, not of "
+                           "--engine serial (one variant after another in this process)")
     out_dir = check_out_dir(out)
     varies = [as_vary(v) for v in vary]
     ref: str | Path = scenario

@@ -144,9 +144,11 @@ def run_variant(task: VariantTask) -> VariantOutcome:
                            "makespan_ticks": None, "path_length_mm": None,
                            "min_clearance_mm": None, "planning_time_s": None, "error": None}
     result_gz = None
+    name_of: dict[int, str] = {}
     try:
         scn = Scenario.from_dict(task.data, task.source, Path(task.base_dir))
         cell = prepare_cell(scn, cache=cache)
+        name_of = {id(a.robot): a.spec.name for a in cell.arms}
         result = plan(scn, opts.algorithm, cell=cell, coordination=opts.coordination)
         result = time_plan(result, cell, timing=opts.timing, rate=opts.rate,
                            refine_iterations=opts.refine_iterations)
@@ -171,7 +173,11 @@ def run_variant(task: VariantTask) -> VariantOutcome:
     events = cache.events if cache is not None else []
     row["cache_hits"] = events.count("hit")
     row["cache_misses"] = events.count("miss")
-    row["cspace_built"] = [n for n, e in zip(names, events, strict=False) if e == "miss"]
+    if cache is not None and name_of:
+        row["cspace_built"] = [name_of.get(r, "?") for r, e in
+                               zip(cache.robot_ids, events, strict=True) if e == "miss"]
+    else:  # planning stopped inside prepare_cell: the calls came in the scenario's order
+        row["cspace_built"] = [n for n, e in zip(names, events, strict=False) if e == "miss"]
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     _trace("end", task.id)
     return VariantOutcome(task.id, row, result_gz)
