@@ -501,3 +501,56 @@ def test_cspace_built_names_the_arm_whose_cspace_was_built(tmp_path) -> None:
         refine_iterations=0), str(tmp_path / "cache2")))
     assert mixed.row["cache_misses"] == 1, mixed.row
     assert mixed.row["cspace_built"] == [scn.robots[1].name]
+
+
+def test_the_ray_engine_keeps_a_bounded_window_in_flight() -> None:
+    """A stand-in for Ray (remote/wait/get) with 1 CPU: never more than the window of tasks
+    submitted and unfinished, yet every task runs once and ``done`` sees each."""
+    from planner.sweeps import RayEngine
+    from planner.sweeps.engine import _WINDOW_PER_CPU
+
+    class Ref:
+        def __init__(self, task):
+            self.task = task
+
+    class FakeRay:
+        in_flight = 0
+        most = 0
+        exceptions = type("E", (), {"RayTaskError": RuntimeError})
+
+        def is_initialized(self):
+            return True
+
+        def cluster_resources(self):
+            return {"CPU": 1.0}
+
+        def remote(self, **_):
+            fake = self
+
+            def wrap(fn):
+                class Remote:
+                    @staticmethod
+                    def remote(task):
+                        fake.in_flight += 1
+                        fake.most = max(fake.most, fake.in_flight)
+                        return Ref(task)
+                return Remote
+            return wrap
+
+        def wait(self, refs, num_returns, timeout):
+            self.in_flight -= 1
+            return refs[:1], refs[1:]
+
+        def get(self, ref):
+            return ref.task
+
+        def cancel(self, ref, force):
+            pass
+
+    engine = RayEngine(None, None, 0)
+    engine._ray = FakeRay()
+    tasks = list(range(50))
+    seen = []
+    engine.run(tasks, lambda task, outcome: seen.append((task, outcome)))
+    assert sorted(t for t, _ in seen) == tasks and all(t == o for t, o in seen)
+    assert engine._ray.most == max(_WINDOW_PER_CPU * 1, 8)

@@ -79,6 +79,9 @@ class SerialEngine:
             done(task, outcome)
 
 
+#: Tasks kept in flight per CPU of the cluster [-].
+_WINDOW_PER_CPU = 4
+
 #: Longest wait for cancelled tasks to be gone when a sweep is left early [s].
 _CANCEL_WAIT_S = 10.0
 
@@ -173,7 +176,9 @@ class RayEngine:
             self._started = False
 
     def run(self, tasks: Sequence[VariantTask], done: Callback) -> None:
-        """Submit every task, then call ``done`` for each as it finishes.
+        """Run every task, calling ``done`` for each as it finishes.
+
+        At most :data:`_WINDOW_PER_CPU` tasks per cluster CPU are in flight at once.
 
         Pending tasks are cancelled when this is left early (an exception in
         ``done``, or Ctrl-C).
@@ -181,13 +186,28 @@ class RayEngine:
         ray = self._ray
         remote = ray.remote(num_cpus=1, max_retries=self.retries,
                             retry_exceptions=False)(run_variant)
-        pending = {remote.remote(t): t for t in tasks}
+        # a bounded window of tasks in flight: the cluster stays busy, and each wait looks
+        # at the window, not at every variant of a large sweep
+        cpus = int(ray.cluster_resources().get("CPU", 1)) if ray.is_initialized() else 1
+        window = max(_WINDOW_PER_CPU * cpus, 8)
+        queue = iter(tasks)
+        pending: dict[Any, VariantTask] = {}
+
+        def fill() -> None:
+            while len(pending) < window:
+                task = next(queue, None)
+                if task is None:
+                    return
+                pending[remote.remote(task)] = task
+
         try:
+            fill()
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=_POLL_S)
                 for ref in ready:
                     task = pending.pop(ref)
                     done(task, self._get(ref, task))
+                fill()
         finally:
             for ref in pending:
                 try:
