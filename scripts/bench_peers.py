@@ -167,6 +167,7 @@ from planner.coordination import plan as ssv_plan  # noqa: E402
 from planner.coordination import prepare_cell  # noqa: E402
 from planner.coordination.executions import (  # noqa: E402
     Gate,
+    along,
     execute,
     gates_of,
     progress,
@@ -836,15 +837,8 @@ class DelayReplay:
     def configurations(self, fns: list[tuple[np.ndarray, np.ndarray]],
                        t: np.ndarray) -> list[np.ndarray]:
         """Every arm's configurations at times ``t`` (N,) -> per arm (N, nq_a)."""
-        out = []
-        for (ts, ss), w in zip(fns, self.waypoints, strict=True):
-            if len(w) == 1:
-                out.append(np.repeat(w, len(t), axis=0))
-                continue
-            s = np.interp(t, ts, ss)
-            k = np.minimum(np.floor(s).astype(int), len(w) - 2)
-            out.append(w[k] + (s - k)[:, None] * (w[k + 1] - w[k]))
-        return out
+        return [along(w, np.interp(t, ts, ss))
+                for (ts, ss), w in zip(fns, self.waypoints, strict=True)]
 
     def min_distance(self, reach: list[list[float]], leave: list[list[float]], *,
                      stop_below: float | None = None) -> float:

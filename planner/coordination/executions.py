@@ -21,7 +21,8 @@ import numpy as np
 
 from planner.errors import PlannerError
 
-__all__ = ["Gate", "dense_configurations", "execute", "gates_of", "progress", "random_timing"]
+__all__ = ["Gate", "along", "dense_configurations", "execute", "gates_of", "progress",
+           "random_timing"]
 
 #: One dependency as indices: (robot, depart, after robot, reached).
 Gate = tuple[int, int, int, int]
@@ -121,13 +122,17 @@ def dense_configurations(reach: Sequence[Sequence[float]], leave: Sequence[Seque
         ts.append(np.linspace(t0, t1, k, endpoint=False))
     ts.append(bp[-1:])
     t = np.concatenate(ts)
-    out = []
-    for (tc, sc), q in zip(curves, waypoints, strict=True):
-        q = np.asarray(q, dtype=float)
-        if len(q) == 1:
-            out.append(np.repeat(q, len(t), axis=0))
-            continue
-        s = np.interp(t, tc, sc)
-        k = np.minimum(np.floor(s).astype(int), len(q) - 2)
-        out.append(q[k] + (s - k)[:, None] * (q[k + 1] - q[k]))
-    return t, out
+    return t, [along(np.asarray(q, dtype=float), np.interp(t, tc, sc))
+               for (tc, sc), q in zip(curves, waypoints, strict=True)]
+
+
+def along(q: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Configurations at fractional waypoint indices ``s`` of the polyline ``q`` (K, nq).
+
+    ``s = 2.5`` is halfway from waypoint 2 to waypoint 3; a single waypoint is
+    held whatever ``s`` is.
+    """
+    if len(q) == 1:
+        return np.repeat(q, len(s), axis=0)
+    k = np.minimum(np.floor(s).astype(int), len(q) - 2)
+    return q[k] + (s - k)[:, None] * (q[k + 1] - q[k])
