@@ -73,17 +73,31 @@ class CompositeSpace:
         pair), necessary for the segments through these points to be certified
         and much cheaper than :meth:`certify`: a quick way to reject them.
         """
+        return bool(self.clear_points(q).all())
+
+    def clear_points(self, q: np.ndarray) -> np.ndarray:
+        """Per composite configuration of ``q`` (N, dim), whether it keeps the clearance, (N,).
+
+        The point check of :meth:`clear_at`, one answer per row (pairs of arms
+        are only evaluated where the arms clear the obstacles and themselves).
+        """
         q = np.atleast_2d(q)
+        ok = np.ones(len(q), dtype=bool)
         arms = [self.cell.arms[a] for a in self.arms]
         parts = self.split(q)
         for arm, x in zip(arms, parts, strict=True):
-            if np.any(node_margins(arm.bodies, x, self.cell.obstacles, self.clearance) < 0):
-                return False
+            idx = np.flatnonzero(ok)
+            if not idx.size:
+                return ok
+            ok[idx] = np.all(node_margins(arm.bodies, x[idx], self.cell.obstacles,
+                                          self.clearance) >= 0, axis=-1)
         for i, j in itertools.combinations(range(len(arms)), 2):
-            if np.any(bodies_distances(arms[i].bodies, parts[i], arms[j].bodies, parts[j])
-                      < self.clearance):
-                return False
-        return True
+            idx = np.flatnonzero(ok)
+            if not idx.size:
+                return ok
+            ok[idx] = np.all(bodies_distances(arms[i].bodies, parts[i][idx], arms[j].bodies,
+                                              parts[j][idx]) >= self.clearance, axis=-1)
+        return ok
 
     def certify(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """Which straight composite segments ``q0[e] -> q1[e]`` are certified clear, (E,).
