@@ -96,6 +96,11 @@ def _refine_default() -> int:
     return 300
 
 
+def _search_default() -> int:
+    """The informed search's default number of samples (kept in sync with planner.trajectory)."""
+    return 300
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -125,7 +130,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             from planner.trajectory import time_plan
 
             results = [time_plan(r, cell, timing=args.timing, rate=args.rate,
-                                 refine_iterations=args.refine_iterations) for r in results]
+                                 refine_iterations=args.refine_iterations,
+                                 search_iterations=args.search_iterations) for r in results]
     finally:
         progress.close()
     text = table_ii(results)
@@ -245,6 +251,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                   jobs=args.jobs, engine=args.engine, algorithm=args.algorithm,
                   coordination=args.coordination, timing=args.timing, rate=args.rate,
                   refine_iterations=args.refine_iterations,
+                  search_iterations=args.search_iterations,
                   cache=False if args.no_cache else args.cache, retries=args.retries,
                   figures=not args.no_figures, progress=progress)
     counts = table.counts()
@@ -306,6 +313,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine-iterations", type=_whole_number, default=_refine_default(),
                    metavar="N", help="vertex moves of the time-scored refinement of the "
                    "trajectory (default %(default)s; 0: none, faster to plan, slower to run)")
+    p.add_argument("--search-iterations", type=_whole_number, default=_search_default(),
+                   metavar="N", help="samples of the informed search for a faster composite "
+                   "path than the schedule's (default %(default)s; 0: none, the schedule's "
+                   "path only)")
     p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
                    "figures and view.html here")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and HTML view")
@@ -346,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine-iterations", type=_whole_number, default=None, metavar="N",
                    help="vertex moves of each trajectory's time-scored refinement "
                    f"(default {_refine_default()}; 0: none, faster to plan, slower to run)")
+    p.add_argument("--search-iterations", type=_whole_number, default=None, metavar="N",
+                   help="samples of each trajectory's informed search for a faster composite "
+                   f"path (default {_search_default()}; 0: none)")
     p.add_argument("--cache", metavar="DIR", help="Cspace cache folder (default DIR/cache)")
     p.add_argument("--no-cache", action="store_true", help="always rebuild the Cspaces")
     p.add_argument("--no-figures", action="store_true",

@@ -4,7 +4,8 @@
 Usage: python scripts/bench_trajectory.py [--json] [--cell NAME|FILE ...] [--rate 250]
 
 Per cell (planned with its scenario's method for the examples, ``auto`` for the test cells,
-LPA*): the cycle time of the ``optimal`` trajectory (certified shortcuts, blends, TOPP-RA),
+LPA*): the cycle time of the ``optimal`` trajectory (certified shortcuts, the informed search,
+blends, TOPP-RA), and side by side the same without the search (the schedule's path only),
 of ``lockstep`` timing (every tick as long as the slowest, rest to rest), and the closed-form
 stop-and-go time of the unsmoothed ticks; the composite path length before and after the
 shortcuts; the time the timing took; and ``coordination_overhead``: the optimal cycle time
@@ -48,11 +49,17 @@ def bench(name: str, rate: float) -> dict:
     t0 = time.perf_counter()
     opt = time_plan(res, cell, rate=rate)
     t_opt = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    plain = time_plan(res, cell, rate=rate, search_iterations=0)
+    t_plain = time.perf_counter() - t0
     lock = time_plan(res, cell, timing="lockstep", rate=rate)
     solo = solo_cycle_times(res, cell, rate=rate)
     tr = opt.trajectory
     row.update({
         "cycle_time_s": round(opt.cycle_time_s, 4),
+        "path_source": tr.get("path_source"),
+        "search_paths": tr.get("search_paths"),
+        "cycle_without_search_s": round(plain.cycle_time_s, 4),
         "lockstep_cycle_s": round(lock.cycle_time_s, 4),
         "stop_and_go_s": round(tr["stop_and_go_s"], 4),
         "solo_cycle_s": [round(s, 4) for s in solo],
@@ -62,6 +69,7 @@ def bench(name: str, rate: float) -> dict:
         "smoothed_length_rad": round(tr["smoothed_length_rad"], 4),
         "stops": tr.get("stops"),
         "timing_s": round(t_opt, 3),
+        "timing_without_search_s": round(t_plain, 3),
     })
     return row
 
@@ -78,6 +86,8 @@ def main() -> None:
     out = {
         "cells": rows,
         "cycle_time_s": {c: r.get("cycle_time_s") for c, r in rows.items()},
+        "cycle_without_search_s": {c: r.get("cycle_without_search_s")
+                                   for c, r in rows.items()},
         "coordination_overhead": {c: r.get("coordination_overhead") for c, r in rows.items()},
         "optimal_over_lockstep_max": max((r["cycle_time_s"] / r["lockstep_cycle_s"]
                                           for r in timed), default=None),
@@ -85,9 +95,10 @@ def main() -> None:
     if args.json:
         print(json.dumps(out))
         return
-    cols = ["coordination", "makespan_ticks", "cycle_time_s", "lockstep_cycle_s",
-            "stop_and_go_s", "coordination_overhead", "composite_length_rad",
-            "smoothed_length_rad", "timing_s"]
+    cols = ["coordination", "makespan_ticks", "cycle_time_s", "cycle_without_search_s",
+            "path_source", "lockstep_cycle_s", "stop_and_go_s", "coordination_overhead",
+            "composite_length_rad", "smoothed_length_rad", "timing_s",
+            "timing_without_search_s"]
     print(f"{'cell':<12}" + "".join(f"{c:>22}" for c in cols))
     for c, r in rows.items():
         print(f"{c:<12}" + "".join(f"{str(r.get(k, '-')):>22}" for k in cols))

@@ -411,20 +411,21 @@ def test_ctrl_c_on_the_command_line_keeps_complete_files_only(tmp_path) -> None:
     assert len((out / "sweep.csv").read_text().splitlines()) == 7
 
 
-def test_refine_iterations_is_an_option_of_every_variant_id() -> None:
-    """The count is part of the options' JSON, so another value gives other ids (a result
+@pytest.mark.parametrize("name", ["refine_iterations", "search_iterations"])
+def test_trajectory_iterations_are_options_of_every_variant_id(name: str) -> None:
+    """The counts are part of the options' JSON, so another value gives other ids (a result
     timed otherwise is never reused); a bad value is refused."""
-    from planner.trajectory import REFINE_ITERATIONS
+    from planner import trajectory
 
-    assert SweepOptions().to_json()["refine_iterations"] == REFINE_ITERATIONS
+    assert SweepOptions().to_json()[name] == getattr(trajectory, name.upper())
     base = load_base(SMALL)
     vary = (as_vary(VARY_Y),)
     ids = [v.id for v in build_variants(base, vary, SweepOptions())]
-    other = [v.id for v in build_variants(base, vary, SweepOptions(refine_iterations=0))]
+    other = [v.id for v in build_variants(base, vary, SweepOptions(**{name: 0}))]
     assert not set(ids) & set(other)
     for bad in (-1, 1.5, True):
-        with pytest.raises(PlannerError, match="refine_iterations"):
-            SweepOptions(refine_iterations=bad)
+        with pytest.raises(PlannerError, match=name):
+            SweepOptions(**{name: bad})
 
 
 def test_an_edited_urdf_gives_new_variant_ids(tmp_path) -> None:

@@ -503,3 +503,25 @@ def test_cli_refine_iterations(tmp_path: Path, capsys) -> None:
         build_parser().parse_args(["run", str(scn), "--refine-iterations", "-1"])
     assert err.value.code == 2
     assert "whole number" in capsys.readouterr().err
+
+
+def test_cli_search_iterations(tmp_path: Path, capsys) -> None:
+    """``ssvplan run --search-iterations 0`` skips the search (the result says the path is the
+    schedule's); a negative count is a usage error, also for ``sweep``; the help's default is
+    the library's."""
+    from planner.cli import _search_default, build_parser, main
+    from planner.trajectory import SEARCH_ITERATIONS
+
+    assert _search_default() == SEARCH_ITERATIONS
+    scn = SCENARIOS / "cross_wait.toml"
+    out = tmp_path / "run"
+    assert main(["run", str(scn), "--search-iterations", "0", "--refine-iterations", "0",
+                 "--no-figures", "--quiet", "--no-cache", "--out", str(out)]) == 0
+    doc = json.loads((out / "result-lpa.json").read_text())
+    assert doc["trajectory"]["path_source"] == "schedule"
+    assert doc["trajectory"]["search_paths"] == 0
+    for cmd in (["run", str(scn)], ["sweep", str(scn), "--out", str(tmp_path / "s")]):
+        with pytest.raises(SystemExit) as err:
+            build_parser().parse_args([*cmd, "--search-iterations", "-1"])
+        assert err.value.code == 2
+        assert "whole number" in capsys.readouterr().err

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from planner.errors import PlannerError
-from planner.trajectory import REFINE_ITERATIONS
+from planner.trajectory import REFINE_ITERATIONS, SEARCH_ITERATIONS
 
 __all__ = ["SweepOptions"]
 
@@ -28,6 +28,8 @@ class SweepOptions:
         refine_iterations: Vertex moves of the trajectory's time-scored
             refinement (:func:`planner.time_plan`; 0: none, faster to plan,
             slower to run).
+        search_iterations: Samples of the trajectory's informed search for a
+            faster composite path (:func:`planner.time_plan`; 0: none).
     """
 
     algorithm: str = "lpa"
@@ -35,6 +37,7 @@ class SweepOptions:
     timing: str = "optimal"
     rate: float = 250.0
     refine_iterations: int = REFINE_ITERATIONS
+    search_iterations: int = SEARCH_ITERATIONS
 
     def __post_init__(self) -> None:
         """Check every option against its valid values."""
@@ -50,9 +53,10 @@ class SweepOptions:
                 or rate == float("inf"):
             raise PlannerError(f"sweep rate must be a positive number of samples per second "
                                f"[Hz], got {rate!r}")
-        n = self.refine_iterations
-        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-            raise PlannerError(f"sweep refine_iterations must be a whole number >= 0, got {n!r}")
+        for name in ("refine_iterations", "search_iterations"):
+            n = getattr(self, name)
+            if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+                raise PlannerError(f"sweep {name} must be a whole number >= 0, got {n!r}")
 
     def to_json(self) -> dict:
         """The options as JSON (part of every variant's id)."""

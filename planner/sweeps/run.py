@@ -50,6 +50,7 @@ def sweep(
     timing: str = "optimal",
     rate: float = 250.0,
     refine_iterations: int | None = None,
+    search_iterations: int | None = None,
     cache: str | Path | bool | None = None,
     retries: int = 3,
     figures: bool = True,
@@ -77,6 +78,9 @@ def sweep(
         refine_iterations: Vertex moves of each trajectory's time-scored
             refinement (default :data:`planner.trajectory.REFINE_ITERATIONS`;
             0 skips it, which is faster to plan but slower to run).
+        search_iterations: Samples of each trajectory's informed search for a
+            faster composite path (default
+            :data:`planner.trajectory.SEARCH_ITERATIONS`; 0 skips it).
         cache: Cspace cache folder; None for ``out/cache``, False for none.
         retries: Times Ray reruns a variant whose worker died.
         figures: Write the best variant's figures and view.
@@ -105,7 +109,8 @@ def sweep(
     base = load_base(ref)
     if any(v.field.table == "planner" and v.field.key == "coordination" for v in varies):
         coordination = None
-    extra = {} if refine_iterations is None else {"refine_iterations": refine_iterations}
+    extra = {k: v for k, v in (("refine_iterations", refine_iterations),
+                               ("search_iterations", search_iterations)) if v is not None}
     options = SweepOptions(algorithm=algorithm, coordination=coordination, timing=timing,
                            rate=rate, **extra)
     variants = build_variants(base, tuple(varies), options)

@@ -151,7 +151,8 @@ def run_variant(task: VariantTask) -> VariantOutcome:
         name_of = {id(a.robot): a.spec.name for a in cell.arms}
         result = plan(scn, opts.algorithm, cell=cell, coordination=opts.coordination)
         result = time_plan(result, cell, timing=opts.timing, rate=opts.rate,
-                           refine_iterations=opts.refine_iterations)
+                           refine_iterations=opts.refine_iterations,
+                           search_iterations=opts.search_iterations)
         row["planning_time_s"] = time.perf_counter() - t0
         clear = min_clearance(result, cell)
         row.update({
