@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_trajectory import BallSpace as TrajectoryBallSpace
 
 from planner.trajectory.composite import CompositeSpace, travel_time
 from planner.trajectory.informed import (
@@ -27,27 +28,27 @@ EPS = np.finfo(float).eps
 SCENARIOS = Path(__file__).parent / "scenarios"
 
 
-class BallSpace:
-    """Points in 3-D, one ball to keep out of; exact certificate, honest or blind probes."""
-
-    def __init__(self, centre, radius, *, probes: bool = True, honest: bool = True) -> None:
-        self.centre, self.radius = np.asarray(centre, float), float(radius)
-        self.probes, self.honest = probes, honest
-        self.lower, self.upper = np.full(3, -5.0), np.full(3, 5.0)
-        self.certified: list[tuple[np.ndarray, np.ndarray]] = []
-
-    def gap(self, q0, q1):
-        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
-        ab = q1 - q0
-        s = np.clip(np.einsum("ij,ij->i", self.centre - q0, ab)
-                    / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
-        return np.linalg.norm(q0 + s[:, None] * ab - self.centre, axis=1) - self.radius
+class Records:
+    """A certificate that records every segment it passes (mixed in before a space)."""
 
     def certify(self, q0, q1):
         q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
-        ok = self.gap(q0, q1) > 0 if self.honest else np.ones(len(q0), dtype=bool)
+        ok = super().certify(q0, q1)
+        if not hasattr(self, "certified"):
+            self.certified = []
         self.certified += [(a, b) for a, b, k in zip(q0, q1, ok, strict=True) if k]
         return ok
+
+
+class BallSpace(Records, TrajectoryBallSpace):
+    """The ball stand-in of the trajectory tests, with joint limits, probes that may see
+    nothing, and a record of every segment its certificate passed."""
+
+    def __init__(self, centre, radius, *, probes: bool = True, honest: bool = True) -> None:
+        super().__init__(centre, radius, honest=honest)
+        self.probes = probes
+        self.lower, self.upper = np.full(3, -5.0), np.full(3, 5.0)
+        self.certified: list[tuple[np.ndarray, np.ndarray]] = []
 
     def clear_points(self, q):
         q = np.atleast_2d(q)
@@ -147,18 +148,8 @@ def test_no_search_below_the_straight_line() -> None:
     assert found.paths == () and found.samples == 0 and space.certified == []
 
 
-class Recording(CompositeSpace):
+class Recording(Records, CompositeSpace):
     """The real certificate, recording every segment it passes."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        self.certified: list[tuple[np.ndarray, np.ndarray]] = []
-
-    def certify(self, q0, q1):
-        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
-        ok = super().certify(q0, q1)
-        self.certified += [(a, b) for a, b, k in zip(q0, q1, ok, strict=True) if k]
-        return ok
 
 
 @pytest.fixture(scope="module")
