@@ -99,9 +99,10 @@ def main() -> None:
             "path_source", "lockstep_cycle_s", "stop_and_go_s", "coordination_overhead",
             "composite_length_rad", "smoothed_length_rad", "timing_s",
             "timing_without_search_s"]
-    print(f"{'cell':<12}" + "".join(f"{c:>22}" for c in cols))
+    w = {c: max(14, len(c) + 2) for c in cols}
+    print(f"{'cell':<18}" + "".join(f"{c:>{w[c]}}" for c in cols))
     for c, r in rows.items():
-        print(f"{c:<12}" + "".join(f"{str(r.get(k, '-')):>22}" for k in cols))
+        print(f"{c:<18}" + "".join(f"{str(r.get(k, '-')):>{w[k]}}" for k in cols))
 
 
 if __name__ == "__main__":

@@ -208,3 +208,39 @@ def test_time_plan_reports_the_search_and_can_skip_it(ur5_pair) -> None:
     for bad in (-1, 2.5, True):
         with pytest.raises(PlannerError, match="search_iterations"):
             time_plan(res, cell, search_iterations=bad)
+
+
+@pytest.mark.parametrize("cell_name", ["ur5_pair", "table4"])
+def test_fused_point_check_is_the_per_arm_one(ur5_pair, cell_name: str) -> None:
+    """The point check that places every arm once and fuses the kernel calls answers like the
+    arm-by-arm reference on random configurations around the plan (UR5s whose self pairs are
+    refined on their meshes, where some rows pass only thanks to that refinement; four six-axis
+    arms), with both answers well represented; the plan's own rows all pass."""
+    from planner.coordination import plan, prepare_cell
+    from planner.world.scenario import load_scenario
+
+    if cell_name == "ur5_pair":
+        scn, cell, res, _ = ur5_pair
+    else:
+        scn = load_scenario(SCENARIOS / f"{cell_name}.toml")
+        scn = replace(scn, planner=replace(scn.planner, coordination="auto", max_episodes=100))
+        cell = prepare_cell(scn)
+        res = plan(scn, "lpa", cell=cell)
+    space = CompositeSpace(cell, scn.planner.clearance)
+    assert space._fused is not None
+    rows = space.stack([a.path.q for a in res.arms])
+    rng = np.random.default_rng(5)
+    scale = {"ur5_pair": 0.6, "table4": 0.15}[cell_name]  # about half of them clear
+    q = rows[rng.integers(0, len(rows), 1500)] + rng.normal(size=(1500, space.dim)) * scale
+    fused = space.clear_points(q)
+    np.testing.assert_array_equal(fused, space.clear_points_per_arm(q))
+    assert 0.05 < fused.mean() < 0.95
+    assert space.clear_points(rows).all()
+    if space._fused.refined_arms:  # the refinement decides some rows
+        seg = np.concatenate([b.place(x)[0] for b, x in
+                              zip(space._fused.bodies, space.split(q), strict=True)], axis=1)
+        from planner.world import pair_distances
+
+        caps = pair_distances(seg, space._fused.radii, seg, space._fused.radii,
+                              space._fused.self_pairs).min(axis=1)
+        assert np.any(fused & (caps < scn.planner.clearance))

@@ -26,7 +26,7 @@ from planner.coordination.cell import Cell
 from planner.coordination.prioritised import motions_free
 from planner.cspace import check_motions, node_margins
 from planner.results import lockstep_rows
-from planner.world import bodies_distances
+from planner.world import CapsuleBodies, bodies_distances, pair_distances
 
 __all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut", "tighten"]
 
@@ -56,6 +56,7 @@ class CompositeSpace:
         #: Joint position limits of the composite vector (dim,) [rad].
         self.lower = np.concatenate([cell.arms[a].robot.lower for a in self.arms])
         self.upper = np.concatenate([cell.arms[a].robot.upper for a in self.arms])
+        self._fused = _FusedCapsules.of([cell.arms[a].bodies for a in self.arms])
 
     def stack(self, rows: Sequence[np.ndarray]) -> np.ndarray:
         """Composite rows (T, dim) from the arms' tick rows (lockstep-padded at the goals)."""
@@ -78,9 +79,43 @@ class CompositeSpace:
     def clear_points(self, q: np.ndarray) -> np.ndarray:
         """Per composite configuration of ``q`` (N, dim), whether it keeps the clearance, (N,).
 
-        The point check of :meth:`clear_at`, one answer per row (pairs of arms
-        are only evaluated where the arms clear the obstacles and themselves).
+        The point check of :meth:`clear_at`, one answer per row. When every
+        arm is a capsule model, all arms are placed once and every distance
+        (capsules to obstacles, self pairs, arm pairs) comes from one kernel
+        call per kind; the self pairs of arms refined on their meshes are then
+        refined only in the rows whose capsules fail (refined distances are
+        never smaller). Otherwise (and as the reference the tests compare
+        with) :meth:`clear_points_per_arm`.
         """
+        q = np.atleast_2d(q)
+        if self._fused is None or not len(q):
+            return self.clear_points_per_arm(q)
+        fused = self._fused
+        placed = [b.place(x) for b, x in zip(fused.bodies, self.split(q), strict=True)]
+        seg = np.concatenate([p[0] for p in placed], axis=1)
+        ok = np.all(self.cell.obstacles.distances(seg, fused.radii) >= self.clearance, axis=1)
+        for pairs, refined in ((fused.self_pairs, fused.refined_pair), (fused.cross_pairs, None)):
+            idx = np.flatnonzero(ok)
+            if not idx.size or not len(pairs):
+                continue
+            low = pair_distances(seg[idx], fused.radii, seg[idx], fused.radii,
+                                 pairs) < self.clearance
+            if refined is None:
+                ok[idx] = ~np.any(low, axis=1)
+                continue
+            ok[idx] = ~np.any(low & ~refined, axis=1)
+            # rows failing only on self pairs refined on the meshes: refine them
+            redo = idx[ok[idx] & np.any(low, axis=1)]
+            if redo.size:
+                parts = self.split(q[redo])
+                for a in fused.refined_arms:
+                    sub = np.all(node_margins(fused.bodies[a], parts[a], self.cell.obstacles,
+                                              self.clearance) >= 0, axis=1)
+                    ok[redo[~sub]] = False
+        return ok
+
+    def clear_points_per_arm(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`clear_points` arm by arm and pair by pair (any body model)."""
         q = np.atleast_2d(q)
         ok = np.ones(len(q), dtype=bool)
         arms = [self.cell.arms[a] for a in self.arms]
@@ -125,6 +160,38 @@ class CompositeSpace:
                                    a0[j][idx], a1[j][idx], self.clearance,
                                    max_depth=self.max_depth)
         return ok
+
+
+class _FusedCapsules:
+    """The capsules of several arms as one set: radii, and every pair a point check needs."""
+
+    def __init__(self, bodies: list[CapsuleBodies]) -> None:
+        self.bodies = bodies
+        self.radii = np.concatenate([b.robot.capsule_radii for b in bodies])
+        sizes = [len(b.robot.capsules) for b in bodies]
+        start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        pairs, refined, cross = [], [], []
+        for b, o in zip(bodies, start, strict=True):
+            pairs.append(np.asarray(b.self_pairs, dtype=int).reshape(-1, 2) + o)
+            refined.append(np.full(len(pairs[-1]), b.refined))
+        for i, j in itertools.combinations(range(len(bodies)), 2):
+            ii, jj = np.meshgrid(np.arange(sizes[i]) + start[i], np.arange(sizes[j]) + start[j],
+                                 indexing="ij")
+            cross.append(np.stack([ii.ravel(), jj.ravel()], axis=1))
+        #: Self pairs of every arm, in the fused capsule indices (P, 2), and which arm's
+        #: capsules are refined on meshes (P,).
+        self.self_pairs = np.concatenate(pairs)
+        self.refined_pair = np.concatenate(refined)
+        #: Every capsule pair of two different arms (C, 2).
+        self.cross_pairs = np.concatenate(cross) if cross else np.zeros((0, 2), dtype=int)
+        self.refined_arms = [a for a, b in enumerate(bodies) if b.refined]
+
+    @classmethod
+    def of(cls, bodies: list) -> _FusedCapsules | None:
+        """The fused set, or None unless every arm is a plain capsule model."""
+        if not bodies or not all(type(b) is CapsuleBodies for b in bodies):
+            return None
+        return cls(bodies)
 
 
 def composite_length(q: np.ndarray) -> float:
