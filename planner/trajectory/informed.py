@@ -39,7 +39,7 @@ from planner.trajectory.composite import CompositeSpace, travel_time
 
 __all__ = ["PROBE_S", "SEARCH_ITERATIONS", "SHRINK", "Search", "informed_search", "time_metric"]
 
-#: Samples a search draws by default (about 0.1-6 s on the benchmark cells).
+#: Samples a search uses by default (about 0.1-4 s on the benchmark cells).
 SEARCH_ITERATIONS = 300
 
 #: A path found sets the bound to this fraction of its travel time [-].
