@@ -165,7 +165,9 @@ def informed_search(space: CompositeSpace, start: np.ndarray, goal: np.ndarray,
         goal: Composite goal configuration (dim,) [rad] (clear).
         vel: Velocity limits (dim,) [rad/s] (> 0).
         bound: Travel time a path must beat [s] (for example the current path's).
-        iterations: Clear samples used at most (each grows one tree).
+        iterations: Rounds at most: each grows a tree from one clear sample
+            (a round whose fresh batch of :data:`SAMPLE_BATCH` samples has none
+            clear grows nothing).
         seed: Seed of the samples.
 
     Returns:
