@@ -97,8 +97,8 @@ def _refine_default() -> int:
 
 
 def _search_default() -> int:
-    """The informed search's default number of samples (kept in sync with planner.trajectory)."""
-    return 300
+    """The informed search's default number of rounds (kept in sync with planner.trajectory)."""
+    return 600
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
