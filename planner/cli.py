@@ -314,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="N", help="vertex moves of the time-scored refinement of the "
                    "trajectory (default %(default)s; 0: none, faster to plan, slower to run)")
     p.add_argument("--search-iterations", type=_whole_number, default=_search_default(),
-                   metavar="N", help="samples of the informed search for a faster composite "
+                   metavar="N", help="rounds of the informed search for a faster composite "
                    "path than the schedule's (default %(default)s; 0: none, the schedule's "
                    "path only)")
     p.add_argument("--out", metavar="DIR", help="write result-<algorithm>.json, table2.txt, "
@@ -358,7 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vertex moves of each trajectory's time-scored refinement "
                    f"(default {_refine_default()}; 0: none, faster to plan, slower to run)")
     p.add_argument("--search-iterations", type=_whole_number, default=None, metavar="N",
-                   help="samples of each trajectory's informed search for a faster composite "
+                   help="rounds of each trajectory's informed search for a faster composite "
                    f"path (default {_search_default()}; 0: none)")
     p.add_argument("--cache", metavar="DIR", help="Cspace cache folder (default DIR/cache)")
     p.add_argument("--no-cache", action="store_true", help="always rebuild the Cspaces")

@@ -28,7 +28,7 @@ class SweepOptions:
         refine_iterations: Vertex moves of the trajectory's time-scored
             refinement (:func:`planner.time_plan`; 0: none, faster to plan,
             slower to run).
-        search_iterations: Samples of the trajectory's informed search for a
+        search_iterations: Rounds of the trajectory's informed search for a
             faster composite path (:func:`planner.time_plan`; 0: none).
     """
 

@@ -78,7 +78,7 @@ def sweep(
         refine_iterations: Vertex moves of each trajectory's time-scored
             refinement (default :data:`planner.trajectory.REFINE_ITERATIONS`;
             0 skips it, which is faster to plan but slower to run).
-        search_iterations: Samples of each trajectory's informed search for a
+        search_iterations: Rounds of each trajectory's informed search for a
             faster composite path (default
             :data:`planner.trajectory.SEARCH_ITERATIONS`; 0 skips it).
         cache: Cspace cache folder; None for ``out/cache``, False for none.

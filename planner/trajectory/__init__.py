@@ -111,8 +111,8 @@ def time_plan(result: PlanResult, cell: Cell, *, timing: str = "optimal",
         refine_iterations: Vertex moves the time-scored refinement scores at
             most (:func:`planner.trajectory.refine.refine`; 0: none, faster to
             compute, slower to run).
-        search_iterations: Samples the informed search for faster composite
-            paths uses at most (:func:`planner.trajectory.informed.informed_search`;
+        search_iterations: Rounds the informed search for faster composite
+            paths runs at most (:func:`planner.trajectory.informed.informed_search`;
             0: none, the schedule's path only).
 
     Returns:
