@@ -170,7 +170,12 @@ def solo_trajectories(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_R
     The arm's phase-1 path (``uncoordinated``: planned alone, certified
     against the obstacles and itself) shortened, searched, blended and timed
     exactly as :func:`time_plan` does, in the arm's own joint space.
+
+    Raises:
+        PlannerError: A negative number of iterations.
     """
+    _check_iterations("refine_iterations", refine_iterations)
+    _check_iterations("search_iterations", search_iterations)
     scn = result.scenario
     out = []
     for i, (a, ca) in enumerate(zip(result.arms, cell.arms, strict=True)):
