@@ -697,7 +697,7 @@ def time_ssvplan(result: object, cell: object, model: CellModel, rate: float,
     traj = check_trajectory(model, tr.t, q, qdd)
     traj.update({k: timed.trajectory.get(k) for k in (
         "stops", "blends", "halvings", "vertices", "composite_length_rad",
-        "smoothed_length_rad", "stop_and_go_s")})
+        "smoothed_length_rad", "stop_and_go_s", "path_source", "search_paths")})
     traj["timing_s"] = timing_s
     if abs(traj["cycle_time_s"] - float(timed.cycle_time_s)) > 1e-9:
         log("  warning: ssvplan's trajectory samples and its cycle_time_s disagree")
