@@ -39,7 +39,7 @@ from planner.trajectory.composite import CompositeSpace, travel_time
 
 __all__ = ["PROBE_S", "SEARCH_ITERATIONS", "SHRINK", "Search", "informed_search", "time_metric"]
 
-#: Rounds a search runs by default (about 0.1-7 s on the benchmark cells).
+#: Rounds a search runs by default (about 0.1-9 s on the benchmark cells).
 SEARCH_ITERATIONS = 600
 
 #: A path found sets the bound to this fraction of its travel time [-].
