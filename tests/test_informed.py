@@ -244,3 +244,33 @@ def test_fused_point_check_is_the_per_arm_one(ur5_pair, cell_name: str) -> None:
         caps = pair_distances(seg, space._fused.radii, seg, space._fused.radii,
                               space._fused.self_pairs).min(axis=1)
         assert np.any(fused & (caps < scn.planner.clearance))
+
+
+def test_a_candidate_without_certified_timing_falls_back_to_the_next(ur5_pair,
+                                                                     monkeypatch) -> None:
+    """When the fastest-scored candidate's timing cannot be certified, the next one is timed
+    (the schedule's path is always a candidate); when none can be, the error surfaces."""
+    import planner.trajectory as trajectory
+    from planner.errors import PlannerError
+
+    scn, cell, res, _ = ur5_pair
+    real = trajectory._refine_and_time
+    calls: list[np.ndarray] = []
+
+    def first_fails(space, short, *args):
+        calls.append(short)
+        if len(calls) == 1:
+            raise PlannerError("stand-in: no certified timing")
+        return real(space, short, *args)
+
+    monkeypatch.setattr(trajectory, "_refine_and_time", first_fails)
+    out = trajectory.time_plan(res, cell, refine_iterations=20)
+    assert len(calls) == 2 and not np.array_equal(calls[0], calls[1])
+    assert out.cycle_time_s > 0 and out.trajectory["search_paths"] > 0
+
+    def always_fails(space, short, *args):
+        raise PlannerError("stand-in: no certified timing")
+
+    monkeypatch.setattr(trajectory, "_refine_and_time", always_fails)
+    with pytest.raises(PlannerError, match="stand-in"):
+        trajectory.time_plan(res, cell, refine_iterations=20)

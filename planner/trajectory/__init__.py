@@ -201,8 +201,9 @@ def _smooth_and_time(space: CompositeSpace, rows: np.ndarray, vel: np.ndarray,
     """Shortcuts, tightening, the informed search, time-scored refinement, certified timing.
 
     Every candidate path (the schedule's, shortened; each path the search
-    found, shortened the same way and no longer than the schedule's) is scored
-    by its blended duration on the coarse grid, and the fastest is refined and timed.
+    found, shortened the same way and no longer than the schedule's) is scored by its
+    blended duration on the coarse grid, and the fastest is refined and timed
+    (when its timing cannot be certified, the next fastest).
 
     Returns:
         The smoothed polyline, its sampled trajectory and the figures of its timing.
@@ -214,20 +215,35 @@ def _smooth_and_time(space: CompositeSpace, rows: np.ndarray, vel: np.ndarray,
     if search_iterations > 0 and len(short) > 2:
         found = informed_search(space, rows[0], rows[-1], vel, travel_time(short, vel),
                                 iterations=search_iterations, seed=seed)
+        # every path found: one of more travel time may still time faster (its corners)
         for p in found.paths:
             c = tighten(space, shortcut(space, p, seed=seed), vel)
             if composite_length(c) <= max_length:
                 cands.append(c)
-    pick = 0
+    order = [0]
     if len(cands) > 1:
         scores = [timed_duration(c, blend_shares(space, c), vel, acc, rate, SCORE_GRID)
                   for c in cands]
-        pick = int(np.argmin(scores))
-    short = cands[pick]
-    search = {"path_source": "search" if pick else "schedule",
-              "search_paths": 0 if found is None else len(found.paths),
+        order = [int(k) for k in np.argsort(scores, kind="stable")]
+    search = {"search_paths": 0 if found is None else len(found.paths),
               "search_samples": 0 if found is None else found.samples,
               "search_cut_edges": 0 if found is None else found.cut_edges}
+    for n, pick in enumerate(order):
+        try:
+            q, sampled, extra = _refine_and_time(space, cands[pick], vel, acc, rate, seed,
+                                                 iterations, max_length)
+        except PlannerError:
+            if n == len(order) - 1:
+                raise
+            continue  # no certified timing of this candidate: the next fastest
+        return q, sampled, extra | search | {"path_source": "search" if pick else "schedule"}
+    raise PlannerError("no candidate path to time")  # unreachable: order is never empty
+
+
+def _refine_and_time(space: CompositeSpace, short: np.ndarray, vel: np.ndarray,
+                     acc: np.ndarray, rate: float, seed: int, iterations: int,
+                     max_length: float) -> tuple[np.ndarray, Sampled, dict]:
+    """The time-scored refinement of one certified polyline, then its certified timing."""
     ref = _refine(space, short, vel, acc, rate, seed=seed, iterations=iterations,
                   max_length=max_length, bounds=(space.lower, space.upper))
     sampled, extra = optimal_timing(space, ref.q, vel, acc, rate, share=ref.share)
@@ -235,10 +251,9 @@ def _smooth_and_time(space: CompositeSpace, rows: np.ndarray, vel: np.ndarray,
         # the certificate of the samples undid the gain: the path as it was, if faster
         plain, plain_extra = optimal_timing(space, short, vel, acc, rate)
         if plain.duration < sampled.duration:
-            return drop_repeats(short), plain, plain_extra | search | {"refine_moves": 0}
-    return ref.q, sampled, extra | search | {"refine_moves": ref.moves,
-                                             "refine_score_s": ref.score,
-                                             "refine_start_score_s": ref.start_score}
+            return drop_repeats(short), plain, plain_extra | {"refine_moves": 0}
+    return ref.q, sampled, extra | {"refine_moves": ref.moves, "refine_score_s": ref.score,
+                                    "refine_start_score_s": ref.start_score}
 
 
 def solo_cycle_times(result: PlanResult, cell: Cell, *, rate: float = DEFAULT_RATE_HZ,

@@ -83,9 +83,10 @@ class CompositeSpace:
         arm is a capsule model, all arms are placed once and every distance
         (capsules to obstacles, self pairs, arm pairs) comes from one kernel
         call per kind; the self pairs of arms refined on their meshes are then
-        refined only in the rows whose capsules fail (refined distances are
-        never smaller). Otherwise (and as the reference the tests compare
-        with) :meth:`clear_points_per_arm`.
+        refined only in the rows whose capsules fail there (refined distances
+        are never smaller), by the full check of every refined arm in those
+        rows. Otherwise (and as the reference the tests compare with)
+        :meth:`clear_points_per_arm`.
         """
         q = np.atleast_2d(q)
         if self._fused is None or not len(q):
@@ -98,12 +99,12 @@ class CompositeSpace:
             idx = np.flatnonzero(ok)
             if not idx.size or not len(pairs):
                 continue
-            low = pair_distances(seg[idx], fused.radii, seg[idx], fused.radii,
-                                 pairs) < self.clearance
+            d = pair_distances(seg[idx], fused.radii, seg[idx], fused.radii, pairs)
+            low = ~(d >= self.clearance)  # NaN counts as failing, as in the reference
             if refined is None:
-                ok[idx] = ~np.any(low, axis=1)
+                ok[idx] = np.all(d >= self.clearance, axis=1)
                 continue
-            ok[idx] = ~np.any(low & ~refined, axis=1)
+            ok[idx] = np.all((d >= self.clearance) | refined, axis=1)
             # rows failing only on self pairs refined on the meshes: refine them
             redo = idx[ok[idx] & np.any(low, axis=1)]
             if redo.size:

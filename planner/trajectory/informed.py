@@ -37,7 +37,14 @@ import numpy as np
 
 from planner.trajectory.composite import CompositeSpace, travel_time
 
-__all__ = ["PROBE_S", "SEARCH_ITERATIONS", "SHRINK", "Search", "informed_search", "time_metric"]
+__all__ = [
+    "PROBE_S",
+    "SEARCH_ITERATIONS",
+    "SHRINK",
+    "Search",
+    "informed_search",
+    "time_metric",
+]
 
 #: Rounds a search runs by default (about 0.1-9 s on the benchmark cells).
 SEARCH_ITERATIONS = 600
@@ -186,7 +193,7 @@ def informed_search(space: CompositeSpace, start: np.ndarray, goal: np.ndarray,
     pool: list[np.ndarray] = []
     floor = float(time_metric(start, goal, vel))  # no path beats the straight one
     for it in range(int(iterations)):
-        if bound <= floor:
+        if bound <= floor or floor == 0.0:  # nothing to gain (or nowhere to go)
             break
         if not pool:
             batch = _informed_samples(rng, start, goal, vel, bound, lo, hi, SAMPLE_BATCH)
