@@ -146,6 +146,9 @@ def test_no_search_below_the_straight_line() -> None:
     space = BallSpace([9.0, 9.0, 9.0], 0.1)
     found = informed_search(space, START, GOAL, VEL, float(time_metric(START, GOAL, VEL)))
     assert found.paths == () and found.samples == 0 and space.certified == []
+    # nor from a start that is the goal (every "path" would be a zero-length loop)
+    same = informed_search(space, START, START, VEL, 1.0)
+    assert same.paths == () and same.samples == 0
 
 
 class Recording(Records, CompositeSpace):
