@@ -228,16 +228,18 @@ def _smooth_and_time(space: CompositeSpace, rows: np.ndarray, vel: np.ndarray,
     search = {"search_paths": 0 if found is None else len(found.paths),
               "search_samples": 0 if found is None else found.samples,
               "search_cut_edges": 0 if found is None else found.cut_edges}
-    for n, pick in enumerate(order):
-        try:
-            q, sampled, extra = _refine_and_time(space, cands[pick], vel, acc, rate, seed,
-                                                 iterations, max_length)
-        except PlannerError:
-            if n == len(order) - 1:
-                raise
-            continue  # no certified timing of this candidate: the next fastest
+
+    def timed(pick: int) -> tuple[np.ndarray, Sampled, dict]:
+        q, sampled, extra = _refine_and_time(space, cands[pick], vel, acc, rate, seed,
+                                             iterations, max_length)
         return q, sampled, extra | search | {"path_source": "search" if pick else "schedule"}
-    raise PlannerError("no candidate path to time")  # unreachable: order is never empty
+
+    for pick in order[:-1]:
+        try:
+            return timed(pick)
+        except PlannerError:
+            continue  # no certified timing of this candidate: the next fastest
+    return timed(order[-1])
 
 
 def _refine_and_time(space: CompositeSpace, short: np.ndarray, vel: np.ndarray,

@@ -28,7 +28,8 @@ from planner.cspace import check_motions, node_margins
 from planner.results import lockstep_rows
 from planner.world import CapsuleBodies, bodies_distances, pair_distances
 
-__all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut", "tighten"]
+__all__ = ["CompositeSpace", "composite_length", "drop_repeats", "shortcut", "tighten",
+           "time_metric", "travel_time"]
 
 
 class CompositeSpace:
@@ -99,14 +100,15 @@ class CompositeSpace:
             idx = np.flatnonzero(ok)
             if not idx.size or not len(pairs):
                 continue
-            d = pair_distances(seg[idx], fused.radii, seg[idx], fused.radii, pairs)
-            low = ~(d >= self.clearance)  # NaN counts as failing, as in the reference
+            # a NaN distance fails, as in the reference
+            clear = pair_distances(seg[idx], fused.radii, seg[idx], fused.radii,
+                                   pairs) >= self.clearance
             if refined is None:
-                ok[idx] = np.all(d >= self.clearance, axis=1)
+                ok[idx] = np.all(clear, axis=1)
                 continue
-            ok[idx] = np.all((d >= self.clearance) | refined, axis=1)
+            ok[idx] = np.all(clear | refined, axis=1)
             # rows failing only on self pairs refined on the meshes: refine them
-            redo = idx[ok[idx] & np.any(low, axis=1)]
+            redo = idx[ok[idx] & ~np.all(clear, axis=1)]
             if redo.size:
                 parts = self.split(q[redo])
                 for a in fused.refined_arms:
@@ -281,12 +283,17 @@ def shortcut(space: CompositeSpace, q: np.ndarray, *, rounds: int = 30, batch: i
     return q
 
 
+def time_metric(a: np.ndarray, b: np.ndarray, vel: np.ndarray) -> np.ndarray:
+    """Travel time [s] of straight moves ``a -> b`` at full speed: their slowest joint's."""
+    return np.max(np.abs(np.asarray(b) - np.asarray(a)) / vel, axis=-1)
+
+
 def travel_time(q: np.ndarray, vel: np.ndarray) -> float:
     """Velocity-limited time [s] of a polyline: per segment, its slowest joint at full speed."""
     q = np.asarray(q, dtype=float)
     if len(q) < 2:
         return 0.0
-    return float(np.sum(np.max(np.abs(np.diff(q, axis=0)) / vel, axis=1)))
+    return float(np.sum(time_metric(q[:-1], q[1:], vel)))
 
 
 def tighten(space: CompositeSpace, q: np.ndarray, vel: np.ndarray, *, sweeps: int = 6,

@@ -3,8 +3,9 @@
 The coordinated plan's composite path keeps the grid's corners and the
 schedule's waits, and smoothing only bends it locally. What the cell runs is
 time, and for velocity-limited joints a straight composite segment takes the
-time its slowest joint needs (:func:`travel_time`): every other joint has slack,
-so the arms can swerve around each other without slowing down. This module
+time its slowest joint needs (:func:`~planner.trajectory.composite.time_metric`):
+every other joint has slack, so the arms can swerve around each other without
+slowing down. This module
 searches for such paths directly, in the composite joint space of all arms
 with the time metric ``d(a, b) = max_j |b_j - a_j| / v_j`` [s]:
 
@@ -35,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.trajectory.composite import CompositeSpace, travel_time
+from planner.trajectory.composite import CompositeSpace, time_metric, travel_time
 
 __all__ = [
     "PROBE_S",
@@ -64,11 +65,6 @@ COARSE = 6
 
 #: Tree nodes a sample (or a new node) tries to join, cheapest first.
 TRIES = 6
-
-
-def time_metric(a: np.ndarray, b: np.ndarray, vel: np.ndarray) -> np.ndarray:
-    """Travel time [s] of straight moves ``a -> b`` at full speed: their slowest joint's."""
-    return np.max(np.abs(np.asarray(b) - np.asarray(a)) / vel, axis=-1)
 
 
 @dataclass

@@ -34,7 +34,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.trajectory.composite import CompositeSpace, composite_length, drop_repeats
+from planner.trajectory.composite import (
+    CompositeSpace,
+    composite_length,
+    drop_repeats,
+    time_metric,
+)
 from planner.trajectory.timing import (
     BLEND_SHARE,
     MAX_HALVINGS,
@@ -127,7 +132,7 @@ def blend_shares(space: CompositeSpace, q: np.ndarray) -> np.ndarray:
 
 def _longest_split(q: np.ndarray, vel: np.ndarray) -> np.ndarray:
     """The polyline with a vertex added in the middle of its slowest segment at full speed."""
-    k = int(np.argmax(np.max(np.abs(np.diff(q, axis=0)) / vel, axis=1)))
+    k = int(np.argmax(time_metric(q[:-1], q[1:], vel)))
     return np.vstack([q[:k + 1], 0.5 * (q[k] + q[k + 1]), q[k + 1:]])
 
 
