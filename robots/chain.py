@@ -140,6 +140,13 @@ class Chain:
                 self.axes[j] = np.asarray(model.joints[j].extract().axis).reshape(3)
             else:
                 raise UnsupportedJoint(model.names[j], kind, name)
+        #: For each joint, the coordinate axis (0, 1, 2) a revolute joint turns about,
+        #: or -1 (any other axis, a prismatic joint, the root).
+        self.aligned = np.full(njoints, -1, dtype=int)
+        for j in range(1, njoints):
+            hit = np.flatnonzero(self.axes[j] == 1.0)
+            if self.revolute[j] and hit.size == 1 and np.count_nonzero(self.axes[j]) == 1:
+                self.aligned[j] = hit[0]
         self.base_r = np.asarray(base, dtype=float)[:3, :3].copy()
         self.base_p = np.asarray(base, dtype=float)[:3, 3].copy()
         self.lower = model.lowerPositionLimit.copy()
@@ -171,12 +178,14 @@ class Chain:
             ax = self.axes[j]
             if self.revolute[j]:
                 c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-                if ax[2] == 1.0:  # about z: mix the first two columns
+                a = self.aligned[j]
+                if a >= 0:  # about a coordinate axis a: mix the other two columns u, v
+                    u, v = (a + 1) % 3, (a + 2) % 3
                     out = rot[:, j]
-                    c0, c1 = r_place[:, :, 0], r_place[:, :, 1]
-                    out[:, :, 0] = c * c0 + s * c1
-                    out[:, :, 1] = c * c1 - s * c0
-                    out[:, :, 2] = r_place[:, :, 2]
+                    cu, cv = r_place[:, :, u], r_place[:, :, v]
+                    out[:, :, u] = c * cu + s * cv
+                    out[:, :, v] = c * cv - s * cu
+                    out[:, :, a] = r_place[:, :, a]
                 else:
                     k = np.array(
                         [[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]]

@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.world import ArmBodies, Obstacles, as_bodies, certify_motions, self_pair_masks
+from planner.world import (
+    ArmBodies,
+    CapsuleBodies,
+    Obstacles,
+    as_bodies,
+    certify_motions,
+    self_pair_masks,
+)
 from robots import Robot
 
 __all__ = ["check_motions", "margin_rates", "node_margins"]
@@ -91,4 +98,8 @@ def check_motions(
         return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
 
     rate = margin_rates(bodies, q0, q1, rho0, rho1)
+    fused = bodies.compiled(obstacles) if isinstance(bodies, CapsuleBodies) \
+        and not bodies.refined else None
+    if fused is not None:  # the same bisection, compiled (SSVPLAN_KERNELS=numba)
+        return fused.certify(q0, q1, m0, m1, rate, clearance, max_depth)[0]
     return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free

@@ -73,7 +73,9 @@ from numpy.typing import ArrayLike
 
 from planner.ssv.validation import FloatArray
 
-__all__ = ["COMPILED", "capsule_pair_distances", "compiled_kernel", "run", "run_prepared"]
+__all__ = [
+    "COMPILED", "ChainCapsules", "capsule_pair_distances", "compiled_kernel", "run", "run_prepared",
+]
 
 # The constants of planner.ssv.kernels, copied: numba freezes globals into the
 # compiled code, and its cache tracks this file only (the tests compare them).
@@ -690,3 +692,390 @@ def capsule_pair_distances(
         disp(out, sa.reshape((-1,) + sa.shape[-3:]), ra, sb.reshape((-1,) + sb.shape[-3:]), rb,
              idx)
     return out.reshape(lead + (len(idx),))
+
+
+# --------------------------------------------------------------------------
+# The capsules of one arm placed by its kinematic chain, against obstacles
+# and each other, in one loop
+# --------------------------------------------------------------------------
+
+
+@_jit
+def _place_measure(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any,
+                   place_p: Any, base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any,
+                   cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any, pairs: Any,
+                   rot: Any, pos: Any, seg: Any) -> None:
+    """One configuration: obstacle then self-pair distances into ``out`` ``(K + P,)`` [m].
+
+    ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``, ``seg``: scratch.
+    """
+    nj = parents.shape[0]
+    nk = cap_joint.shape[0]
+    for i in range(3):
+        pos[0, i] = base_p[i]
+        for k in range(3):
+            rot[0, i, k] = base_r[i, k]
+    for j in range(1, nj):
+        par = parents[j]
+        # Chain.joint_poses: _matvec(r_par, place_p[j]), _matmat(r_par, place_r[j])
+        for i in range(3):
+            acc = 0.0
+            for k in range(3):
+                v = place_p[j, k]
+                if v != 0.0:
+                    acc = acc + rot[par, i, k] * v
+            pos[j, i] = pos[par, i] + acc
+        for i in range(3):
+            for k in range(3):
+                acc = 0.0
+                for m in range(3):
+                    c = place_r[j, m, k]
+                    if c == 1.0:
+                        acc = acc + rot[par, i, m]
+                    elif c == -1.0:
+                        acc = acc - rot[par, i, m]
+                    elif c != 0.0:
+                        acc = acc + rot[par, i, m] * c
+                rot[j, i, k] = acc
+        a = aligned[j]
+        u = (a + 1) % 3
+        w = (a + 2) % 3
+        c = cos[j]
+        s = sin[j]
+        for i in range(3):
+            cu = rot[j, i, u]
+            cv = rot[j, i, w]
+            rot[j, i, u] = c * cu + s * cv
+            rot[j, i, w] = c * cv - s * cu
+    # Robot.capsules_in_world
+    for k in range(nk):
+        j = cap_joint[k]
+        for i in range(3):
+            acc = pos[j, i]
+            for m in range(3):
+                e = cap_a[k, m]
+                if e != 0.0:
+                    acc = acc + rot[j, i, m] * e
+            seg[k, 0, i] = acc
+            acc = pos[j, i]
+            for m in range(3):
+                e = cap_b[k, m]
+                if e != 0.0:
+                    acc = acc + rot[j, i, m] * e
+            seg[k, 1, i] = acc
+    # Obstacles.distances: the nearest obstacle of each capsule
+    for k in range(nk):
+        p0 = (seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2])
+        p1 = (seg[k, 1, 0], seg[k, 1, 1], seg[k, 1, 2])
+        best = math.inf
+        for o in range(spheres.shape[0]):
+            d2 = _point_segment((spheres[o, 0], spheres[o, 1], spheres[o, 2]), p0, p1)
+            best = _min(best, math.sqrt(d2) - radii[k] - spheres[o, 3])
+        for o in range(capsules.shape[0]):
+            d2 = _segment_segment(p0, p1, (capsules[o, 0], capsules[o, 1], capsules[o, 2]),
+                                  (capsules[o, 3], capsules[o, 4], capsules[o, 5]))
+            best = _min(best, math.sqrt(d2) - radii[k] - capsules[o, 6])
+        for o in range(rects.shape[0]):
+            d2 = _segment_rect(
+                p0, p1, (rects[o, 0], rects[o, 1], rects[o, 2]),
+                (rects[o, 3], rects[o, 4], rects[o, 5], rects[o, 6], rects[o, 7],
+                 rects[o, 8], rects[o, 9], rects[o, 10], rects[o, 11]),
+                (rects[o, 12], rects[o, 13]))
+            best = _min(best, math.sqrt(d2) - radii[k] - rects[o, 14])
+        out[k] = best
+    # the self pairs (planner.world.capsule_distances.pair_distances)
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        k = pairs[p, 1]
+        d2 = _segment_segment((seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2]),
+                              (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2]),
+                              (seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2]),
+                              (seg[k, 1, 0], seg[k, 1, 1], seg[k, 1, 2]))
+        out[nk + p] = math.sqrt(d2) - radii[i] - radii[k]
+
+
+def _chain_capsules(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any,
+                    place_p: Any, base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any,
+                    cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any,
+                    pairs: Any, rot: Any, pos: Any, seg: Any) -> None:
+    """The loop of :meth:`ChainCapsules.distances`: :func:`_place_measure` per row."""
+    for n in range(out.shape[0]):
+        _place_measure(out[n], cos[n], sin[n], parents, aligned, place_r, place_p, base_r,
+                       base_p, cap_joint, cap_a, cap_b, radii, spheres, capsules, rects, pairs,
+                       rot, pos, seg)
+
+
+@_jit
+def _row_min(x: Any) -> float:
+    """``x.min(initial=inf)`` with NumPy's NaN propagation."""
+    best = math.inf
+    for v in x:
+        best = _min(best, v)
+    return best
+
+
+@_jit
+def _grow(x: Any, n: int) -> Any:
+    """``x`` with room for at least ``n`` rows (doubled), the first rows kept."""
+    if x.shape[0] >= n:
+        return x
+    shape = (max(n, 2 * x.shape[0]),) + x.shape[1:]
+    y = np.empty(shape, dtype=x.dtype)
+    y[:x.shape[0]] = x
+    return y
+
+
+def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any, q0: Any,
+                   dq: Any, idx_q: Any, clearance: float, max_depth: int, parents: Any,
+                   aligned: Any, place_r: Any, place_p: Any, base_r: Any, base_p: Any,
+                   cap_joint: Any, cap_a: Any, cap_b: Any, radii: Any, spheres: Any,
+                   capsules: Any, rects: Any, pairs: Any) -> None:
+    """The loop of :meth:`ChainCapsules.certify`: each motion's bisection, level by level.
+
+    The same intervals, samples and decisions as
+    :func:`planner.world.motion.certify_motions` (breadth first, so ``hit`` is
+    the smallest colliding midpoint of the first level that has one).
+    """
+    ne, nc = m0.shape
+    nj = idx_q.shape[0]
+    nq = q0.shape[1]
+    nk = cap_joint.shape[0]
+    rot = np.empty((nj, 3, 3))
+    pos = np.empty((nj, 3))
+    seg = np.empty((nk, 2, 3))
+    cs = np.zeros(nj)
+    sn = np.zeros(nj)
+    q = np.empty(nq)
+    mm = np.empty(nc)
+    lo = np.empty(64)
+    hi = np.empty(64)
+    a = np.empty((64, nc))
+    b = np.empty((64, nc))
+    lo2 = np.empty(64)
+    hi2 = np.empty(64)
+    a2 = np.empty((64, nc))
+    b2 = np.empty((64, nc))
+    total = 0
+    for e in range(ne):
+        bad0 = _row_min(m0[e]) < 0
+        bad1 = _row_min(m1[e]) < 0
+        free[e] = not (bad0 or bad1)
+        hit[e] = 0.0 if bad0 else (1.0 if bad1 else math.nan)
+        if bad0 or bad1:
+            continue
+        n = 1
+        lo[0] = 0.0
+        hi[0] = 1.0
+        a[0] = m0[e]
+        b[0] = m1[e]
+        depth = 0
+        while n:
+            # drop the certified intervals
+            k = 0
+            for i in range(n):
+                half = 0.5 * (hi[i] - lo[i])
+                ok = True
+                for c in range(nc):
+                    h = half * rate[e, c]
+                    if not (a[i, c] >= h and b[i, c] >= h):
+                        ok = False
+                        break
+                if not ok:
+                    lo[k] = lo[i]
+                    hi[k] = hi[i]
+                    a[k] = a[i]
+                    b[k] = b[i]
+                    k += 1
+            n = k
+            if not n:
+                break
+            if depth >= max_depth:
+                free[e] = False
+                break
+            depth += 1
+            lo2 = _grow(lo2, 2 * n)
+            hi2 = _grow(hi2, 2 * n)
+            a2 = _grow(a2, 2 * n)
+            b2 = _grow(b2, 2 * n)
+            k = 0
+            for i in range(n):
+                mid = 0.5 * (lo[i] + hi[i])
+                for t in range(nq):
+                    q[t] = q0[e, t] + mid * dq[e, t]
+                for j in range(1, nj):
+                    cs[j] = math.cos(q[idx_q[j]])
+                    sn[j] = math.sin(q[idx_q[j]])
+                _place_measure(mm, cs, sn, parents, aligned, place_r, place_p, base_r, base_p,
+                               cap_joint, cap_a, cap_b, radii, spheres, capsules, rects, pairs,
+                               rot, pos, seg)
+                for c in range(nc):
+                    mm[c] = mm[c] - clearance
+                total += 1
+                if _row_min(mm) < 0:
+                    if free[e] or mid < hit[e]:
+                        hit[e] = mid
+                    free[e] = False
+                elif free[e]:
+                    lo2[k] = lo[i]
+                    hi2[k] = mid
+                    a2[k] = a[i]
+                    b2[k] = mm
+                    lo2[k + 1] = mid
+                    hi2[k + 1] = hi[i]
+                    a2[k + 1] = mm
+                    b2[k + 1] = b[i]
+                    k += 2
+            if not free[e]:
+                break
+            lo, lo2 = lo2, lo
+            hi, hi2 = hi2, hi
+            a, a2 = a2, a
+            b, b2 = b2, b
+            n = k
+    counts[0] = total
+
+
+_F1 = types.Array(types.float64, 1, "C", readonly=True)
+_F2 = types.Array(types.float64, 2, "C", readonly=True)
+_F3 = types.Array(types.float64, 3, "C", readonly=True)
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
+_I2 = types.Array(types.int64, 2, "C", readonly=True)
+_CHAIN_SIG = types.void(
+    types.Array(types.float64, 2, "C"), _F2, _F2, _I1, _I1, _F3, _F2, _F2, _F1,
+    _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2,
+    types.Array(types.float64, 3, "C"), types.Array(types.float64, 2, "C"),
+    types.Array(types.float64, 3, "C"),
+)
+_GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2)
+_CERTIFY_SIG = types.void(
+    types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
+    types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, types.float64, types.int64,
+    *_GEO_SIG,
+)
+
+
+def _ro(x: ArrayLike, dtype: type) -> np.ndarray:
+    """A C-contiguous read-only copy (the loop's signature takes read-only arrays)."""
+    arr = np.array(x, dtype=dtype, order="C", copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+class ChainCapsules:
+    """An arm's capsules on a chain of coordinate-axis revolute joints, compiled.
+
+    The same values as the NumPy path, bit for bit: :meth:`robots.chain.Chain.joint_poses`
+    (its closed form for a joint about a coordinate axis), then
+    :meth:`robots.Robot.capsules_in_world`, then :meth:`planner.world.Obstacles.distances`
+    and :func:`planner.world.capsule_distances.pair_distances` on the self pairs,
+    each operation in the same order; the joints' cosines and sines come from
+    NumPy (``np.cos`` / ``np.sin`` of each joint's column, as ``joint_poses``
+    takes them), so the loop has no transcendental function of its own.
+
+    Args:
+        parents: Parent of each joint ``(nj,)`` (joint 0: the root).
+        idx_q: Configuration index of each joint ``(nj,)``.
+        aligned: Axis (0, 1, 2) of each joint ``(nj,)``; every joint but the
+            root must have one.
+        place_r: Joint placements' rotations ``(nj, 3, 3)``.
+        place_p: Joint placements' translations ``(nj, 3)`` [m].
+        base_r: Base rotation ``(3, 3)``.
+        base_p: Base position ``(3,)`` [m].
+        cap_joint: Joint carrying each capsule ``(K,)``.
+        cap_a: Capsule end points in their joint's frame ``(K, 3)`` [m].
+        cap_b: The other end points ``(K, 3)`` [m].
+        radii: Capsule radii ``(K,)`` [m].
+        spheres: Sphere obstacles ``(S, 4)``: centre [m], radius [m].
+        capsules: Capsule obstacles ``(C, 7)``: end points [m], radius [m].
+        rects: Rectangle obstacles ``(R, 15)``: centre [m], row-major rotation,
+            half extents [m], radius [m].
+        pairs: Self pairs ``(P, 2)`` of capsule indices.
+    """
+
+    def __init__(self, parents: ArrayLike, idx_q: ArrayLike, aligned: ArrayLike,
+                 place_r: ArrayLike, place_p: ArrayLike, base_r: ArrayLike, base_p: ArrayLike,
+                 cap_joint: ArrayLike, cap_a: ArrayLike, cap_b: ArrayLike, radii: ArrayLike,
+                 spheres: ArrayLike, capsules: ArrayLike, rects: ArrayLike,
+                 pairs: ArrayLike) -> None:
+        """Keep read-only copies of the arrays."""
+        from planner.errors import GeometryError
+
+        self._idx_q = np.asarray(idx_q, dtype=np.int64)
+        self._idx_q_ro = _ro(idx_q, np.int64)
+        aligned_arr = _ro(aligned, np.int64)
+        if len(aligned_arr) and np.any((aligned_arr[1:] < 0) | (aligned_arr[1:] > 2)):
+            raise GeometryError("ChainCapsules: every joint must turn about a coordinate axis")
+        self._args = (
+            _ro(parents, np.int64), aligned_arr, _ro(place_r, np.float64),
+            _ro(place_p, np.float64), _ro(base_r, np.float64), _ro(base_p, np.float64),
+            _ro(cap_joint, np.int64), _ro(np.reshape(cap_a, (-1, 3)), np.float64),
+            _ro(np.reshape(cap_b, (-1, 3)), np.float64), _ro(radii, np.float64),
+            _ro(np.reshape(spheres, (-1, 4)), np.float64),
+            _ro(np.reshape(capsules, (-1, 7)), np.float64),
+            _ro(np.reshape(rects, (-1, 15)), np.float64),
+            _ro(np.reshape(pairs, (-1, 2)), np.int64),
+        )
+        self.n_capsules = len(self._args[9])
+        self.n_pairs = len(self._args[13])
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Obstacle then self-pair distances ``(N, K + P)`` [m] at ``(N, nq)`` configurations."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        n, nj = q.shape[0], len(self._idx_q)
+        cos = np.zeros((n, nj))
+        sin = np.zeros((n, nj))
+        for j in range(1, nj):
+            theta = q[:, self._idx_q[j]]
+            cos[:, j] = np.cos(theta)
+            sin[:, j] = np.sin(theta)
+        out = np.empty((n, self.n_capsules + self.n_pairs))
+        if n:
+            disp = _DISPATCHERS.get("chain_capsules")
+            if disp is None:
+                disp = numba.njit(_CHAIN_SIG, cache=True, error_model="numpy")(_chain_capsules)
+                _DISPATCHERS["chain_capsules"] = disp
+            cos.setflags(write=False)
+            sin.setflags(write=False)
+            disp(out, cos, sin, *self._args, np.empty((nj, 3, 3)), np.empty((nj, 3)),
+                 np.empty((self.n_capsules, 2, 3)))
+        return out
+
+    def certify(self, q0: np.ndarray, q1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
+                rate: np.ndarray, clearance: float, max_depth: int) -> tuple:
+        """Certify motions ``q0 -> q1``: :func:`planner.world.motion.certify_motions` compiled.
+
+        The same bisection and decisions; the margins at the midpoints are
+        :meth:`distances` minus ``clearance``, with the joints' cosines and
+        sines from the C library's ``cos`` / ``sin`` (the functions NumPy's
+        float64 ``np.cos`` / ``np.sin`` call; the tests check both agree).
+
+        Args:
+            q0: Start configurations ``(E, nq)`` [rad].
+            q1: End configurations ``(E, nq)`` [rad].
+            margin0: Margins at ``q0`` ``(E, K + P)`` [m].
+            margin1: Margins at ``q1`` ``(E, K + P)`` [m].
+            rate: Displacement bounds ``(E, K + P)`` [m] (``margin_rates``).
+            clearance: Subtracted from the distances [m].
+            max_depth: Bisection depth limit.
+
+        Returns:
+            ``free`` ``(E,)``, ``hit_s`` ``(E,)`` and the number of midpoint samples.
+        """
+        q0 = np.ascontiguousarray(q0, dtype=np.float64)
+        dq = np.ascontiguousarray(np.asarray(q1, dtype=np.float64) - q0)
+        arrays = [np.ascontiguousarray(x, dtype=np.float64)
+                  for x in (margin0, margin1, rate, q0, dq)]
+        for x in arrays:
+            x.setflags(write=False)
+        e = q0.shape[0]
+        free = np.ones(e, dtype=bool)
+        hit = np.full(e, np.nan)
+        counts = np.zeros(1, dtype=np.int64)
+        if e:
+            disp = _DISPATCHERS.get("certify_chain")
+            if disp is None:
+                disp = numba.njit(_CERTIFY_SIG, cache=True, error_model="numpy")(_certify_chain)
+                _DISPATCHERS["certify_chain"] = disp
+            disp(free, hit, counts, *arrays, self._idx_q_ro, float(clearance), int(max_depth),
+                 *self._args)
+        return free, hit, int(counts[0])

@@ -25,7 +25,8 @@ import coal
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.ssv import Capsule
+from planner.ssv import Capsule, Sphere
+from planner.ssv.batch import kernel_backend
 from planner.world.capsule_distances import pair_distances
 from planner.world.motion_bound import motion_bounds
 from planner.world.obstacles import Obstacles
@@ -161,6 +162,7 @@ class CapsuleBodies(ArmBodies):
                          np.array([c.joint for c in caps], dtype=int),
                          np.arange(len(caps)), self_collision_pairs(robot))
         self.refine_below = REFINE_BELOW
+        self._fused: tuple[Obstacles, object | None] | None = None
         self._meshes = link_meshes(robot) if fitted(robot) and len(self.self_pairs) else None
         self._extra: np.ndarray | None = None
         if self._meshes is not None:
@@ -188,11 +190,52 @@ class CapsuleBodies(ArmBodies):
         return self.robot.capsules_in_world(np.atleast_2d(q))
 
     def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
-        """Obstacle then self-pair distances from one placement, (N, B + P) [m]."""
+        """Obstacle then self-pair distances from one placement, (N, B + P) [m].
+
+        With the compiled kernels (:func:`planner.ssv.kernel_backend`) and a chain
+        of coordinate-axis revolute joints, the placement and the capsule
+        distances run in one compiled loop (:class:`planner.ssv.compiled.ChainCapsules`),
+        bit for bit the same values; the mesh refinement follows either way.
+        """
         q = np.atleast_2d(q)
+        fused = self.compiled(obstacles)
+        if fused is not None:
+            d = fused.distances(q)
+            if self._meshes is not None:
+                self._refine(q, d[:, len(self):])
+            return d
         seg, radii = self.place(q)
         return np.concatenate([obstacles.distances(seg, radii),
                                self._self_distances(q, seg, radii)], axis=1)
+
+    def compiled(self, obstacles: Obstacles) -> object | None:
+        """The compiled placement and distances for these obstacles, or None (NumPy)."""
+        if kernel_backend() != "numba":
+            return None
+        cached = self._fused
+        if cached is not None and cached[0] is obstacles:
+            return cached[1]
+        chain = self.robot.chain
+        if np.any(chain.aligned[1:] < 0):
+            self._fused = (obstacles, None)
+            return None
+        from planner.ssv.compiled import ChainCapsules
+
+        joints, a, b, r = self.robot._capsule_arrays
+        spheres, capsules, rects = [], [], []
+        for s in obstacles.shapes:
+            if isinstance(s, Sphere):
+                spheres.append([*s.center, s.radius])
+            elif isinstance(s, Capsule):
+                capsules.append([*s.a, *s.b, s.radius])
+            else:
+                rects.append([*s.center, *np.asarray(s.rotation).ravel(), *s.half_extents,
+                              s.radius])
+        fused = ChainCapsules(chain.parents, chain.idx_q, chain.aligned, chain.place_r,
+                              chain.place_p, chain.base_r, chain.base_p, joints, a, b, r,
+                              spheres, capsules, rects, self.self_pairs)
+        self._fused = (obstacles, fused)
+        return fused
 
     def obstacle_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
         """Distance of each capsule to the nearest obstacle, (N, K) [m]."""
@@ -207,12 +250,16 @@ class CapsuleBodies(ArmBodies):
 
     def _self_distances(self, q: np.ndarray, seg: np.ndarray, radii: np.ndarray) -> np.ndarray:
         d = pair_distances(seg, radii, seg, radii, self.self_pairs)
-        if self._meshes is None:
-            return d
+        if self._meshes is not None:
+            self._refine(q, d)
+        return d
+
+    def _refine(self, q: np.ndarray, d: np.ndarray) -> None:
+        """Refine the capsule self-pair distances ``d`` (N, P) on the meshes, in place."""
         below = self.refine_below
         rows = np.flatnonzero((d < below).any(axis=1))
         if not rows.size:
-            return d
+            return
         meshes, pairs, links, hulls = self._meshes, self.self_pairs, self._links, self._hulls
         rot, pos = self.robot.chain.joint_poses(q[rows])
         for r, n in enumerate(rows):
@@ -228,7 +275,6 @@ class CapsuleBodies(ArmBodies):
                 if key not in done:
                     done[key] = meshes.mesh_distance(rot[r], pos[r], *key, below)
                 row[p] = max(row[p], done[key])
-        return d
 
     def coal_objects(self, q: np.ndarray) -> list[list[Placed]]:
         """The capsules as coal objects, one row per configuration."""

@@ -45,9 +45,10 @@ class MotionCheck:
 
     Attributes:
         free: Which motions are certified collision-free, shape (E,).
-        hit_s: For motions that are not: the interpolation parameter of the
-            first colliding sample found (NaN when the motion was rejected only
-            for lack of a certificate at the depth limit), shape (E,).
+        hit_s: For motions that are not: 0 or 1 when an end collides, else the
+            smallest interpolation parameter among the colliding samples of the
+            first bisection level that has any (NaN when the motion was
+            rejected only for lack of a certificate at the depth limit), shape (E,).
         samples: Configurations evaluated beyond the end points.
     """
 
@@ -110,9 +111,12 @@ def certify_motions(
         samples += idx.size
         bad = mm.min(axis=1, initial=np.inf) < 0
         if np.any(bad):
-            first = np.isnan(hit[idx[bad]]) | (mid[bad] < hit[idx[bad]])
-            hit[idx[bad][first]] = mid[bad][first]
-            free[idx[bad]] = False
+            # the smallest colliding midpoint of each motion at this level: written last
+            order = np.argsort(-mid[bad], kind="stable")
+            bi, bm = idx[bad][order], mid[bad][order]
+            first = np.isnan(hit[bi]) | (bm < hit[bi])
+            hit[bi[first]] = bm[first]
+            free[bi] = False
         keep = ~bad & free[idx]
         idx, s0, s1, m0, m1, mid, mm = (
             idx[keep], s0[keep], s1[keep], m0[keep], m1[keep], mid[keep], mm[keep]

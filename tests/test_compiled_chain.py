@@ -1,0 +1,213 @@
+"""The compiled arm kernels (planner.ssv.compiled.ChainCapsules) against the NumPy reference.
+
+One compiled loop places an arm's capsules by its kinematic chain and measures
+them against the obstacles and each other; a second runs the motion
+certificate's bisection with it. Both must give the NumPy path's values and
+decisions exactly (SSVPLAN_KERNELS=numpy is the reference), and the
+certificate must stay sound: a dense replay of every motion it passes finds
+no margin below zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+numba = pytest.importorskip("numba")
+
+from planner.cspace.motions import check_motions, margin_rates, node_margins  # noqa: E402
+from planner.errors import GeometryError  # noqa: E402
+from planner.ssv import Capsule, Rectangle, Sphere  # noqa: E402
+from planner.ssv.compiled import ChainCapsules  # noqa: E402
+from planner.world import Obstacles, arm_bodies, certify_motions  # noqa: E402
+from robots import load_robot, pose_from_xyz_rpy  # noqa: E402
+
+OBSTACLES = Obstacles([
+    Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025),
+    Rectangle.from_block([0.0, 0.35, 0.95], np.eye(3), [0.05, 0.025, 0.005]),
+    Capsule([0.0, 0.0, 0.5], [0.3, 0.2, 0.6], 0.05),
+])
+BASE = pose_from_xyz_rpy([0.1, 0.2, 0.3], [math.pi, 0.2, 0.1])
+
+
+def _arm(name: str):
+    return load_robot(name, base=BASE)
+
+
+def _configs(arm, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(arm.chain.lower, arm.chain.upper, size=(n, arm.nq))
+
+
+def _distances(monkeypatch, backend: str, bodies, q, obstacles=OBSTACLES) -> np.ndarray:
+    monkeypatch.setenv("SSVPLAN_KERNELS", backend)
+    return bodies.all_distances(q, obstacles)
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_distances_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """Placement and distances in one loop equal the NumPy path exactly, refinement included."""
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    q = _configs(arm, 400, 1)
+    ref = _distances(monkeypatch, "numpy", bodies, q)
+    got = _distances(monkeypatch, "numba", bodies, q)
+    assert bodies.compiled(OBSTACLES) is not None
+    assert got.shape == (len(q), len(bodies) + len(bodies.self_pairs))
+    assert np.array_equal(got, ref)
+    # one configuration, and none
+    assert np.array_equal(_distances(monkeypatch, "numba", bodies, q[3]), ref[3:4])
+    assert _distances(monkeypatch, "numba", bodies, q[:0]).shape == (0, ref.shape[1])
+
+
+def test_no_obstacles_is_infinite_and_the_cache_follows_the_obstacles(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q = _configs(arm, 50, 2)
+    empty = Obstacles([])
+    ref = _distances(monkeypatch, "numpy", bodies, q, empty)
+    got = _distances(monkeypatch, "numba", bodies, q, empty)
+    assert np.all(np.isinf(got[:, :len(bodies)]))
+    assert np.array_equal(got, ref)
+    # another obstacle set is not served from the first one's compiled arrays
+    assert np.array_equal(_distances(monkeypatch, "numba", bodies, q),
+                          _distances(monkeypatch, "numpy", bodies, q))
+
+
+def test_joint_cosines_agree_with_numpy() -> None:
+    """The certificate's loop takes cos / sin from the C library; NumPy's float64 ones agree."""
+    x = np.random.default_rng(3).uniform(-8.0, 8.0, 200_000)
+
+    @numba.njit
+    def libm(v):
+        c = np.empty_like(v)
+        s = np.empty_like(v)
+        for i in range(v.size):
+            c[i] = math.cos(v[i])
+            s[i] = math.sin(v[i])
+        return c, s
+
+    c, s = libm(x)
+    assert np.array_equal(c, np.cos(x)) and np.array_equal(s, np.sin(x))
+
+
+def _edges(arm, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q0 = _configs(arm, n, seed)
+    step = rng.choice([0.01, 0.05, 0.2, 0.8], size=(n, 1))
+    return q0, q0 + rng.normal(size=q0.shape) * step
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.005, 0.03])
+def test_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, clearance: float) -> None:
+    """Same decisions, first hits and sample counts as certify_motions."""
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 3000, 4)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    m0 = node_margins(bodies, q0, OBSTACLES, clearance)
+    m1 = node_margins(bodies, q1, OBSTACLES, clearance)
+    rate = margin_rates(bodies, q0, q1)
+    dq = q1 - q0
+    for depth in (3, 10):
+        ref = certify_motions(
+            m0, m1, rate,
+            lambda i, s: node_margins(bodies, q0[i] + s[:, None] * dq[i], OBSTACLES, clearance),
+            max_depth=depth)
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+        free, hit, samples = bodies.compiled(OBSTACLES).certify(q0, q1, m0, m1, rate,
+                                                                clearance, depth)
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+        assert 0 < free.sum() < len(free)  # both outcomes occur
+        assert np.array_equal(free, ref.free)
+        assert np.array_equal(hit, ref.hit_s, equal_nan=True)
+        assert samples == ref.samples
+
+
+def test_certificate_is_sound_dense_replay(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every motion the compiled certificate passes is clear at 257 samples along it.
+
+    Negative control: a certifier told that nothing moves (zero rates) passes
+    motions the same replay finds in collision, so the replay would catch an
+    unsound certificate.
+    """
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 1500, 5)
+    clearance = 0.005
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    fused = bodies.compiled(OBSTACLES)
+    m0 = node_margins(bodies, q0, OBSTACLES, clearance)
+    m1 = node_margins(bodies, q1, OBSTACLES, clearance)
+    rate = margin_rates(bodies, q0, q1)
+    free, _, _ = fused.certify(q0, q1, m0, m1, rate, clearance, 10)
+    blind, _, _ = fused.certify(q0, q1, m0, m1, np.zeros_like(rate), clearance, 10)
+    s = np.linspace(0.0, 1.0, 257)
+
+    def dense_min(idx: np.ndarray) -> np.ndarray:
+        q = q0[idx, None] + s[None, :, None] * (q1 - q0)[idx, None]
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+        d = node_margins(bodies, q.reshape(-1, arm.nq), OBSTACLES, clearance)
+        return d.min(axis=1).reshape(len(idx), len(s)).min(axis=1)
+
+    passed = np.flatnonzero(free)
+    assert passed.size > 100
+    assert np.all(dense_min(passed) >= 0.0)
+    only_blind = np.flatnonzero(blind & ~free)
+    assert only_blind.size and np.any(dense_min(only_blind) < 0.0)
+
+
+def test_check_motions_takes_the_compiled_certificate(monkeypatch: pytest.MonkeyPatch) -> None:
+    """check_motions runs the compiled loop under numba, with the NumPy path's answer."""
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 800, 6)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
+    calls = []
+    original = ChainCapsules.certify
+
+    def spy(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(ChainCapsules, "certify", spy)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    got = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
+    assert calls and np.array_equal(got, ref)
+
+
+def test_mesh_refined_arms_keep_the_numpy_certificate(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A UR5's self pairs are refined on its meshes: the bisection stays in NumPy."""
+    arm = _arm("ur5")
+    bodies = arm_bodies(arm, "capsules")
+    assert bodies.refined
+    q0, q1 = _edges(arm, 200, 7)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
+    monkeypatch.setattr(ChainCapsules, "certify", lambda *a, **k: pytest.fail("compiled"))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    assert np.array_equal(check_motions(bodies, q0, q1, OBSTACLES, 0.005), ref)
+
+
+def test_unaligned_joint_falls_back_to_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    aligned = arm.chain.aligned.copy()
+    aligned[3] = -1
+    monkeypatch.setattr(arm.chain, "aligned", aligned)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    assert bodies.compiled(OBSTACLES) is None
+    with pytest.raises(GeometryError, match="coordinate axis"):
+        ChainCapsules(arm.chain.parents, arm.chain.idx_q, aligned, arm.chain.place_r,
+                      arm.chain.place_p, arm.chain.base_r, arm.chain.base_p, [1], [[0, 0, 0]],
+                      [[0, 0, 0.1]], [0.01], [], [], [], [])
+
+
+def test_aligned_axes_read_from_the_model() -> None:
+    """Table I arm: every joint about z; UR5: z, y, y, y, z, y (the closed form of each)."""
+    assert _arm("six_axis_arm_tool").chain.aligned[1:].tolist() == [2] * 6
+    assert _arm("ur5").chain.aligned[1:].tolist() == [2, 1, 1, 1, 2, 1]
