@@ -211,3 +211,17 @@ def test_aligned_axes_read_from_the_model() -> None:
     """Table I arm: every joint about z; UR5: z, y, y, y, z, y (the closed form of each)."""
     assert _arm("six_axis_arm_tool").chain.aligned[1:].tolist() == [2] * 6
     assert _arm("ur5").chain.aligned[1:].tolist() == [2, 1, 1, 1, 2, 1]
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_placement_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The compiled placement equals Robot.capsules_in_world exactly."""
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    q = _configs(arm, 300, 8)
+    seg, radii = arm.capsules_in_world(q)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    got, got_r = bodies.place(q)
+    assert got.shape == seg.shape and np.array_equal(got, seg)
+    assert np.array_equal(got_r, radii)
+    assert np.array_equal(bodies.place(q[0])[0], seg[:1])

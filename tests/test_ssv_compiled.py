@@ -430,15 +430,16 @@ def test_switch_selects_the_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
 
     monkeypatch.setattr(compiled, "run", spy)
     args = (np.zeros((4, 3)), np.ones((4, 3)), 0.1, np.full(3, 2.0), 0.2)
-    for value, backend in (("", "numpy"), ("numba", "numba"), (" NumPy ", "numpy"),
-                           ("numpy", "numpy"), (" NUMBA", "numba")):
+    for value, backend in (("", "numba"), ("numba", "numba"), (" NumPy ", "numpy"),
+                           ("numpy", "numpy"), (" NUMBA", "numba"), ("auto", "numba"),
+                           (" Auto", "numba")):
         monkeypatch.setenv(batch.KERNELS_ENV, value)
         assert batch.kernel_backend() == backend
         calls.clear()
         ssv.capsule_sphere_batch(*args)
         assert calls == (["capsule_sphere_batch"] if backend == "numba" else [])
     monkeypatch.delenv(batch.KERNELS_ENV)
-    assert batch.kernel_backend() == "numpy"  # opt-in
+    assert batch.kernel_backend() == "numba"  # the default where numba imports
 
 
 @needs_numba
@@ -472,7 +473,7 @@ def _kernel(fn_name: str) -> Callable:
 
 def test_invalid_setting_is_a_planner_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(batch.KERNELS_ENV, "fortran")
-    with pytest.raises(PlannerError, match="SSVPLAN_KERNELS must be 'numba' or 'numpy'"):
+    with pytest.raises(PlannerError, match="SSVPLAN_KERNELS must be 'auto', 'numba' or 'numpy'"):
         ssv.sphere_sphere_batch([0, 0, 0], 1.0, [3, 0, 0], 1.0)
 
 
@@ -481,6 +482,9 @@ def test_without_numba_the_numpy_kernels_run(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.setattr(batch, "_compiled", False)
     monkeypatch.delenv(batch.KERNELS_ENV, raising=False)
     assert batch.kernel_backend() == "numpy"
+    monkeypatch.setenv(batch.KERNELS_ENV, "auto")
+    assert batch.kernel_backend() == "numpy"
+    monkeypatch.delenv(batch.KERNELS_ENV)
     x, y = ssv.Capsule([0, 0, 0], [1, 1, 1], 0.1), ssv.Capsule([2, 0, 0], [2, 1, 0], 0.1)
     d = ssv.capsule_capsule_batch(np.zeros((3, 3)), np.ones((3, 3)), 0.1, y.a, y.b, 0.1)
     assert np.array_equal(d, [ssv.distance(x, y)] * 3)  # the scalar kernels, bit for bit

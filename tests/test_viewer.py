@@ -210,7 +210,7 @@ def test_bundle_is_inlined_from_the_meshcat_package(page: Path) -> None:
     assert viewer._bundle() == BUNDLE
     # never vendored: no copy of the bundle (or any big file) in the package
     for p in (ROOT / "planner").rglob("*"):
-        if p.is_file():
+        if p.is_file() and "__pycache__" not in p.parts:  # numba caches its kernels here
             assert p.name != "main.min.js" and p.stat().st_size < 300_000, p
 
 

@@ -18,13 +18,14 @@ results are bit for bit identical. Inputs are not validated beyond their
 shapes (NaN in, NaN out; rotations must be orthonormal); the shape classes
 validate.
 
-Compiled kernels: with the environment variable ``SSVPLAN_KERNELS=numba``
-(and numba installed: ``pip install ssvplan[fast]``), each call runs the same
-kernel compiled (:mod:`planner.ssv.compiled`, bit for bit the same results,
-2-4.5x faster per pair); see :func:`kernel_backend`. They are opt-in because
-importing numba and its first call cost about 0.6 s per process, more than a
-planning run of the shipped examples saves; long runs and sweeps gain. The
-NumPy evaluation above stays the reference and the default.
+Compiled kernels: where numba can be imported (a dependency of ssvplan), each
+call runs the same kernel compiled (:mod:`planner.ssv.compiled`, bit for bit
+the same results, 2-4.5x faster per pair), and the arms' capsules are placed
+and measured in compiled loops too (:class:`planner.ssv.compiled.ChainCapsules`);
+see :func:`kernel_backend`. Importing numba and its first call cost about
+0.5 s per process, which a planning run earns back (Example 1 end to end:
+5.8 s against 8.3 s with NumPy). ``SSVPLAN_KERNELS=numpy`` runs the NumPy
+evaluation above, the reference the tests compare the compiled one with.
 """
 
 from __future__ import annotations
@@ -171,8 +172,8 @@ def _run_batch(
 # --------------------------------------------------------------------------
 
 #: Environment variable choosing the batch kernels, read at every call:
-#: ``numba`` (:mod:`planner.ssv.compiled`) or ``numpy`` (the reference evaluation of
-#: this module, the default).
+#: ``auto`` (the default: numba where it can be imported, else NumPy), ``numba``
+#: (:mod:`planner.ssv.compiled`) or ``numpy`` (the reference evaluation of this module).
 KERNELS_ENV = "SSVPLAN_KERNELS"
 _compiled: Any = None  # planner.ssv.compiled once imported; False: not importable
 
@@ -195,8 +196,9 @@ def _compiled_module() -> Any:
 def kernel_backend() -> str:
     """The kernels the batch functions use now: ``"numba"`` or ``"numpy"``.
 
-    :data:`KERNELS_ENV` unset, empty or ``numpy``: the reference kernels;
-    ``numba``: the compiled ones (an error without numba).
+    :data:`KERNELS_ENV` unset, empty or ``auto``: the compiled kernels where
+    numba can be imported, else the reference ones; ``numpy``: the reference
+    kernels; ``numba``: the compiled ones (an error without numba).
 
     Returns:
         ``"numba"`` or ``"numpy"``.
@@ -206,13 +208,15 @@ def kernel_backend() -> str:
             ``numba`` and numba cannot be imported.
     """
     want = os.environ.get(KERNELS_ENV, "").strip().lower()
-    if want in ("", "numpy"):
+    if want == "numpy":
         return "numpy"
+    if want in ("", "auto"):
+        return "numba" if _compiled_module() is not None else "numpy"
     if want != "numba":
-        raise PlannerError(f"{KERNELS_ENV} must be 'numba' or 'numpy', got {want!r}")
+        raise PlannerError(f"{KERNELS_ENV} must be 'auto', 'numba' or 'numpy', got {want!r}")
     if _compiled_module() is None:
         raise PlannerError(f"{KERNELS_ENV}=numba but numba cannot be imported "
-                           "(pip install numba, or ssvplan[fast])")
+                           "(pip install numba)")
     return "numba"
 
 

@@ -701,13 +701,12 @@ def capsule_pair_distances(
 
 
 @_jit
-def _place_measure(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any,
-                   place_p: Any, base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any,
-                   cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any, pairs: Any,
-                   rot: Any, pos: Any, seg: Any) -> None:
-    """One configuration: obstacle then self-pair distances into ``out`` ``(K + P,)`` [m].
+def _place_chain(cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any, place_p: Any,
+                 base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any, cap_b: Any, rot: Any,
+                 pos: Any, seg: Any) -> None:
+    """One configuration's capsule end points into ``seg`` ``(K, 2, 3)`` [m].
 
-    ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``, ``seg``: scratch.
+    ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``: scratch.
     """
     nj = parents.shape[0]
     nk = cap_joint.shape[0]
@@ -763,6 +762,20 @@ def _place_measure(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pla
                 if e != 0.0:
                     acc = acc + rot[j, i, m] * e
             seg[k, 1, i] = acc
+
+
+@_jit
+def _place_measure(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any,
+                   place_p: Any, base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any,
+                   cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any, pairs: Any,
+                   rot: Any, pos: Any, seg: Any) -> None:
+    """One configuration: obstacle then self-pair distances into ``out`` ``(K + P,)`` [m].
+
+    ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``, ``seg``: scratch.
+    """
+    nk = cap_joint.shape[0]
+    _place_chain(cos, sin, parents, aligned, place_r, place_p, base_r, base_p, cap_joint,
+                 cap_a, cap_b, rot, pos, seg)
     # Obstacles.distances: the nearest obstacle of each capsule
     for k in range(nk):
         p0 = (seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2])
@@ -803,6 +816,15 @@ def _chain_capsules(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pl
         _place_measure(out[n], cos[n], sin[n], parents, aligned, place_r, place_p, base_r,
                        base_p, cap_joint, cap_a, cap_b, radii, spheres, capsules, rects, pairs,
                        rot, pos, seg)
+
+
+def _chain_segments(seg: Any, cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any,
+                    place_p: Any, base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any,
+                    cap_b: Any, rot: Any, pos: Any) -> None:
+    """The loop of :meth:`ChainCapsules.place`: :func:`_place_chain` per row."""
+    for n in range(seg.shape[0]):
+        _place_chain(cos[n], sin[n], parents, aligned, place_r, place_p, base_r, base_p,
+                     cap_joint, cap_a, cap_b, rot, pos, seg[n])
 
 
 @_jit
@@ -946,6 +968,10 @@ _CHAIN_SIG = types.void(
     types.Array(types.float64, 3, "C"), types.Array(types.float64, 2, "C"),
     types.Array(types.float64, 3, "C"),
 )
+_SEGMENTS_SIG = types.void(
+    types.Array(types.float64, 4, "C"), _F2, _F2, _I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2,
+    types.Array(types.float64, 3, "C"), types.Array(types.float64, 2, "C"),
+)
 _GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2)
 _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
@@ -1018,9 +1044,8 @@ class ChainCapsules:
         self.n_capsules = len(self._args[9])
         self.n_pairs = len(self._args[13])
 
-    def distances(self, q: np.ndarray) -> np.ndarray:
-        """Obstacle then self-pair distances ``(N, K + P)`` [m] at ``(N, nq)`` configurations."""
-        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    def _trig(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each joint's cosine and sine ``(N, nj)``, taken as ``Chain.joint_poses`` takes them."""
         n, nj = q.shape[0], len(self._idx_q)
         cos = np.zeros((n, nj))
         sin = np.zeros((n, nj))
@@ -1028,14 +1053,39 @@ class ChainCapsules:
             theta = q[:, self._idx_q[j]]
             cos[:, j] = np.cos(theta)
             sin[:, j] = np.sin(theta)
+        cos.setflags(write=False)
+        sin.setflags(write=False)
+        return cos, sin
+
+    def place(self, q: np.ndarray) -> np.ndarray:
+        """Capsule end points ``(N, K, 2, 3)`` [m] at ``(N, nq)`` configurations.
+
+        :meth:`robots.Robot.capsules_in_world` (with ``Chain.joint_poses``), bit for bit.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        n, nj = q.shape[0], len(self._idx_q)
+        seg = np.empty((n, self.n_capsules, 2, 3))
+        if n:
+            cos, sin = self._trig(q)
+            disp = _DISPATCHERS.get("chain_segments")
+            if disp is None:
+                disp = numba.njit(_SEGMENTS_SIG, cache=True, error_model="numpy")(
+                    _chain_segments)
+                _DISPATCHERS["chain_segments"] = disp
+            disp(seg, cos, sin, *self._args[:9], np.empty((nj, 3, 3)), np.empty((nj, 3)))
+        return seg
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Obstacle then self-pair distances ``(N, K + P)`` [m] at ``(N, nq)`` configurations."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        n, nj = q.shape[0], len(self._idx_q)
         out = np.empty((n, self.n_capsules + self.n_pairs))
         if n:
+            cos, sin = self._trig(q)
             disp = _DISPATCHERS.get("chain_capsules")
             if disp is None:
                 disp = numba.njit(_CHAIN_SIG, cache=True, error_model="numpy")(_chain_capsules)
                 _DISPATCHERS["chain_capsules"] = disp
-            cos.setflags(write=False)
-            sin.setflags(write=False)
             disp(out, cos, sin, *self._args, np.empty((nj, 3, 3)), np.empty((nj, 3)),
                  np.empty((self.n_capsules, 2, 3)))
         return out

@@ -60,6 +60,8 @@ Placed = tuple[object, object]
 #: against the hulls, conservatively).
 REFINE_BELOW = 0.01
 
+_NO_OBSTACLES = Obstacles([])  # the compiled placement alone
+
 
 class ArmBodies(ABC):
     """The collision bodies of one arm.
@@ -162,7 +164,8 @@ class CapsuleBodies(ArmBodies):
                          np.array([c.joint for c in caps], dtype=int),
                          np.arange(len(caps)), self_collision_pairs(robot))
         self.refine_below = REFINE_BELOW
-        self._fused: tuple[Obstacles, object | None] | None = None
+        # compiled kernels per obstacle set (id -> the set, kept alive, and its kernels)
+        self._fused: dict[int, tuple[Obstacles, object | None]] = {}
         self._meshes = link_meshes(robot) if fitted(robot) and len(self.self_pairs) else None
         self._extra: np.ndarray | None = None
         if self._meshes is not None:
@@ -186,7 +189,13 @@ class CapsuleBodies(ArmBodies):
         return levers + np.abs(dq)[:, :, None] * self._extra[None]
 
     def place(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Capsule end points (N, K, 2, 3) [m] and radii (K,) [m] at N configurations."""
+        """Capsule end points (N, K, 2, 3) [m] and radii (K,) [m] at N configurations.
+
+        Compiled like :meth:`all_distances` where it can be (the same values).
+        """
+        fused = self.compiled(_NO_OBSTACLES)
+        if fused is not None:
+            return fused.place(q), self.robot.capsule_radii
         return self.robot.capsules_in_world(np.atleast_2d(q))
 
     def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
@@ -212,12 +221,14 @@ class CapsuleBodies(ArmBodies):
         """The compiled placement and distances for these obstacles, or None (NumPy)."""
         if kernel_backend() != "numba":
             return None
-        cached = self._fused
+        cached = self._fused.get(id(obstacles))
         if cached is not None and cached[0] is obstacles:
             return cached[1]
+        if len(self._fused) > 8:  # obstacle sets come and go (sweeps): keep the last few
+            self._fused.clear()
         chain = self.robot.chain
         if np.any(chain.aligned[1:] < 0):
-            self._fused = (obstacles, None)
+            self._fused[id(obstacles)] = (obstacles, None)
             return None
         from planner.ssv.compiled import ChainCapsules
 
@@ -234,7 +245,7 @@ class CapsuleBodies(ArmBodies):
         fused = ChainCapsules(chain.parents, chain.idx_q, chain.aligned, chain.place_r,
                               chain.place_p, chain.base_r, chain.base_p, joints, a, b, r,
                               spheres, capsules, rects, self.self_pairs)
-        self._fused = (obstacles, fused)
+        self._fused[id(obstacles)] = (obstacles, fused)
         return fused
 
     def obstacle_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
