@@ -57,7 +57,10 @@ from robots import Robot, singularity_measure
 __all__ = ["TILE", "LazyCspace", "lazy_available", "lazy_search"]
 
 #: Edge of the aligned cube of grid nodes evaluated together [nodes].
-TILE = 4
+TILE = 6
+
+_UNREACHED = int(NodeStatus.UNREACHED)  # plain ints for the hot paths (enum lookups cost)
+_ALL26 = np.arange(len(NEIGHBOR_OFFSETS))
 
 Node = tuple[int, int, int]
 
@@ -112,6 +115,12 @@ class LazyCspace:
         self._shape = np.asarray(grid.shape)
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
         self._offset_cost = grid.resolution * np.sqrt((NEIGHBOR_OFFSETS ** 2).sum(axis=1))
+        self._offset_flat = NEIGHBOR_OFFSETS @ self._strides
+        self._offsets = [tuple(int(v) for v in o) for o in NEIGHBOR_OFFSETS]
+        self._costs = self._offset_cost.tolist()
+        self._dims = tuple(int(v) for v in grid.shape)
+        self._cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"),
+                              -1).reshape(-1, 3)
         self.evaluated = 0
         self.certified = 0
         self.rejected_edges = {"joint_step": 0, "motion": 0}
@@ -127,16 +136,18 @@ class LazyCspace:
         nodes it lies in, all in one batch: a batch costs far more than a
         node, and a search that needs a node soon needs its neighbours.
         """
-        flat = flat[self._status[flat] == NodeStatus.UNREACHED]
+        flat = flat[self._status[flat] == _UNREACHED]
         if not flat.size:
             return
-        shape = np.asarray(self.grid.shape)
-        tiles = np.unique(self.grid.unflat(flat) // TILE, axis=0)
-        cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"), -1).reshape(-1, 3)
-        nodes = (tiles[:, None, :] * TILE + cube[None]).reshape(-1, 3)
+        shape = self._shape
+        tshape = -(-shape // TILE)  # tiles per axis
+        tid = np.unique((self.grid.unflat(flat) // TILE) @ np.array([tshape[1] * tshape[2],
+                                                                      tshape[2], 1]))
+        tiles = np.stack(np.unravel_index(tid, tuple(tshape)), axis=-1)
+        nodes = (tiles[:, None, :] * TILE + self._cube[None]).reshape(-1, 3)
         nodes = nodes[np.all(nodes < shape, axis=1)]
-        flat = self.grid.flat(nodes)
-        flat = np.unique(flat[self._status[flat] == NodeStatus.UNREACHED])
+        flat = nodes @ self._strides  # distinct tiles: distinct nodes
+        flat = flat[self._status[flat] == _UNREACHED]
         self.evaluated += flat.size
         pos = self.grid.position(self.grid.unflat(flat))
         poses = np.repeat(np.eye(4)[None], flat.size, axis=0)
@@ -242,31 +253,33 @@ class LazyCspace:
         adj = self._adj.get(node)
         if adj is not None:
             return adj
-        here = np.asarray(node, dtype=np.int64)
-        nb = here[None] + NEIGHBOR_OFFSETS
-        inside = np.all((nb >= 0) & (nb < self._shape), axis=1)
-        nb = nb[inside]
-        flat = nb @ self._strides
-        f0 = int(here @ self._strides)
-        if (self._status[flat] == NodeStatus.UNREACHED).any() \
-                or self._status[f0] == NodeStatus.UNREACHED:
+        i, j, k = node
+        d0, d1, d2 = self._dims
+        f0 = int(i * self._strides[0] + j * self._strides[1] + k)
+        if 0 < i < d0 - 1 and 0 < j < d1 - 1 and 0 < k < d2 - 1:
+            which = _ALL26  # an interior node: all 26 neighbours are grid nodes
+        else:
+            nb = np.asarray(node, dtype=np.int64)[None] + NEIGHBOR_OFFSETS
+            which = np.flatnonzero(np.all((nb >= 0) & (nb < self._shape), axis=1))
+        flat = self._offset_flat[which] + f0
+        status = self._status
+        if status[f0] == _UNREACHED or (status[flat] == _UNREACHED).any():
             self._evaluate(np.append(flat, f0))
         r0 = self._row[f0]
         out: tuple[tuple[Node, float], ...] = ()
         if r0 >= 0:
             rows = self._row[flat]
-            keep = rows >= 0
+            keep = np.flatnonzero(rows >= 0)
             dq = np.abs(self._Q[rows[keep]] - self._Q[r0]).max(axis=1)
-            ok = dq <= self.options.max_joint_step
-            cand = nb[keep][ok]
-            cost = self._offset_cost[inside][keep][ok]
-            edges = self._edges
+            sel = which[keep[dq <= self.options.max_joint_step]]
+            edges, offsets, costs = self._edges, self._offsets, self._costs
             res = []
-            for (i, j, k), c in zip(cand.tolist(), cost.tolist(), strict=True):
-                m = (i, j, k)
+            for n in sel.tolist():
+                a, b, c = offsets[n]
+                m = (i + a, j + b, k + c)
                 if edges and edges.get(_key(node, m)) is False:
                     continue
-                res.append((m, c))
+                res.append((m, costs[n]))
             out = tuple(res)
         self._adj[node] = out
         return out
