@@ -13,7 +13,9 @@ fixed joints are already folded into the joint placements by Pinocchio.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -105,6 +107,27 @@ def _matmat(m: np.ndarray, p: np.ndarray) -> np.ndarray:
             elif c != 0.0:
                 col += m[..., j] * c
     return out
+
+
+def _compiled_ik() -> Any:
+    """:mod:`robots.compiled_ik` where ``SSVPLAN_KERNELS`` allows it and numba imports, else None.
+
+    Unset, ``auto`` or ``numba``: compiled; ``numpy``: the NumPy iteration (any
+    other value is reported by the planner, which reads the same variable).
+    """
+    global _COMPILED_IK
+    if os.environ.get("SSVPLAN_KERNELS", "").strip().lower() not in ("", "auto", "numba"):
+        return None
+    if _COMPILED_IK is None:
+        try:
+            from robots import compiled_ik
+        except ImportError:
+            compiled_ik = False
+        _COMPILED_IK = compiled_ik
+    return _COMPILED_IK or None
+
+
+_COMPILED_IK: Any = None
 
 
 class Chain:
@@ -283,6 +306,31 @@ class Chain:
             The configurations and their residuals.
         """
         tp = np.atleast_2d(np.asarray(target_position, dtype=float))
+        fast = _compiled_ik()
+        if fast is not None:
+            out = fast.solve(self, joint, placement, tp, seed, target_rotation, tolerance,
+                             max_iterations, damping, max_step, stall_window)
+            if out is not None:
+                q, success, pos_err, rot_err, near_pi, it = out
+                if near_pi.any():  # rotation errors near pi: Pinocchio's log3, in NumPy
+                    rows = np.flatnonzero(near_pi)
+                    sub = self._ik_numpy(joint, placement, tp[rows],
+                                         np.broadcast_to(seed, (len(tp), self.nq))[rows],
+                                         None if target_rotation is None else np.broadcast_to(
+                                             target_rotation, (len(tp), 3, 3))[rows],
+                                         tolerance, max_iterations, damping, max_step,
+                                         stall_window)
+                    q[rows], success[rows] = sub.q, sub.success
+                    pos_err[rows], rot_err[rows] = sub.position_error, sub.rotation_error
+                    it = max(it, sub.iterations)
+                return BatchIK(q, success, pos_err, rot_err, it)
+        return self._ik_numpy(joint, placement, tp, seed, target_rotation, tolerance,
+                              max_iterations, damping, max_step, stall_window)
+
+    def _ik_numpy(self, joint: int, placement: np.ndarray, tp: np.ndarray, seed: np.ndarray,
+                  target_rotation: np.ndarray | None, tolerance: float, max_iterations: int,
+                  damping: float, max_step: float, stall_window: int) -> BatchIK:
+        """:meth:`ik` in NumPy (the reference of :mod:`robots.compiled_ik`)."""
         q = np.array(np.broadcast_to(seed, (tp.shape[0], self.nq)), dtype=float)
         q = np.clip(q, self.lower, self.upper)
         full = target_rotation is not None
