@@ -12,7 +12,10 @@ singularity checks per node. ``with edges`` is the whole construction,
 including the certified checks of the ~11 edges per node. The per-step split
 shows where the time goes. ``cpu [s]`` is
 the process's CPU time (numpy runs single-threaded here), which stays
-meaningful when other work shares the machine.
+meaningful when other work shares the machine. Each cell is first built once
+on a 200 mm grid (``warm_up_s``), so that the compiled kernels (``kernels``:
+``numba`` by default, ``SSVPLAN_KERNELS=numpy`` for the reference) have loaded
+before the timed build.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 
 from planner.cspace import build_cspace
 from planner.ssv import Rectangle, Sphere
+from planner.ssv.batch import kernel_backend
 from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
@@ -55,6 +59,10 @@ def _cell(name: str, res: float) -> tuple:
 
 def bench(name: str, res: float) -> dict:
     arm, grid, obs, q0 = _cell(name, res)
+    # warm up: the compiled kernels load (or compile) on their first call in a process
+    w0 = time.perf_counter()
+    build_cspace(arm, _cell(name, 0.2)[1], obs, q0)
+    warm = time.perf_counter() - w0
     t0, c0 = time.perf_counter(), time.process_time()
     cs = build_cspace(arm, grid, obs, q0)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -69,6 +77,7 @@ def bench(name: str, res: float) -> dict:
         # the issue's figure: IK, collision and singularity checks per node
         "nodes_per_s": cs.evaluated / (cs.timing["ik"] + cs.timing["nodes"]),
         "split_s": {k: round(v, 3) for k, v in cs.timing.items()},
+        "warm_up_s": round(warm, 3),
     }
 
 
@@ -84,6 +93,7 @@ def main() -> None:
         "nodes_per_s_ur5": round(ur5["nodes_per_s"], 1),
         "end_to_end_nodes_per_s_six_axis_arm": round(six["end_to_end_nodes_per_s"], 1),
         "end_to_end_nodes_per_s_ur5": round(ur5["end_to_end_nodes_per_s"], 1),
+        "kernels": kernel_backend(),
         "six_axis_arm": six,
         "ur5": ur5,
     }

@@ -225,3 +225,30 @@ def test_placement_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> No
     assert got.shape == seg.shape and np.array_equal(got, seg)
     assert np.array_equal(got_r, radii)
     assert np.array_equal(bodies.place(q[0])[0], seg[:1])
+
+
+@pytest.mark.parametrize(("name_a", "name_b"), [("six_axis_arm_tool", "six_axis_arm_tool"),
+                                                ("ur5", "panda")])
+def test_arm_pair_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, name_a: str,
+                                           name_b: str) -> None:
+    """motions_free compiled (two arms moving, or one at rest) decides as in NumPy."""
+    from planner.coordination.prioritised import motions_free
+
+    arm_a = load_robot(name_a, base=pose_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    arm_b = load_robot(name_b, base=pose_from_xyz_rpy([0.7, 0.1, 0.0], [0.0, 0.0, math.pi]))
+    ba, bb = arm_bodies(arm_a, "capsules"), arm_bodies(arm_b, "capsules")
+    a0, a1 = _edges(arm_a, 1500, 9)
+    b0, b1 = _edges(arm_b, 1500, 10)
+    for rest in (False, True):
+        bend = b0 if rest else b1
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+        ref = motions_free(ba, a0, a1, bb, b0, bend, 0.005)
+        calls = []
+        original = ChainCapsules.certify_pair
+        monkeypatch.setattr(ChainCapsules, "certify_pair",
+                            lambda self, *a: calls.append(1) or original(self, *a))
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+        got = motions_free(ba, a0, a1, bb, b0, bend, 0.005)
+        monkeypatch.undo()
+        assert calls and 0 < ref.sum() < len(ref)
+        assert np.array_equal(got, ref)

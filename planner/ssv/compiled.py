@@ -828,6 +828,19 @@ def _chain_segments(seg: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pl
 
 
 @_jit
+def _cross_distances(out: Any, seg: Any, radii: Any, seg_b: Any, radii_b: Any) -> None:
+    """Every capsule pair of two arms, row-major (``pair_distances`` with all pairs) [m]."""
+    nb = seg_b.shape[0]
+    for i in range(seg.shape[0]):
+        p0 = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
+        p1 = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
+        for k in range(nb):
+            d2 = _segment_segment(p0, p1, (seg_b[k, 0, 0], seg_b[k, 0, 1], seg_b[k, 0, 2]),
+                                  (seg_b[k, 1, 0], seg_b[k, 1, 1], seg_b[k, 1, 2]))
+            out[i * nb + k] = math.sqrt(d2) - radii[i] - radii_b[k]
+
+
+@_jit
 def _row_min(x: Any) -> float:
     """``x.min(initial=inf)`` with NumPy's NaN propagation."""
     best = math.inf
@@ -851,12 +864,18 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                    dq: Any, idx_q: Any, clearance: float, max_depth: int, parents: Any,
                    aligned: Any, place_r: Any, place_p: Any, base_r: Any, base_p: Any,
                    cap_joint: Any, cap_a: Any, cap_b: Any, radii: Any, spheres: Any,
-                   capsules: Any, rects: Any, pairs: Any) -> None:
+                   capsules: Any, rects: Any, pairs: Any, pair: bool, q0b: Any, dqb: Any,
+                   idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
+                   place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
+                   cap_a_b: Any, cap_b_b: Any, radii_b: Any) -> None:
     """The loop of :meth:`ChainCapsules.certify`: each motion's bisection, level by level.
 
     The same intervals, samples and decisions as
     :func:`planner.world.motion.certify_motions` (breadth first, so ``hit`` is
-    the smallest colliding midpoint of the first level that has one).
+    the smallest colliding midpoint of the first level that has one). The
+    margins: one arm's obstacle and self-pair distances, or (``pair``) the
+    distances of every capsule pair of this arm and a second one (``*_b``,
+    moving ``q0b -> q0b + dqb`` over the same parameter), minus ``clearance``.
     """
     ne, nc = m0.shape
     nj = idx_q.shape[0]
@@ -868,6 +887,14 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     cs = np.zeros(nj)
     sn = np.zeros(nj)
     q = np.empty(nq)
+    njb = idx_qb.shape[0]
+    nkb = cap_joint_b.shape[0]
+    rot_b = np.empty((njb, 3, 3))
+    pos_b = np.empty((njb, 3))
+    seg_b = np.empty((nkb, 2, 3))
+    cs_b = np.zeros(njb)
+    sn_b = np.zeros(njb)
+    qb = np.empty(q0b.shape[1])
     mm = np.empty(nc)
     lo = np.empty(64)
     hi = np.empty(64)
@@ -927,9 +954,22 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                 for j in range(1, nj):
                     cs[j] = math.cos(q[idx_q[j]])
                     sn[j] = math.sin(q[idx_q[j]])
-                _place_measure(mm, cs, sn, parents, aligned, place_r, place_p, base_r, base_p,
-                               cap_joint, cap_a, cap_b, radii, spheres, capsules, rects, pairs,
-                               rot, pos, seg)
+                if pair:
+                    for t in range(qb.shape[0]):
+                        qb[t] = q0b[e, t] + mid * dqb[e, t]
+                    for j in range(1, njb):
+                        cs_b[j] = math.cos(qb[idx_qb[j]])
+                        sn_b[j] = math.sin(qb[idx_qb[j]])
+                    _place_chain(cs, sn, parents, aligned, place_r, place_p, base_r, base_p,
+                                 cap_joint, cap_a, cap_b, rot, pos, seg)
+                    _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b,
+                                 base_r_b, base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b,
+                                 pos_b, seg_b)
+                    _cross_distances(mm, seg, radii, seg_b, radii_b)
+                else:
+                    _place_measure(mm, cs, sn, parents, aligned, place_r, place_p, base_r,
+                                   base_p, cap_joint, cap_a, cap_b, radii, spheres, capsules,
+                                   rects, pairs, rot, pos, seg)
                 for c in range(nc):
                     mm[c] = mm[c] - clearance
                 total += 1
@@ -976,7 +1016,7 @@ _GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2
 _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
     types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, types.float64, types.int64,
-    *_GEO_SIG,
+    *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10],
 )
 
 
@@ -1127,5 +1167,48 @@ class ChainCapsules:
                 disp = numba.njit(_CERTIFY_SIG, cache=True, error_model="numpy")(_certify_chain)
                 _DISPATCHERS["certify_chain"] = disp
             disp(free, hit, counts, *arrays, self._idx_q_ro, float(clearance), int(max_depth),
-                 *self._args)
+                 *self._args, False, arrays[3], arrays[4], self._idx_q_ro, *self._args[:10])
         return free, hit, int(counts[0])
+
+    def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
+                     b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
+                     rate: np.ndarray, clearance: float, max_depth: int) -> np.ndarray:
+        """Certify this arm moving ``a0 -> a1`` while ``other`` moves ``b0 -> b1``, compiled.
+
+        :func:`planner.coordination.prioritised.motions_free`'s bisection, its
+        margins the distances of every capsule pair of the two arms
+        (row-major, this arm's capsule first) minus ``clearance``.
+
+        Args:
+            other: The second arm's kernels (its obstacles are not used).
+            a0: This arm's start configurations ``(E, nq)`` [rad].
+            a1: Its end configurations ``(E, nq)`` [rad].
+            b0: The other arm's start configurations ``(E, nq_b)`` [rad].
+            b1: Its end configurations ``(E, nq_b)`` [rad].
+            margin0: Margins at the starts ``(E, K * K_b)`` [m].
+            margin1: Margins at the ends ``(E, K * K_b)`` [m].
+            rate: Displacement bounds of the margins ``(E, K * K_b)`` [m].
+            clearance: Subtracted from the distances [m].
+            max_depth: Bisection depth limit.
+
+        Returns:
+            ``free`` ``(E,)``.
+        """
+        a0 = np.ascontiguousarray(a0, dtype=np.float64)
+        b0 = np.ascontiguousarray(b0, dtype=np.float64)
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (
+            margin0, margin1, rate, a0, np.asarray(a1, dtype=np.float64) - a0, b0,
+            np.asarray(b1, dtype=np.float64) - b0)]
+        for x in arrays:
+            x.setflags(write=False)
+        e = a0.shape[0]
+        free = np.ones(e, dtype=bool)
+        if e:
+            disp = _DISPATCHERS.get("certify_chain")
+            if disp is None:
+                disp = numba.njit(_CERTIFY_SIG, cache=True, error_model="numpy")(_certify_chain)
+                _DISPATCHERS["certify_chain"] = disp
+            disp(free, np.full(e, np.nan), np.zeros(1, dtype=np.int64), *arrays[:5],
+                 self._idx_q_ro, float(clearance), int(max_depth), *self._args, True,
+                 arrays[5], arrays[6], other._idx_q_ro, *other._args[:10])
+        return free

@@ -193,7 +193,7 @@ class CapsuleBodies(ArmBodies):
 
         Compiled like :meth:`all_distances` where it can be (the same values).
         """
-        fused = self.compiled(_NO_OBSTACLES)
+        fused = self.kernels()
         if fused is not None:
             return fused.place(q), self.robot.capsule_radii
         return self.robot.capsules_in_world(np.atleast_2d(q))
@@ -216,6 +216,10 @@ class CapsuleBodies(ArmBodies):
         seg, radii = self.place(q)
         return np.concatenate([obstacles.distances(seg, radii),
                                self._self_distances(q, seg, radii)], axis=1)
+
+    def kernels(self) -> object | None:
+        """The compiled placement of this arm (no obstacles), or None (NumPy)."""
+        return self.compiled(_NO_OBSTACLES)
 
     def compiled(self, obstacles: Obstacles) -> object | None:
         """The compiled placement and distances for these obstacles, or None (NumPy)."""
