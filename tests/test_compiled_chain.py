@@ -252,3 +252,22 @@ def test_arm_pair_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, name
         monkeypatch.undo()
         assert calls and 0 < ref.sum() < len(ref)
         assert np.array_equal(got, ref)
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_axis_distances_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The motion bound's distances from the joint axes, compiled, equal NumPy's exactly."""
+    from planner.world import motion_bounds
+
+    arm = _arm(name)
+    mb = motion_bounds(arm)
+    q = _configs(arm, 300, 11)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = mb.axis_distances(q)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    got = mb.axis_distances(q)
+    assert mb._kernels() is not None
+    assert got.shape == ref.shape and np.array_equal(got, ref)
+    assert np.array_equal(mb.axis_distances(q[5]), ref[5:6])
+    # 0 exactly where a joint does not move a capsule, positive where it does
+    assert np.all(got[:, ~(mb.lever_arms > 0)] == 0.0)

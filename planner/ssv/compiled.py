@@ -840,6 +840,36 @@ def _cross_distances(out: Any, seg: Any, radii: Any, seg_b: Any, radii_b: Any) -
             out[i * nb + k] = math.sqrt(d2) - radii[i] - radii_b[k]
 
 
+def _chain_axis_distances(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any,
+                          place_r: Any, place_p: Any, base_r: Any, base_p: Any, cap_joint: Any,
+                          cap_a: Any, cap_b: Any, idx_q: Any, moves: Any, rot: Any, pos: Any,
+                          seg: Any) -> None:
+    """The loop of :meth:`ChainCapsules.axis_distances` (``out`` zeroed, ``(N, nq, K)``)."""
+    nj = parents.shape[0]
+    nk = cap_joint.shape[0]
+    for n in range(out.shape[0]):
+        _place_chain(cos[n], sin[n], parents, aligned, place_r, place_p, base_r, base_p,
+                     cap_joint, cap_a, cap_b, rot, pos, seg)
+        for j in range(1, nj):
+            iq = idx_q[j]
+            a = aligned[j]
+            ux = rot[j, 0, a]
+            uy = rot[j, 1, a]
+            uz = rot[j, 2, a]
+            for k in range(nk):
+                if not moves[iq, k]:
+                    continue
+                best = 0.0
+                for e in range(2):
+                    r0 = seg[k, e, 0] - pos[j, 0]
+                    r1 = seg[k, e, 1] - pos[j, 1]
+                    r2 = seg[k, e, 2] - pos[j, 2]
+                    along = r0 * ux + r1 * uy + r2 * uz
+                    d = math.sqrt(_max((r0 * r0 + r1 * r1 + r2 * r2) - along * along, 0.0))
+                    best = d if e == 0 else _max(best, d)
+                out[n, iq, k] = best
+
+
 @_jit
 def _row_min(x: Any) -> float:
     """``x.min(initial=inf)`` with NumPy's NaN propagation."""
@@ -1012,6 +1042,12 @@ _SEGMENTS_SIG = types.void(
     types.Array(types.float64, 4, "C"), _F2, _F2, _I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2,
     types.Array(types.float64, 3, "C"), types.Array(types.float64, 2, "C"),
 )
+_AXIS_SIG = types.void(
+    types.Array(types.float64, 3, "C"), _F2, _F2, _I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2,
+    _I1, types.Array(types.boolean, 2, "C", readonly=True),
+    types.Array(types.float64, 3, "C"), types.Array(types.float64, 2, "C"),
+    types.Array(types.float64, 3, "C"),
+)
 _GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2)
 _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
@@ -1114,6 +1150,33 @@ class ChainCapsules:
                 _DISPATCHERS["chain_segments"] = disp
             disp(seg, cos, sin, *self._args[:9], np.empty((nj, 3, 3)), np.empty((nj, 3)))
         return seg
+
+    def axis_distances(self, q: np.ndarray, moves: np.ndarray) -> np.ndarray:
+        """:meth:`planner.world.motion_bound.MotionBounds.axis_distances`, compiled.
+
+        Args:
+            q: Configurations ``(N, nq)`` [rad].
+            moves: Which joint moves which capsule ``(nq, K)`` (``lever_arms > 0``).
+
+        Returns:
+            ``(N, nq, K)`` [m]: for each joint and capsule it moves, the largest
+            distance of the capsule's end points from the joint's axis; 0 elsewhere.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        n, nj = q.shape[0], len(self._idx_q)
+        out = np.zeros((n, q.shape[1], self.n_capsules))
+        if n:
+            cos, sin = self._trig(q)
+            disp = _DISPATCHERS.get("chain_axis_distances")
+            if disp is None:
+                disp = numba.njit(_AXIS_SIG, cache=True, error_model="numpy")(
+                    _chain_axis_distances)
+                _DISPATCHERS["chain_axis_distances"] = disp
+            mv = np.array(moves, dtype=bool, order="C")
+            mv.setflags(write=False)
+            disp(out, cos, sin, *self._args[:9], self._idx_q_ro, mv, np.empty((nj, 3, 3)),
+                 np.empty((nj, 3)), np.empty((self.n_capsules, 2, 3)))
+        return out
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """Obstacle then self-pair distances ``(N, K + P)`` [m] at ``(N, nq)`` configurations."""

@@ -17,6 +17,7 @@ from functools import cached_property
 
 import numpy as np
 
+from planner.ssv.batch import kernel_backend
 from robots import Robot
 
 __all__ = ["MotionBounds", "motion_bounds"]
@@ -84,25 +85,56 @@ class MotionBounds:
         """
         robot = self.robot
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        fast = self._kernels()
+        if fast is not None:  # the same arithmetic, compiled
+            return fast.axis_distances(q, self._moves)
         rot, pos = robot.chain.joint_poses(q)
         seg, _ = robot.capsules_in_world(q)  # (N, K, 2, 3)
         out = np.zeros((q.shape[0], robot.nq, seg.shape[1]))
-        moves = self.lever_arms > 0  # (nq, K)
+        moves = self._moves  # (nq, K)
         model = robot.model
+        chain = robot.chain
         for j in range(1, model.njoints):
             iq = model.joints[j].idx_q
             if not moves[iq].any():
                 continue
-            if not robot.chain.revolute[j]:
+            if not chain.revolute[j]:
                 out[:, iq, moves[iq]] = 1.0
                 continue
-            u = np.einsum("nij,j->ni", rot[:, j], robot.chain.axes[j])  # (N, 3)
+            a = chain.aligned[j]
+            # the axis direction; for a coordinate axis exactly the rotation's column
+            u = rot[:, j, :, a] if a >= 0 else np.einsum("nij,j->ni", rot[:, j], chain.axes[j])
             rel = seg - pos[:, j][:, None, None, :]  # (N, K, 2, 3)
-            along = np.einsum("nkei,ni->nke", rel, u)
-            perp2 = np.einsum("nkei,nkei->nke", rel, rel) - along**2
+            r0, r1, r2 = rel[..., 0], rel[..., 1], rel[..., 2]
+            along = (r0 * u[:, None, None, 0] + r1 * u[:, None, None, 1]
+                     + r2 * u[:, None, None, 2])
+            perp2 = (r0 * r0 + r1 * r1 + r2 * r2) - along * along
             dist = np.sqrt(np.maximum(perp2, 0.0)).max(axis=2)  # (N, K)
             out[:, iq] = np.where(moves[iq], dist, 0.0)
         return out
+
+    @cached_property
+    def _moves(self) -> np.ndarray:
+        """Which joints move which capsules, (nq, K), read-only."""
+        moves = self.lever_arms > 0
+        moves.setflags(write=False)
+        return moves
+
+    def _kernels(self) -> object | None:
+        """The arm's compiled placement where the kernels are compiled, else None."""
+        if kernel_backend() != "numba":
+            return None
+        if not hasattr(self, "_compiled"):
+            chain = self.robot.chain
+            self._compiled = None
+            if chain.revolute[1:].all() and (chain.aligned[1:] >= 0).all():
+                from planner.ssv.compiled import ChainCapsules
+
+                joints, a, b, r = self.robot._capsule_arrays
+                self._compiled = ChainCapsules(
+                    chain.parents, chain.idx_q, chain.aligned, chain.place_r, chain.place_p,
+                    chain.base_r, chain.base_p, joints, a, b, r, [], [], [], [])
+        return self._compiled
 
     @cached_property
     def _after(self) -> np.ndarray:
