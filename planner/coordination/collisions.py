@@ -11,8 +11,8 @@ from planner.world import (
     ArmBodies,
     as_bodies,
     bodies_distances,
-    certify_motions,
     motion_bounds,
+    pair_motions_free,
 )
 from robots import Robot
 
@@ -88,14 +88,9 @@ def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.n
         la = ba.joint_levers(q0a, q1a, rho_a[:-1], rho_a[1:]).sum(axis=1)
         lb = bb.joint_levers(q0b, q1b, rho_b[:-1], rho_b[1:]).sum(axis=1)
         rate = (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)
-
-        def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-            xa = q0a[idx] + s[:, None] * (q1a - q0a)[idx]
-            xb = q0b[idx] + s[:, None] * (q1b - q0b)[idx]
-            return bodies_distances(ba, xa, bb, xb) - clearance
-
-        chk = certify_motions(m[t_idx - 1], m[t_idx], rate, margins, max_depth=max_depth)
-        bad_move = np.flatnonzero(~chk.free)
+        free = pair_motions_free(ba, q0a, q1a, bb, q0b, q1b, m[t_idx - 1], m[t_idx], rate,
+                                 clearance, max_depth)
+        bad_move = np.flatnonzero(~free)
         if bad_move.size:
             first = min(first, int(t_idx[bad_move[0]]))
     return first if first < t_max else None

@@ -62,13 +62,7 @@ from planner.coordination.paths import arm_path
 from planner.coordination.timing import Timed, timed_path
 from planner.errors import PlannerError
 from planner.results import ArmPath, CoordinationFailure
-from planner.world import (
-    ArmBodies,
-    CapsuleBodies,
-    bodies_distances,
-    certify_motions,
-    motion_bounds,
-)
+from planner.world import ArmBodies, bodies_distances, motion_bounds, pair_motions_free
 from planner.world.scenario import Scenario
 
 __all__ = [
@@ -121,17 +115,8 @@ def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmB
     rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
     m0 = bodies_distances(body_a, a0, body_b, b0) - clearance
     m1 = bodies_distances(body_a, a1, body_b, b1) - clearance
-    ka, kb = (body.kernels() if isinstance(body, CapsuleBodies) else None
-              for body in (body_a, body_b))
-    if ka is not None and kb is not None:  # the same bisection, compiled
-        return ka.certify_pair(kb, a0, a1, b0, b1, m0, m1, rate, clearance, max_depth)
-
-    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-        sa = s[:, None]
-        return bodies_distances(body_a, a0[idx] + sa * (a1[idx] - a0[idx]),
-                                body_b, b0[idx] + sa * (b1[idx] - b0[idx])) - clearance
-
-    return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
+    return pair_motions_free(body_a, a0, a1, body_b, b0, b1, m0, m1, rate, clearance,
+                             max_depth)
 
 
 class NoSpaceTimePath(PlannerError):

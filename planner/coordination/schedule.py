@@ -49,7 +49,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.results import ArmPath, lockstep_indices
-from planner.world import ArmBodies, bodies_distances, certify_motions, motion_bounds
+from planner.world import ArmBodies, bodies_distances, motion_bounds, pair_motions_free
 
 __all__ = [
     "NoSchedule",
@@ -476,15 +476,10 @@ class PairGeometry:
         if not i.size:
             return np.zeros(0, dtype=bool)
         qa, qb = self.qa, self.qb
-
-        def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-            ia = i[idx]
-            return self._distances(qa[ia] + s[:, None] * (qa[ia + 1] - qa[ia]), qb[j[idx]])
-
-        chk = certify_motions(self.margins[i, j], self.margins[i + 1, j],
-                              self._rate(self.levers_a[i], None, i.size), margins,
-                              max_depth=self.max_depth)
-        return chk.free
+        return pair_motions_free(self.body_a, qa[i], qa[i + 1], self.body_b, qb[j], qb[j],
+                                 self.margins[i, j], self.margins[i + 1, j],
+                                 self._rate(self.levers_a[i], None, i.size), self.clearance,
+                                 self.max_depth)
 
     def move_b(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Whether b moving ``j -> j + 1`` while a rests at i is certified free, (E,)."""
@@ -492,15 +487,10 @@ class PairGeometry:
         if not i.size:
             return np.zeros(0, dtype=bool)
         qa, qb = self.qa, self.qb
-
-        def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-            jb = j[idx]
-            return self._distances(qa[i[idx]], qb[jb] + s[:, None] * (qb[jb + 1] - qb[jb]))
-
-        chk = certify_motions(self.margins[i, j], self.margins[i, j + 1],
-                              self._rate(None, self.levers_b[j], i.size), margins,
-                              max_depth=self.max_depth)
-        return chk.free
+        return pair_motions_free(self.body_a, qa[i], qa[i], self.body_b, qb[j], qb[j + 1],
+                                 self.margins[i, j], self.margins[i, j + 1],
+                                 self._rate(None, self.levers_b[j], i.size), self.clearance,
+                                 self.max_depth)
 
     def move_both(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Whether a ``i -> i + 1`` and b ``j -> j + 1`` in one tick are certified free, (E,)."""
@@ -508,16 +498,10 @@ class PairGeometry:
         if not i.size:
             return np.zeros(0, dtype=bool)
         qa, qb = self.qa, self.qb
-
-        def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-            ia, jb = i[idx], j[idx]
-            return self._distances(qa[ia] + s[:, None] * (qa[ia + 1] - qa[ia]),
-                                   qb[jb] + s[:, None] * (qb[jb + 1] - qb[jb]))
-
-        chk = certify_motions(self.margins[i, j], self.margins[i + 1, j + 1],
-                              self._rate(self.levers_a[i], self.levers_b[j], i.size), margins,
-                              max_depth=self.max_depth)
-        return chk.free
+        return pair_motions_free(self.body_a, qa[i], qa[i + 1], self.body_b, qb[j], qb[j + 1],
+                                 self.margins[i, j], self.margins[i + 1, j + 1],
+                                 self._rate(self.levers_a[i], self.levers_b[j], i.size),
+                                 self.clearance, self.max_depth)
 
     def cells(self, i: np.ndarray, j: np.ndarray, *, max_evaluations: int = 512) -> np.ndarray:
         """Whether whole cells ``[i, i + 1] x [j, j + 1]`` are certified free, (E,).

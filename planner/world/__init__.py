@@ -8,6 +8,7 @@ from planner.world.bodies import (
     arm_bodies,
     as_bodies,
     bodies_distances,
+    pair_motions_free,
     self_collision_pairs,
     self_pair_masks,
 )
@@ -42,6 +43,7 @@ __all__ = [
     "arm_bodies",
     "as_bodies",
     "bodies_distances",
+    "pair_motions_free",
     "builtin_scenarios",
     "certify_motions",
     "load_scenario",

@@ -28,6 +28,7 @@ from planner.errors import PlannerError
 from planner.ssv import Capsule, Sphere
 from planner.ssv.batch import kernel_backend
 from planner.world.capsule_distances import pair_distances
+from planner.world.motion import certify_motions
 from planner.world.motion_bound import motion_bounds
 from planner.world.obstacles import Obstacles
 from planner.world.self_pairs import (
@@ -48,6 +49,7 @@ __all__ = [
     "arm_bodies",
     "as_bodies",
     "bodies_distances",
+    "pair_motions_free",
     "self_collision_pairs",
     "self_pair_masks",
 ]
@@ -459,6 +461,44 @@ def bodies_distances(a: ArmBodies, qa: np.ndarray, b: ArmBodies, qb: np.ndarray)
     for n, (row_a, row_b) in enumerate(zip(pa, pb, strict=True)):
         out[n] = [_coal_distance(*x, *y) for x in row_a for y in row_b]
     return out
+
+
+def pair_motions_free(a: ArmBodies, a0: np.ndarray, a1: np.ndarray, b: ArmBodies,
+                      b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray,
+                      margin1: np.ndarray, rate: np.ndarray, clearance: float,
+                      max_depth: int = 10) -> np.ndarray:
+    """Whether arm a moving ``a0 -> a1`` while b moves ``b0 -> b1`` is certified clear, (E,).
+
+    Both arms move linearly in joint space over one parameter; the certificate
+    of :func:`planner.world.certify_motions` on :func:`bodies_distances` minus
+    ``clearance``. Two capsule arms with compiled kernels run it in the
+    compiled loop (:meth:`planner.ssv.compiled.ChainCapsules.certify_pair`, the
+    same decisions).
+
+    Args:
+        a: Arm a's bodies.
+        a0: Its start configurations (E, nq_a) [rad].
+        a1: Its end configurations (E, nq_a) [rad] (equal to ``a0``: at rest).
+        b: Arm b's bodies.
+        b0: Its start configurations (E, nq_b) [rad].
+        b1: Its end configurations (E, nq_b) [rad].
+        margin0: Margins at the starts, (E, Ba * Bb) [m].
+        margin1: Margins at the ends, (E, Ba * Bb) [m].
+        rate: Displacement bounds of the margins over the motion, (E, Ba * Bb) [m].
+        clearance: Least distance between the arms [m].
+        max_depth: Bisection depth.
+    """
+    ka = a.kernels() if isinstance(a, CapsuleBodies) else None
+    kb = b.kernels() if isinstance(b, CapsuleBodies) else None
+    if ka is not None and kb is not None:
+        return ka.certify_pair(kb, a0, a1, b0, b1, margin0, margin1, rate, clearance, max_depth)
+    da, db = a1 - a0, b1 - b0
+
+    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return bodies_distances(a, a0[idx] + s[:, None] * da[idx],
+                                b, b0[idx] + s[:, None] * db[idx]) - clearance
+
+    return certify_motions(margin0, margin1, rate, margins, max_depth=max_depth).free
 
 
 def _coal_distance(g0: object, t0: object, g1: object, t1: object) -> float:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner import ssv
+from planner.ssv.batch import kernel_backend
 
 __all__ = ["pair_distances"]
 
@@ -28,7 +29,15 @@ def pair_distances(
 
     Returns:
         Distances, shape (N, P) [m].
+
+    With the compiled kernels (:func:`planner.ssv.kernel_backend`) the gather
+    happens in the compiled loop (:func:`planner.ssv.compiled.capsule_pair_distances`,
+    bit for bit the same values).
     """
+    if kernel_backend() == "numba":
+        from planner.ssv.compiled import capsule_pair_distances
+
+        return capsule_pair_distances(seg_a, radii_a, seg_b, radii_b, pairs)
     if pairs is None:
         ka, kb = seg_a.shape[-3], seg_b.shape[-3]
         ii, jj = np.meshgrid(np.arange(ka), np.arange(kb), indexing="ij")
