@@ -271,3 +271,24 @@ def test_axis_distances_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) 
     assert np.array_equal(mb.axis_distances(q[5]), ref[5:6])
     # 0 exactly where a joint does not move a capsule, positive where it does
     assert np.all(got[:, ~(mb.lever_arms > 0)] == 0.0)
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_margin_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The certificate's displacement bounds, compiled, equal NumPy's exactly.
+
+    The UR5 and the Panda have mesh-refined self pairs (their extra radius levers).
+    The inputs stay writable: the compiled calls only read them.
+    """
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 500, 12)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = margin_rates(bodies, q0, q1)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    assert bodies.compiled_rates() is not None
+    got = margin_rates(bodies, q0, q1)
+    assert got.shape == ref.shape == (len(q0), len(bodies) + len(bodies.self_pairs))
+    assert np.array_equal(got, ref)
+    assert q0.flags.writeable and q1.flags.writeable
+    assert margin_rates(bodies, q0[:0], q1[:0]).shape == (0, ref.shape[1])

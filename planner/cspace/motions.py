@@ -59,15 +59,24 @@ def margin_rates(
     bodies = as_bodies(bodies)
     pairs = bodies.self_pairs  # (P, 2) body indices
     masks = self_pair_masks(bodies.robot, bodies.capsule_of[pairs])  # (2, nq, P)
+    fast = bodies.compiled_rates() if isinstance(bodies, CapsuleBodies) else None
+    if fast is not None:  # the same sums, compiled (bit for bit)
+        return fast(q0, q1, rho0, rho1, masks)
     out = []
     for lo in range(0, q0.shape[0], chunk):
         sl = slice(lo, lo + chunk)
         c = bodies.joint_levers(q0[sl], q1[sl], None if rho0 is None else rho0[sl],
                                 None if rho1 is None else rho1[sl])  # (e, nq, B)
-        caps = c.sum(axis=1)
-        pair = (np.einsum("ejp,jp->ep", c[:, :, pairs[:, 0]], masks[0])
-                + np.einsum("ejp,jp->ep", c[:, :, pairs[:, 1]], masks[1]))
-        out.append(np.concatenate([caps, pair], axis=1))
+        # sums over the joints in joint order (the compiled rates add in the same order)
+        caps = c[:, 0].copy()
+        for j in range(1, c.shape[1]):
+            caps += c[:, j]
+        pa = np.zeros((c.shape[0], len(pairs)))
+        pb = np.zeros((c.shape[0], len(pairs)))
+        for j in range(c.shape[1]):
+            pa += c[:, j, pairs[:, 0]] * masks[0][j]
+            pb += c[:, j, pairs[:, 1]] * masks[1][j]
+        out.append(np.concatenate([caps, pa + pb], axis=1))
     if not out:
         return np.zeros((0, len(bodies) + len(pairs)))
     return np.concatenate(out, axis=0)

@@ -870,6 +870,47 @@ def _chain_axis_distances(out: Any, cos: Any, sin: Any, parents: Any, aligned: A
                 out[n, iq, k] = best
 
 
+def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, after: Any,
+                  capsule_of: Any, extra: Any, pairs: Any, masks: Any) -> None:
+    """The loop of :meth:`ChainCapsules.margin_rates` (``out`` ``(E, B + P)``)."""
+    nq = lever.shape[0]
+    nk = lever.shape[1]
+    nb = capsule_of.shape[0]
+    npairs = pairs.shape[0]
+    adq = np.empty(nq)
+    c = np.empty((nq, nk))
+    cb = np.empty((nq, nb))
+    for e in range(out.shape[0]):
+        for j in range(nq):
+            adq[j] = abs(q1[e, j] - q0[e, j])
+        # MotionBounds.motion_levers (revolute joints)
+        for j in range(nq):
+            for k in range(nk):
+                x = 0.0
+                for jp in range(nq):
+                    if after[j, jp]:
+                        x = x + adq[jp] * lever[jp, k]
+                c[j, k] = adq[j] * _min(0.5 * (rho0[e, j, k] + rho1[e, j, k]) + 0.5 * x,
+                                        lever[j, k])
+        # ArmBodies.joint_levers: each body its capsule's, plus the refined parts' |dq| r
+        for j in range(nq):
+            for b in range(nb):
+                cb[j, b] = c[j, capsule_of[b]] + adq[j] * extra[j, b]
+        # margin_rates: the bodies' sums over the joints, then the self pairs'
+        for b in range(nb):
+            acc = cb[0, b]
+            for j in range(1, nq):
+                acc = acc + cb[j, b]
+            out[e, b] = acc
+        for p in range(npairs):
+            pa = 0.0
+            pb = 0.0
+            for j in range(nq):
+                pa = pa + cb[j, pairs[p, 0]] * masks[0, j, p]
+                pb = pb + cb[j, pairs[p, 1]] * masks[1, j, p]
+            out[e, nb + p] = pa + pb
+
+
 @_jit
 def _row_min(x: Any) -> float:
     """``x.min(initial=inf)`` with NumPy's NaN propagation."""
@@ -1048,6 +1089,10 @@ _AXIS_SIG = types.void(
     types.Array(types.float64, 3, "C"), types.Array(types.float64, 2, "C"),
     types.Array(types.float64, 3, "C"),
 )
+_RATES_SIG = types.void(
+    types.Array(types.float64, 2, "C"), _F2, _F2, _F3, _F3, _F2,
+    types.Array(types.boolean, 2, "C", readonly=True), _I1, _F2, _I2, _F3,
+)
 _GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2)
 _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
@@ -1057,7 +1102,7 @@ _CERTIFY_SIG = types.void(
 
 
 def _ro(x: ArrayLike, dtype: type) -> np.ndarray:
-    """A C-contiguous read-only copy (the loop's signature takes read-only arrays)."""
+    """A C-contiguous read-only copy (kept by :class:`ChainCapsules`, never written)."""
     arr = np.array(x, dtype=dtype, order="C", copy=True)
     arr.setflags(write=False)
     return arr
@@ -1129,8 +1174,6 @@ class ChainCapsules:
             theta = q[:, self._idx_q[j]]
             cos[:, j] = np.cos(theta)
             sin[:, j] = np.sin(theta)
-        cos.setflags(write=False)
-        sin.setflags(write=False)
         return cos, sin
 
     def place(self, q: np.ndarray) -> np.ndarray:
@@ -1150,6 +1193,42 @@ class ChainCapsules:
                 _DISPATCHERS["chain_segments"] = disp
             disp(seg, cos, sin, *self._args[:9], np.empty((nj, 3, 3)), np.empty((nj, 3)))
         return seg
+
+    def margin_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray,
+                     rho1: np.ndarray, lever: np.ndarray, after: np.ndarray,
+                     capsule_of: np.ndarray, extra: np.ndarray, pairs: np.ndarray,
+                     masks: np.ndarray) -> np.ndarray:
+        """:func:`planner.cspace.motions.margin_rates` compiled (revolute joints), bit for bit.
+
+        Args:
+            q0: Start configurations ``(E, nq)`` [rad].
+            q1: End configurations ``(E, nq)`` [rad].
+            rho0: Distances from the joint axes at ``q0`` ``(E, nq, K)`` [m].
+            rho1: The same at ``q1`` [m].
+            lever: Configuration-free lever arms ``(nq, K)`` [m].
+            after: ``after[j, j']``: joint j' lies between joint j and the tip ``(nq, nq)``.
+            capsule_of: The capsule enclosing each body ``(B,)``.
+            extra: Per joint and body, the refined parts' radius lever ``(nq, B)`` [m].
+            pairs: Self pairs of bodies ``(P, 2)``.
+            masks: Joints acting on each pair's first and second body ``(2, nq, P)``.
+
+        Returns:
+            Displacement bounds ``(E, B + P)`` [m].
+        """
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (q0, q1, rho0, rho1, lever)]
+        arrays += [np.ascontiguousarray(after, dtype=bool),
+                   np.ascontiguousarray(capsule_of, dtype=np.int64),
+                   np.ascontiguousarray(extra, dtype=np.float64),
+                   np.ascontiguousarray(np.reshape(pairs, (-1, 2)), dtype=np.int64),
+                   np.ascontiguousarray(masks, dtype=np.float64)]
+        out = np.empty((arrays[0].shape[0], len(arrays[6]) + len(arrays[8])))
+        if len(out):
+            disp = _DISPATCHERS.get("margin_rates")
+            if disp is None:
+                disp = numba.njit(_RATES_SIG, cache=True, error_model="numpy")(_margin_rates)
+                _DISPATCHERS["margin_rates"] = disp
+            disp(out, *arrays)
+        return out
 
     def axis_distances(self, q: np.ndarray, moves: np.ndarray) -> np.ndarray:
         """:meth:`planner.world.motion_bound.MotionBounds.axis_distances`, compiled.
@@ -1173,7 +1252,6 @@ class ChainCapsules:
                     _chain_axis_distances)
                 _DISPATCHERS["chain_axis_distances"] = disp
             mv = np.array(moves, dtype=bool, order="C")
-            mv.setflags(write=False)
             disp(out, cos, sin, *self._args[:9], self._idx_q_ro, mv, np.empty((nj, 3, 3)),
                  np.empty((nj, 3)), np.empty((self.n_capsules, 2, 3)))
         return out
@@ -1218,8 +1296,6 @@ class ChainCapsules:
         dq = np.ascontiguousarray(np.asarray(q1, dtype=np.float64) - q0)
         arrays = [np.ascontiguousarray(x, dtype=np.float64)
                   for x in (margin0, margin1, rate, q0, dq)]
-        for x in arrays:
-            x.setflags(write=False)
         e = q0.shape[0]
         free = np.ones(e, dtype=bool)
         hit = np.full(e, np.nan)
@@ -1262,8 +1338,6 @@ class ChainCapsules:
         arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (
             margin0, margin1, rate, a0, np.asarray(a1, dtype=np.float64) - a0, b0,
             np.asarray(b1, dtype=np.float64) - b0)]
-        for x in arrays:
-            x.setflags(write=False)
         e = a0.shape[0]
         free = np.ones(e, dtype=bool)
         if e:

@@ -219,6 +219,29 @@ class CapsuleBodies(ArmBodies):
         return np.concatenate([obstacles.distances(seg, radii),
                                self._self_distances(q, seg, radii)], axis=1)
 
+    def compiled_rates(self) -> object | None:
+        """``margin_rates`` compiled for this arm (``(q0, q1, rho0, rho1, masks) -> rates``).
+
+        None where the kernels are NumPy or the chain is not all coordinate-axis
+        revolute joints (see :func:`planner.cspace.motions.margin_rates`).
+        """
+        fast = self.kernels()
+        chain = self.robot.chain
+        if fast is None or not chain.revolute[1:].all():
+            return None
+        bounds = motion_bounds(self.robot)
+        extra = (np.zeros((self.robot.nq, len(self))) if self._extra is None
+                 else self._extra)
+
+        def rates(q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None,
+                  rho1: np.ndarray | None, masks: np.ndarray) -> np.ndarray:
+            r0 = bounds.axis_distances(q0) if rho0 is None else rho0
+            r1 = bounds.axis_distances(q1) if rho1 is None else rho1
+            return fast.margin_rates(q0, q1, r0, r1, bounds.lever_arms, bounds._after,
+                                     self.capsule_of, extra, self.self_pairs, masks)
+
+        return rates
+
     def kernels(self) -> object | None:
         """The compiled placement of this arm (no obstacles), or None (NumPy)."""
         return self.compiled(_NO_OBSTACLES)

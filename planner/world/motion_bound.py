@@ -171,9 +171,12 @@ class MotionBounds:
         model = self.robot.model
         adq = np.abs(dq)
         lever = self.lever_arms  # (nq, K)
-        # X[e, j, k] = sum_j' after[j, j'] |dq_j'| lever[j', k]
-        w = self._after.T[:, :, None] * lever[:, None, :]  # w[l, j, k]
-        x = (adq @ w.reshape(nq, -1)).reshape(adq.shape[0], nq, -1)
+        # X[e, j, k] = sum_j' after[j, j'] |dq_j'| lever[j', k], summed in joint order (the
+        # compiled rates of planner.ssv.compiled add in the same order, bit for bit)
+        x = np.zeros((adq.shape[0], nq, lever.shape[1]))
+        for j in range(nq):
+            for jp in np.flatnonzero(self._after[j]):
+                x[:, j] += adq[:, jp, None] * lever[jp]
         prismatic = np.zeros(nq, dtype=bool)
         for j in range(1, model.njoints):
             prismatic[model.joints[j].idx_q] = not self.robot.chain.revolute[j]
