@@ -140,6 +140,27 @@ def _dls(q_out: Any, flags: Any, errs: Any, tp: Any, tr: Any, seed: Any, full: b
 
 
 @_jit
+def _times_placement(r: Any, p: Any, out: Any) -> None:
+    """``out = r @ p`` as ``robots.chain._matmat``: p's entries 1, -1 and 0 add, subtract, skip.
+
+    (:mod:`planner.ssv.compiled` has its own copy of these loops: numba's cache
+    does not notice a change in a function of another file.)
+    """
+    for i in range(3):
+        for k in range(3):
+            acc = 0.0
+            for m in range(3):
+                c = p[m, k]
+                if c == 1.0:
+                    acc = acc + r[i, m]
+                elif c == -1.0:
+                    acc = acc - r[i, m]
+                elif c != 0.0:
+                    acc = acc + r[i, m] * c
+            out[i, k] = acc
+
+
+@_jit
 def _pose_jacobian(q: Any, parents: Any, idx_q: Any, aligned: Any, place_r: Any,
                    place_p: Any, base_r: Any, base_p: Any, joint: int, chain_joints: Any,
                    f_r: Any, f_p: Any, rot: Any, pos: Any, rf: Any, pf: Any, jac: Any) -> None:
@@ -163,18 +184,7 @@ def _pose_jacobian(q: Any, parents: Any, idx_q: Any, aligned: Any, place_r: Any,
                 if v != 0.0:
                     acc = acc + rot[par, i, k] * v
             pos[j, i] = pos[par, i] + acc
-        for i in range(3):
-            for k in range(3):
-                acc = 0.0
-                for mm in range(3):
-                    c = place_r[j, mm, k]
-                    if c == 1.0:
-                        acc = acc + rot[par, i, mm]
-                    elif c == -1.0:
-                        acc = acc - rot[par, i, mm]
-                    elif c != 0.0:
-                        acc = acc + rot[par, i, mm] * c
-                rot[j, i, k] = acc
+        _times_placement(rot[par], place_r[j], rot[j])
         ax = aligned[j]
         u = (ax + 1) % 3
         w = (ax + 2) % 3
@@ -187,18 +197,8 @@ def _pose_jacobian(q: Any, parents: Any, idx_q: Any, aligned: Any, place_r: Any,
             rot[j, i, u] = c * cu + s * cv
             rot[j, i, w] = c * cv - s * cu
     # the frame (Chain._frame_from)
+    _times_placement(rot[joint], f_r, rf)
     for i in range(3):
-        for k in range(3):
-            acc = 0.0
-            for mm in range(3):
-                c = f_r[mm, k]
-                if c == 1.0:
-                    acc = acc + rot[joint, i, mm]
-                elif c == -1.0:
-                    acc = acc - rot[joint, i, mm]
-                elif c != 0.0:
-                    acc = acc + rot[joint, i, mm] * c
-            rf[i, k] = acc
         acc = 0.0
         for k in range(3):
             v = f_p[k]

@@ -707,6 +707,8 @@ def _place_chain(cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any, p
     """One configuration's capsule end points into ``seg`` ``(K, 2, 3)`` [m].
 
     ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``: scratch.
+    (:mod:`robots.compiled_ik` has its own copy of the joint-pose loops: numba's
+    cache does not notice a change in a function of another file.)
     """
     nj = parents.shape[0]
     nk = cap_joint.shape[0]
