@@ -4,11 +4,13 @@
 Usage: python scripts/bench_kinematics.py [--json] [--calls N]
 
 Single calls go through Pinocchio (FK, Jacobian) and the damped-least-squares
-IK (seeded 0.1 rad away from the answer); the batch line shows the numpy
-kernels the Cspace uses, per configuration. The closed-form IK
-(:mod:`robots.analytic_ik`, all 8 branches of a pose in one call, no seed) is
-timed for the Table I arm and the UR5, one pose per call and batched (per
-pose), next to the batched DLS IK of the UR5 (one branch, seeded 0.05 rad away).
+IK (seeded 0.1 rad away from the answer); the batch lines show the batched
+kinematics the Cspace uses, per configuration (``Chain``: the batched IK runs
+compiled by default, NumPy with ``SSVPLAN_KERNELS=numpy``; ``kernels`` says
+which). The closed-form IK (:mod:`robots.analytic_ik`, all 8 branches of a
+pose in one call, no seed) is timed for the Table I arm and the UR5, one pose
+per call and batched (per pose), next to the batched DLS IK of the UR5 (one
+branch, seeded 0.05 rad away).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import time
 
 import numpy as np
 
+from planner.ssv.batch import kernel_backend
 from robots import load_robot
 from robots.analytic_ik import analytic_solver
 
@@ -108,6 +111,7 @@ def main() -> None:
         "analytic_ik_valid_ur5": round(u_valid, 3),
         "batch_ik_us_ur5": round(batch_ik_ur5, 3),
         "batch_ik_success_ur5": float(np.mean(res_u.success)),
+        "kernels": kernel_backend(),
     }
     if args.json:
         print(json.dumps(out))
@@ -118,12 +122,14 @@ def main() -> None:
     print(f"  IK (DLS, position + orientation)    {ik:9.2f}")
     print(f"  batch Jacobian (numpy, per config)  {batch_jac:9.3f}")
     ok = np.mean(res.success)
-    print(f"  batch IK (numpy, per config)        {batch_ik:9.3f}  success {ok:.3f}")
+    label = f"batch IK ({out['kernels']}, per config)"
+    print(f"  {label:<36}{batch_ik:9.3f}  success {ok:.3f}")
     print("  closed-form IK, all 8 branches (robots.analytic_ik):")
     print(f"    single pose per call              {a_single:9.2f}")
     print(f"    batch (per pose)                  {a_batch:9.3f}  valid branches {a_valid:.2f}")
     print("ur5 kinematics [us per call]")
-    print(f"  batch IK (DLS, numpy, per config)   {batch_ik_ur5:9.3f}  success "
+    label = f"batch IK (DLS, {out['kernels']}, per config)"
+    print(f"  {label:<36}{batch_ik_ur5:9.3f}  success "
           f"{np.mean(res_u.success):.3f}")
     print("  closed-form IK, all 8 branches (Hawkins):")
     print(f"    single pose per call              {u_single:9.2f}")
