@@ -118,7 +118,7 @@ def test_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, clearance: fl
             lambda i, s: node_margins(bodies, q0[i] + s[:, None] * dq[i], OBSTACLES, clearance),
             max_depth=depth)
         monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
-        free, hit, samples = bodies.compiled(OBSTACLES).certify(q0, q1, m0, m1, rate,
+        free, hit, samples, _ = bodies.compiled(OBSTACLES).certify(q0, q1, m0, m1, rate,
                                                                 clearance, depth)
         monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
         assert 0 < free.sum() < len(free)  # both outcomes occur
@@ -143,8 +143,8 @@ def test_certificate_is_sound_dense_replay(monkeypatch: pytest.MonkeyPatch) -> N
     m0 = node_margins(bodies, q0, OBSTACLES, clearance)
     m1 = node_margins(bodies, q1, OBSTACLES, clearance)
     rate = margin_rates(bodies, q0, q1)
-    free, _, _ = fused.certify(q0, q1, m0, m1, rate, clearance, 10)
-    blind, _, _ = fused.certify(q0, q1, m0, m1, np.zeros_like(rate), clearance, 10)
+    free, _, _, _ = fused.certify(q0, q1, m0, m1, rate, clearance, 10)
+    blind, _, _, _ = fused.certify(q0, q1, m0, m1, np.zeros_like(rate), clearance, 10)
     s = np.linspace(0.0, 1.0, 257)
 
     def dense_min(idx: np.ndarray) -> np.ndarray:
@@ -180,17 +180,35 @@ def test_check_motions_takes_the_compiled_certificate(monkeypatch: pytest.Monkey
     assert calls and np.array_equal(got, ref)
 
 
-def test_mesh_refined_arms_keep_the_numpy_certificate(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A UR5's self pairs are refined on its meshes: the bisection stays in NumPy."""
-    arm = _arm("ur5")
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_mesh_refined_arms_decide_as_numpy(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """Self pairs refined on the meshes: the compiled bisection hands over where they matter.
+
+    A motion whose samples bring a self pair closer than the refinement's
+    threshold goes to the NumPy certificate (the refined margins); the others
+    are decided in the compiled loop, on margins that equal the refined ones.
+    Both kinds occur, and every decision is NumPy's.
+    """
+    arm = _arm(name)
     bodies = arm_bodies(arm, "capsules")
     assert bodies.refined
-    q0, q1 = _edges(arm, 200, 7)
+    q0, q1 = _edges(arm, 600, 7)
     monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
     ref = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
-    monkeypatch.setattr(ChainCapsules, "certify", lambda *a, **k: pytest.fail("compiled"))
+    handed = []
+    original = ChainCapsules.certify
+
+    def spy(self, *args, **kwargs):
+        out = original(self, *args, **kwargs)
+        handed.append((int(out[3].sum()), len(out[3])))
+        return out
+
+    monkeypatch.setattr(ChainCapsules, "certify", spy)
     monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
-    assert np.array_equal(check_motions(bodies, q0, q1, OBSTACLES, 0.005), ref)
+    got = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
+    assert np.array_equal(got, ref)
+    assert handed and 0 < handed[0][0] < handed[0][1]
+    assert 0 < ref.sum() < len(ref)
 
 
 def test_unaligned_joint_falls_back_to_numpy(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -107,8 +107,23 @@ def check_motions(
         return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
 
     rate = margin_rates(bodies, q0, q1, rho0, rho1)
-    fused = bodies.compiled(obstacles) if isinstance(bodies, CapsuleBodies) \
-        and not bodies.refined else None
-    if fused is not None:  # the same bisection, compiled (SSVPLAN_KERNELS=numba)
-        return fused.certify(q0, q1, m0, m1, rate, clearance, max_depth)[0]
-    return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
+    fused = bodies.compiled(obstacles) if isinstance(bodies, CapsuleBodies) else None
+    if fused is None:
+        return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
+    # the same bisection, compiled; motions that sample a self pair closer than where
+    # the meshes refine it are decided here, on the refined margins
+    below = -np.inf
+    if bodies.refined:
+        bodies.refine_below = below = max(bodies.refine_below, clearance)  # as node_margins
+    free, _, _, needs = fused.certify(q0, q1, m0, m1, rate, clearance, max_depth, below)
+    if needs.any():
+        idx = np.flatnonzero(needs)
+        sub_q0, sub_dq = q0[idx], dq[idx]
+
+        def sub_margins(i: np.ndarray, s: np.ndarray) -> np.ndarray:
+            return node_margins(bodies, sub_q0[i] + s[:, None] * sub_dq[i], obstacles,
+                                clearance)
+
+        free[idx] = certify_motions(m0[idx], m1[idx], rate[idx], sub_margins,
+                                    max_depth=max_depth).free
+    return free

@@ -940,7 +940,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                    capsules: Any, rects: Any, pairs: Any, pair: bool, q0b: Any, dqb: Any,
                    idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
                    place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
-                   cap_a_b: Any, cap_b_b: Any, radii_b: Any) -> None:
+                   cap_a_b: Any, cap_b_b: Any, radii_b: Any, refine_below: float,
+                   needs: Any) -> None:
     """The loop of :meth:`ChainCapsules.certify`: each motion's bisection, level by level.
 
     The same intervals, samples and decisions as
@@ -949,6 +950,9 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     margins: one arm's obstacle and self-pair distances, or (``pair``) the
     distances of every capsule pair of this arm and a second one (``*_b``,
     moving ``q0b -> q0b + dqb`` over the same parameter), minus ``clearance``.
+    A motion with a sample whose self-pair distance is below ``refine_below``
+    (an arm whose self pairs are refined on its meshes there) is given up and
+    marked in ``needs``: its margins need the mesh refinement, in NumPy.
     """
     ne, nc = m0.shape
     nj = idx_q.shape[0]
@@ -1043,6 +1047,11 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                     _place_measure(mm, cs, sn, parents, aligned, place_r, place_p, base_r,
                                    base_p, cap_joint, cap_a, cap_b, radii, spheres, capsules,
                                    rects, pairs, rot, pos, seg)
+                    for c in range(nk, nc):
+                        if mm[c] < refine_below:
+                            needs[e] = True
+                    if needs[e]:
+                        break
                 for c in range(nc):
                     mm[c] = mm[c] - clearance
                 total += 1
@@ -1060,7 +1069,7 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                     a2[k + 1] = mm
                     b2[k + 1] = b[i]
                     k += 2
-            if not free[e]:
+            if not free[e] or needs[e]:
                 break
             lo, lo2 = lo2, lo
             hi, hi2 = hi2, hi
@@ -1099,7 +1108,8 @@ _GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2
 _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
     types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, types.float64, types.int64,
-    *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10],
+    *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10], types.float64,
+    types.Array(types.boolean, 1, "C"),
 )
 
 
@@ -1274,13 +1284,18 @@ class ChainCapsules:
         return out
 
     def certify(self, q0: np.ndarray, q1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
-                rate: np.ndarray, clearance: float, max_depth: int) -> tuple:
+                rate: np.ndarray, clearance: float, max_depth: int,
+                refine_below: float = -math.inf) -> tuple:
         """Certify motions ``q0 -> q1``: :func:`planner.world.motion.certify_motions` compiled.
 
         The same bisection and decisions; the margins at the midpoints are
         :meth:`distances` minus ``clearance``, with the joints' cosines and
         sines from the C library's ``cos`` / ``sin`` (the functions NumPy's
         float64 ``np.cos`` / ``np.sin`` call; the tests check both agree).
+        For an arm whose self pairs are refined on its meshes below
+        ``refine_below`` [m], a motion that samples a self-pair distance below
+        it is left to the caller (``needs``): only there do the refined margins
+        differ from the capsules'.
 
         Args:
             q0: Start configurations ``(E, nq)`` [rad].
@@ -1291,8 +1306,12 @@ class ChainCapsules:
             clearance: Subtracted from the distances [m].
             max_depth: Bisection depth limit.
 
+            refine_below: See above [m]; -inf: nothing is refined.
+
         Returns:
-            ``free`` ``(E,)``, ``hit_s`` ``(E,)`` and the number of midpoint samples.
+            ``free`` ``(E,)``, ``hit_s`` ``(E,)``, the number of midpoint samples
+            and ``needs`` ``(E,)`` (True: not decided, the refinement is needed;
+            ``free`` and ``hit_s`` mean nothing there).
         """
         q0 = np.ascontiguousarray(q0, dtype=np.float64)
         dq = np.ascontiguousarray(np.asarray(q1, dtype=np.float64) - q0)
@@ -1302,14 +1321,16 @@ class ChainCapsules:
         free = np.ones(e, dtype=bool)
         hit = np.full(e, np.nan)
         counts = np.zeros(1, dtype=np.int64)
+        needs = np.zeros(e, dtype=bool)
         if e:
             disp = _DISPATCHERS.get("certify_chain")
             if disp is None:
                 disp = numba.njit(_CERTIFY_SIG, cache=True, error_model="numpy")(_certify_chain)
                 _DISPATCHERS["certify_chain"] = disp
             disp(free, hit, counts, *arrays, self._idx_q_ro, float(clearance), int(max_depth),
-                 *self._args, False, arrays[3], arrays[4], self._idx_q_ro, *self._args[:10])
-        return free, hit, int(counts[0])
+                 *self._args, False, arrays[3], arrays[4], self._idx_q_ro, *self._args[:10],
+                 float(refine_below), needs)
+        return free, hit, int(counts[0]), needs
 
     def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
                      b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
@@ -1349,5 +1370,6 @@ class ChainCapsules:
                 _DISPATCHERS["certify_chain"] = disp
             disp(free, np.full(e, np.nan), np.zeros(1, dtype=np.int64), *arrays[:5],
                  self._idx_q_ro, float(clearance), int(max_depth), *self._args, True,
-                 arrays[5], arrays[6], other._idx_q_ro, *other._args[:10])
+                 arrays[5], arrays[6], other._idx_q_ro, *other._args[:10], -math.inf,
+                 np.zeros(e, dtype=bool))
         return free
