@@ -276,3 +276,19 @@ def test_closed_form_ik_cspace_reaches_its_nodes() -> None:
         assert np.abs(pose[:3, :3] - cs.rotation).max() <= 1e3 * np.finfo(float).eps
     with pytest.raises(PlannerError, match="ik must be"):
         dataclasses.replace(cs.options, ik="newton")
+
+
+def test_neighbour_lists_hold_each_nodes_edges_in_edge_order(cspace):
+    """The adjacency, built by sorting, is what a loop over the edges appends (the
+    searches break ties in this order)."""
+    nodes = [tuple(n) for n in np.asarray(cspace.nodes).tolist()]
+    want = [[] for _ in nodes]
+    for s, d in cspace.edge_rows.tolist():
+        c = cspace.grid.resolution * float(np.linalg.norm(np.subtract(nodes[d], nodes[s])))
+        want[s].append((nodes[d], c))
+        want[d].append((nodes[s], c))
+    assert cspace.edges > 1000
+    for n, w in zip(nodes, want, strict=True):
+        got = cspace.neighbors(n)
+        assert [m for m, _ in got] == [m for m, _ in w]
+        assert [c for _, c in got] == pytest.approx([c for _, c in w], rel=4 * np.finfo(float).eps)
