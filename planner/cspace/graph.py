@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import enum
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -188,16 +187,10 @@ def assemble(
     q = np.array(q, dtype=float).reshape(nodes.shape[0], robot.nq)
     cost = grid.resolution * np.linalg.norm(nodes[dst] - nodes[src], axis=1)
     node_t = [tuple(n) for n in nodes.tolist()]
-    # each node's list holds its edges in edge order (an edge has two ends, never one
-    # node twice): sort both ends' entries by (node, edge index), then cut per node
-    e = len(src)
-    ends = np.concatenate([src, dst]).astype(np.int64)
-    order = np.lexsort((np.tile(np.arange(e), 2), ends))
-    other = np.concatenate([dst, src])[order].tolist()
-    costs = np.concatenate([cost, cost])[order].tolist()
-    entries = [(node_t[o], c) for o, c in zip(other, costs, strict=True)]
-    cut = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=len(node_t)))]).tolist()
-    adj = [entries[a:b] for a, b in itertools.pairwise(cut)]
+    adj: list[list[tuple[tuple[int, int, int], float]]] = [[] for _ in node_t]
+    for s, d, c in zip(src.tolist(), dst.tolist(), cost.tolist(), strict=True):
+        adj[s].append((node_t[d], c))
+        adj[d].append((node_t[s], c))
     nodes.setflags(write=False)
     q.setflags(write=False)
     edges = np.stack([src, dst], axis=1).astype(np.int64)
