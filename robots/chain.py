@@ -14,6 +14,7 @@ fixed joints are already folded into the joint placements by Pinocchio.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -121,7 +122,10 @@ def _compiled_ik() -> Any:
     if _COMPILED_IK is None:
         try:
             from robots import compiled_ik
-        except ImportError:
+        except Exception as exc:  # noqa: BLE001 (numba missing or broken: NumPy instead)
+            if not (isinstance(exc, ModuleNotFoundError) and exc.name == "numba"):
+                warnings.warn(f"robots: compiled IK unavailable ({exc}); using NumPy",
+                              RuntimeWarning, stacklevel=2)
             compiled_ik = False
         _COMPILED_IK = compiled_ik
     return _COMPILED_IK or None

@@ -491,3 +491,42 @@ def test_without_numba_the_numpy_kernels_run(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.setenv(batch.KERNELS_ENV, "numba")
     with pytest.raises(PlannerError, match="numba cannot be imported"):
         batch.kernel_backend()
+
+
+class _Broken:
+    """A meta-path finder that fails to import one module the way a broken numba would."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == self.name:
+            raise RuntimeError("cannot cache function: no locator available (simulated)")
+        return None
+
+
+@pytest.mark.parametrize(("package", "module"), [("planner.ssv", "compiled"),
+                                                 ("robots", "compiled_ik")])
+def test_broken_compiled_kernels_fall_back_to_numpy(monkeypatch: pytest.MonkeyPatch,
+                                                    package: str, module: str) -> None:
+    """numba present but unusable (no cache location, a broken install): NumPy, with a warning."""
+    import importlib
+    import sys
+
+    from robots import chain as chain_mod
+
+    name = f"{package}.{module}"
+    monkeypatch.delitem(sys.modules, name, raising=False)
+    monkeypatch.delattr(importlib.import_module(package), module, raising=False)
+    monkeypatch.setattr(sys, "meta_path", [_Broken(name), *sys.meta_path])
+    monkeypatch.setattr(batch, "_compiled", None)
+    monkeypatch.setattr(chain_mod, "_COMPILED_IK", None)
+    monkeypatch.delenv(batch.KERNELS_ENV, raising=False)
+    with pytest.warns(RuntimeWarning, match="unavailable"):
+        if module == "compiled":
+            assert batch.kernel_backend() == "numpy"
+        else:
+            assert chain_mod._compiled_ik() is None
+    if module == "compiled":
+        d = ssv.sphere_sphere_batch(np.zeros((2, 3)), 0.5, [3.0, 0, 0], 1.0)
+        assert np.array_equal(d, [1.5, 1.5])

@@ -179,12 +179,17 @@ _compiled: Any = None  # planner.ssv.compiled once imported; False: not importab
 
 
 def _compiled_module() -> Any:
-    """:mod:`planner.ssv.compiled`, or None when numba cannot be imported (tried once)."""
+    """:mod:`planner.ssv.compiled`, or None when numba cannot be imported (tried once).
+
+    Any failure to set the kernels up (numba missing or broken, no place for its
+    cache) leaves the NumPy kernels in charge, with a warning unless numba is
+    simply not installed.
+    """
     global _compiled
     if _compiled is None:
         try:
             from planner.ssv import compiled
-        except ImportError as exc:
+        except Exception as exc:  # noqa: BLE001 (whatever numba raises: NumPy instead)
             if not (isinstance(exc, ModuleNotFoundError) and exc.name == "numba"):
                 warnings.warn(f"planner.ssv: numba kernels unavailable ({exc}); using NumPy",
                               RuntimeWarning, stacklevel=3)
