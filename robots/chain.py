@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .errors import UnsupportedJoint
+from .errors import RobotError, UnsupportedJoint
 
 __all__ = ["SUPPORTED_JOINTS", "BatchIK", "Chain"]
 
@@ -115,9 +115,13 @@ def _compiled_ik() -> Any:
 
     Unset, ``auto`` or ``numba``: compiled; ``numpy``: the NumPy iteration (any
     other value is reported by the planner, which reads the same variable).
+
+    Raises:
+        RobotError: ``numba`` was asked for and numba cannot be imported.
     """
     global _COMPILED_IK
-    if os.environ.get("SSVPLAN_KERNELS", "").strip().lower() not in ("", "auto", "numba"):
+    want = os.environ.get("SSVPLAN_KERNELS", "").strip().lower()
+    if want not in ("", "auto", "numba"):
         return None
     if _COMPILED_IK is None:
         try:
@@ -128,6 +132,9 @@ def _compiled_ik() -> Any:
                               RuntimeWarning, stacklevel=2)
             compiled_ik = False
         _COMPILED_IK = compiled_ik
+    if not _COMPILED_IK and want == "numba":
+        raise RobotError("SSVPLAN_KERNELS=numba but numba cannot be imported (pip install "
+                         "numba)")
     return _COMPILED_IK or None
 
 

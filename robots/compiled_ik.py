@@ -21,7 +21,9 @@ are plain loops (a product summed in index order, Gaussian elimination with
 partial pivoting). The iterates therefore differ in the last bits, and a
 converged solution by far less than the tolerance it converged to
 (``tests/test_compiled_ik.py``: the same success flags and configurations
-within 1e-9 rad on random targets, the same Cspaces of Examples 1 and 2).
+within 1e-8 rad on random targets, the same Cspaces of Examples 1 and 2).
+This holds away from singular configurations: where the Jacobian has a null
+space, the two can drift apart along it (both still solve the target).
 A rotation error near pi (where ``_log3_batch`` hands over to Pinocchio) is
 not handled here: such a target is flagged and the caller solves it with
 NumPy.

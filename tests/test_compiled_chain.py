@@ -310,3 +310,33 @@ def test_margin_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) ->
     assert np.array_equal(got, ref)
     assert q0.flags.writeable and q1.flags.writeable
     assert margin_rates(bodies, q0[:0], q1[:0]).shape == (0, ref.shape[1])
+
+
+def test_wrong_shapes_never_reach_the_compiled_loops(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The loops do not check indices: every entry point checks the shapes first."""
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 50, 13)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    m0 = node_margins(bodies, q0, OBSTACLES, 0.01)
+    m1 = node_margins(bodies, q1, OBSTACLES, 0.01)
+    fused = bodies.compiled(OBSTACLES)
+    rate = margin_rates(bodies, q0, q1)
+    with pytest.raises(GeometryError, match="margin0 has shape"):
+        check_motions(bodies, q0, q1, OBSTACLES, 0.01, margin0=m0[:, :3], margin1=m1[:, :3])
+    with pytest.raises(GeometryError, match="margin0 has shape"):
+        fused.certify(q0, q1, m0[:5], m1, rate, 0.01, 10)
+    with pytest.raises(GeometryError, match="q1 has shape"):
+        fused.certify(q0, q1[:, :4], m0, m1, rate, 0.01, 10)
+    with pytest.raises(GeometryError, match="q has shape"):
+        fused.distances(q0[:, :5])
+    with pytest.raises(GeometryError, match="rate has shape"):
+        fused.certify_pair(fused, q0, q1, q0, q1, np.zeros((50, 64)), np.zeros((50, 64)),
+                           np.zeros((50, 63)), 0.01, 10)
+    from planner.world import motion_bounds
+
+    mb = motion_bounds(arm)
+    with pytest.raises(GeometryError, match="rho0 has shape"):
+        fused.margin_rates(q0, q1, np.zeros((50, 6, 3)), np.zeros((50, 6, 8)), mb.lever_arms,
+                           mb._after, bodies.capsule_of, np.zeros((6, 8)), bodies.self_pairs,
+                           np.zeros((2, 6, len(bodies.self_pairs))))

@@ -108,3 +108,15 @@ def test_paper_cspaces_do_not_change(monkeypatch: pytest.MonkeyPatch, name: str)
         for key in ("nodes", "edges", "counts", "status", "removed_flat"):
             assert np.array_equal(ref[key], got[key]), key
         assert np.abs(ref["q"] - got["q"]).max() <= 1e-8
+
+
+def test_numba_setting_insists(monkeypatch: pytest.MonkeyPatch) -> None:
+    """SSVPLAN_KERNELS=numba with numba unusable is an error, not a silent NumPy run."""
+    from robots.errors import RobotError
+
+    monkeypatch.setattr(chain_mod, "_COMPILED_IK", False)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    with pytest.raises(RobotError, match="numba cannot be imported"):
+        chain_mod._compiled_ik()
+    monkeypatch.setenv("SSVPLAN_KERNELS", "auto")
+    assert chain_mod._compiled_ik() is None

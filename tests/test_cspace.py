@@ -279,8 +279,8 @@ def test_closed_form_ik_cspace_reaches_its_nodes() -> None:
 
 
 def test_neighbour_lists_hold_each_nodes_edges_in_edge_order(cspace):
-    """The adjacency, built by sorting, is what a loop over the edges appends (the
-    searches break ties in this order)."""
+    """Each node's list holds its edges in edge order, with their costs (the searches
+    break ties in this order)."""
     nodes = [tuple(n) for n in np.asarray(cspace.nodes).tolist()]
     want = [[] for _ in nodes]
     for s, d in cspace.edge_rows.tolist():

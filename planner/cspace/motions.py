@@ -61,7 +61,7 @@ def margin_rates(
     masks = self_pair_masks(bodies.robot, bodies.capsule_of[pairs])  # (2, nq, P)
     fast = bodies.compiled_rates() if isinstance(bodies, CapsuleBodies) else None
     if fast is not None:  # the same sums, compiled (bit for bit)
-        return fast(q0, q1, rho0, rho1, masks)
+        return fast(q0, q1, rho0, rho1, masks, chunk)
     out = []
     for lo in range(0, q0.shape[0], chunk):
         sl = slice(lo, lo + chunk)

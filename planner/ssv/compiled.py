@@ -30,7 +30,7 @@ only if the two stopped evaluating the same operation sequence:
   the following operations carry on). LLVM fuses only operations that carry
   the ``contract`` fast-math flag; numba sets it only with ``fastmath``,
   which these kernels do not use (checked: separate ``vmulsd``/``vaddsd`` on
-  this AVX2/FMA CPU).
+  an AVX2/FMA CPU).
 * Reassociation, reciprocal or ``sqrt`` approximations, flush-to-zero:
   ``fastmath`` only, too.
 * A change of either source: the transcription follows
@@ -55,9 +55,19 @@ this file, ``cache=True``; a change of this file invalidates it).
 importing this module imports numba (~0.2-0.3 s); the first compiled call of a
 process initialises numba's CPU target (~0.1-0.3 s, which imports
 ``scipy.linalg`` when it is not yet imported); then each kernel loads from the
-cache in ~3 ms, or compiles in 0.1-1.2 s when the cache is cold (~2 s for
-the three kernels of the planner, ~4.5 s for all twelve). A process that
-evaluates fewer than some 5-10 million pairs does not earn that back.
+cache in ~3 ms, or compiles when the cache is cold (a fresh checkout compiles
+everything a planning run uses in about 15 s, once). The batch kernels alone
+would not earn that back in a short process; with the arm's whole pipeline
+compiled (:class:`ChainCapsules`, :mod:`robots.compiled_ik`) a planning run
+does: Example 1 end to end takes 4.5-5.9 s against 8.3 s with NumPy.
+
+**The cosines.** The kernels that interpolate configurations take the joints'
+cosines and sines from ``math.cos`` / ``math.sin``, i.e. the C library, which
+NumPy's float64 ``np.cos`` / ``np.sin`` also call on this platform (a test
+checks that they agree). numba would replace them with Intel's SVML, which is
+not correctly rounded, if the ``icc_rt`` package were installed; the results
+would then differ from NumPy's in the last bits (the certificate stays sound,
+its decisions could differ at a margin within an ulp of zero).
 """
 
 from __future__ import annotations
@@ -1113,6 +1123,18 @@ _CERTIFY_SIG = types.void(
 )
 
 
+def _expect(where: str, what: str, arr: np.ndarray, shape: tuple[int, ...]) -> None:
+    """Raise :class:`planner.errors.GeometryError` unless ``arr`` has ``shape``.
+
+    The compiled loops do not check their indices: a wrong shape must never reach them.
+    """
+    if arr.shape != shape:
+        from planner.errors import GeometryError
+
+        raise GeometryError(f"ChainCapsules.{where}: {what} has shape {arr.shape}, "
+                            f"expected {shape}")
+
+
 def _ro(x: ArrayLike, dtype: type) -> np.ndarray:
     """A C-contiguous read-only copy (kept by :class:`ChainCapsules`, never written)."""
     arr = np.array(x, dtype=dtype, order="C", copy=True)
@@ -1176,9 +1198,24 @@ class ChainCapsules:
         )
         self.n_capsules = len(self._args[9])
         self.n_pairs = len(self._args[13])
+        nj = len(self._args[0])
+        #: Number of joint coordinates the configurations have.
+        self.nq = int(self._idx_q[1:].max()) + 1 if nj > 1 else 0
+        k = self.n_capsules
+        bad = (len(self._idx_q) != nj or len(self._args[1]) != nj
+               or self._args[2].shape != (nj, 3, 3) or self._args[3].shape != (nj, 3)
+               or self._args[4].shape != (3, 3) or self._args[5].shape != (3,)
+               or len(self._args[6]) != k or len(self._args[7]) != k or len(self._args[8]) != k
+               or (nj and np.any((self._args[0][1:] < 0) | (self._args[0][1:] >= nj)))
+               or (k and np.any((self._args[6] < 0) | (self._args[6] >= nj)))
+               or (self.n_pairs and np.any((self._args[13] < 0) | (self._args[13] >= k))))
+        if bad:
+            raise GeometryError("ChainCapsules: the chain, capsule and pair arrays do not fit "
+                                "together (shapes or indices out of range)")
 
     def _trig(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each joint's cosine and sine ``(N, nj)``, taken as ``Chain.joint_poses`` takes them."""
+        _expect("placement", "q", q, (q.shape[0], self.nq))
         n, nj = q.shape[0], len(self._idx_q)
         cos = np.zeros((n, nj))
         sin = np.zeros((n, nj))
@@ -1233,6 +1270,20 @@ class ChainCapsules:
                    np.ascontiguousarray(extra, dtype=np.float64),
                    np.ascontiguousarray(np.reshape(pairs, (-1, 2)), dtype=np.int64),
                    np.ascontiguousarray(masks, dtype=np.float64)]
+        e, nq, k = arrays[0].shape[0], self.nq, self.n_capsules
+        nb, npairs = len(arrays[6]), len(arrays[8])
+        for what, arr, shape in (("q0", arrays[0], (e, nq)), ("q1", arrays[1], (e, nq)),
+                                 ("rho0", arrays[2], (e, nq, k)), ("rho1", arrays[3], (e, nq, k)),
+                                 ("lever", arrays[4], (nq, k)), ("after", arrays[5], (nq, nq)),
+                                 ("extra", arrays[7], (nq, nb)),
+                                 ("masks", arrays[9], (2, nq, npairs))):
+            _expect("margin_rates", what, arr, shape)
+        if ((nb and np.any((arrays[6] < 0) | (arrays[6] >= k)))
+                or (npairs and np.any((arrays[8] < 0) | (arrays[8] >= nb)))):
+            from planner.errors import GeometryError
+
+            raise GeometryError("ChainCapsules.margin_rates: capsule_of or pairs has an "
+                                "index out of range")
         out = np.empty((arrays[0].shape[0], len(arrays[6]) + len(arrays[8])))
         if len(out):
             disp = _DISPATCHERS.get("margin_rates")
@@ -1264,6 +1315,7 @@ class ChainCapsules:
                     _chain_axis_distances)
                 _DISPATCHERS["chain_axis_distances"] = disp
             mv = np.array(moves, dtype=bool, order="C")
+            _expect("axis_distances", "moves", mv, (self.nq, self.n_capsules))
             disp(out, cos, sin, *self._args[:9], self._idx_q_ro, mv, np.empty((nj, 3, 3)),
                  np.empty((nj, 3)), np.empty((self.n_capsules, 2, 3)))
         return out
@@ -1313,11 +1365,16 @@ class ChainCapsules:
             and ``needs`` ``(E,)`` (True: not decided, the refinement is needed;
             ``free`` and ``hit_s`` mean nothing there).
         """
-        q0 = np.ascontiguousarray(q0, dtype=np.float64)
-        dq = np.ascontiguousarray(np.asarray(q1, dtype=np.float64) - q0)
+        q0 = np.ascontiguousarray(np.atleast_2d(q0), dtype=np.float64)
+        e = q0.shape[0]
+        q1 = np.asarray(q1, dtype=np.float64)
+        _expect("certify", "q0", q0, (e, self.nq))
+        _expect("certify", "q1", q1, (e, self.nq))
+        dq = np.ascontiguousarray(q1 - q0)
         arrays = [np.ascontiguousarray(x, dtype=np.float64)
                   for x in (margin0, margin1, rate, q0, dq)]
-        e = q0.shape[0]
+        for what, arr in zip(("margin0", "margin1", "rate"), arrays[:3], strict=True):
+            _expect("certify", what, arr, (e, self.n_capsules + self.n_pairs))
         free = np.ones(e, dtype=bool)
         hit = np.full(e, np.nan)
         counts = np.zeros(1, dtype=np.int64)
@@ -1356,12 +1413,18 @@ class ChainCapsules:
         Returns:
             ``free`` ``(E,)``.
         """
-        a0 = np.ascontiguousarray(a0, dtype=np.float64)
-        b0 = np.ascontiguousarray(b0, dtype=np.float64)
-        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (
-            margin0, margin1, rate, a0, np.asarray(a1, dtype=np.float64) - a0, b0,
-            np.asarray(b1, dtype=np.float64) - b0)]
+        a0 = np.ascontiguousarray(np.atleast_2d(a0), dtype=np.float64)
+        b0 = np.ascontiguousarray(np.atleast_2d(b0), dtype=np.float64)
+        a1 = np.asarray(a1, dtype=np.float64)
+        b1 = np.asarray(b1, dtype=np.float64)
         e = a0.shape[0]
+        for what, arr, shape in (("a0", a0, (e, self.nq)), ("a1", a1, (e, self.nq)),
+                                 ("b0", b0, (e, other.nq)), ("b1", b1, (e, other.nq))):
+            _expect("certify_pair", what, arr, shape)
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (
+            margin0, margin1, rate, a0, a1 - a0, b0, b1 - b0)]
+        for what, arr in zip(("margin0", "margin1", "rate"), arrays[:3], strict=True):
+            _expect("certify_pair", what, arr, (e, self.n_capsules * other.n_capsules))
         free = np.ones(e, dtype=bool)
         if e:
             disp = _DISPATCHERS.get("certify_chain")

@@ -234,11 +234,19 @@ class CapsuleBodies(ArmBodies):
                  else self._extra)
 
         def rates(q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None,
-                  rho1: np.ndarray | None, masks: np.ndarray) -> np.ndarray:
-            r0 = bounds.axis_distances(q0) if rho0 is None else rho0
-            r1 = bounds.axis_distances(q1) if rho1 is None else rho1
-            return fast.margin_rates(q0, q1, r0, r1, bounds.lever_arms, bounds._after,
-                                     self.capsule_of, extra, self.self_pairs, masks)
+                  rho1: np.ndarray | None, masks: np.ndarray,
+                  chunk: int = 20000) -> np.ndarray:
+            out = []
+            for lo in range(0, len(q0), chunk):  # the axis distances a chunk at a time
+                sl = slice(lo, lo + chunk)
+                r0 = bounds.axis_distances(q0[sl]) if rho0 is None else rho0[sl]
+                r1 = bounds.axis_distances(q1[sl]) if rho1 is None else rho1[sl]
+                out.append(fast.margin_rates(q0[sl], q1[sl], r0, r1, bounds.lever_arms,
+                                             bounds._after, self.capsule_of, extra,
+                                             self.self_pairs, masks))
+            if not out:
+                return np.zeros((0, len(self) + len(self.self_pairs)))
+            return np.concatenate(out, axis=0)
 
         return rates
 
