@@ -22,10 +22,11 @@ target is a ratio of at least 5 in every section.
 To add a section (e.g. arm against arm), write a function
 ``(rng, n) -> Workload`` and append it to :data:`SECTIONS`.
 
-The batch functions run on the NumPy kernels unless ``SSVPLAN_KERNELS=numba``
-selects the compiled ones (:mod:`planner.ssv.compiled`, see
-:func:`planner.ssv.batch.kernel_backend`); ``kernels`` in the output says
-which. Each section also times both kernels side by side (``numpy_pairs_per_s``,
+The batch functions run on the kernels ``SSVPLAN_KERNELS`` selects: the
+compiled ones by default (:mod:`planner.ssv.compiled`, see
+:func:`planner.ssv.batch.kernel_backend`), the NumPy reference with
+``SSVPLAN_KERNELS=numpy``; ``kernels`` in the output says which. Each
+section also times both kernels side by side (``numpy_pairs_per_s``,
 ``numba_pairs_per_s``, ``numba_over_numpy``, ``numba_max_ulps_vs_numpy``: 0
 when bit for bit), and ``compiled_kernels`` does so for the three kernels in
 the planner's shapes of call: pairs against pairs, many capsules against one
