@@ -304,14 +304,14 @@ def solve(chain: Any, joint: int, placement: np.ndarray, target_position: np.nda
     errs = np.zeros((n, 3))
     if n:
         _dls(q, flags, errs, tp, tr, seeds, full, chain.parents.astype(np.int64),
-                    chain.idx_q.astype(np.int64), chain.aligned.astype(np.int64),
-                    np.ascontiguousarray(chain.place_r), np.ascontiguousarray(chain.place_p),
-                    np.ascontiguousarray(chain.base_r), np.ascontiguousarray(chain.base_p),
-                    np.ascontiguousarray(chain.lower, dtype=float),
-                    np.ascontiguousarray(chain.upper, dtype=float), int(joint),
-                    np.array(joints, dtype=np.int64),
-                    np.ascontiguousarray(placement[:3, :3], dtype=float), f_p, float(tolerance),
-                    int(max_iterations), float(damping), float(max_step), int(stall_window))
+             chain.idx_q.astype(np.int64), chain.aligned.astype(np.int64),
+             np.ascontiguousarray(chain.place_r), np.ascontiguousarray(chain.place_p),
+             np.ascontiguousarray(chain.base_r), np.ascontiguousarray(chain.base_p),
+             np.ascontiguousarray(chain.lower, dtype=float),
+             np.ascontiguousarray(chain.upper, dtype=float), int(joint),
+             np.array(joints, dtype=np.int64),
+             np.ascontiguousarray(placement[:3, :3], dtype=float), f_p, float(tolerance),
+             int(max_iterations), float(damping), float(max_step), int(stall_window))
     iterations = int(errs[~flags[:, 1], 2].max()) if (~flags[:, 1]).any() else 0
     return q, flags[:, 0].copy(), errs[:, 0].copy(), errs[:, 1].copy(), flags[:, 1].copy(), \
         iterations
