@@ -118,12 +118,6 @@ def check_motions(
     free, _, _, needs = fused.certify(q0, q1, m0, m1, rate, clearance, max_depth, below)
     if needs.any():
         idx = np.flatnonzero(needs)
-        sub_q0, sub_dq = q0[idx], dq[idx]
-
-        def sub_margins(i: np.ndarray, s: np.ndarray) -> np.ndarray:
-            return node_margins(bodies, sub_q0[i] + s[:, None] * sub_dq[i], obstacles,
-                                clearance)
-
-        free[idx] = certify_motions(m0[idx], m1[idx], rate[idx], sub_margins,
-                                    max_depth=max_depth).free
+        free[idx] = certify_motions(m0[idx], m1[idx], rate[idx],
+                                    lambda i, s: margins(idx[i], s), max_depth=max_depth).free
     return free

@@ -518,6 +518,15 @@ _ARG = types.Array(types.float64, 2, "A", readonly=True)
 _DISPATCHERS: dict[str, Any] = {}
 
 
+def _loop(func: Callable[..., None], signature: Any) -> Any:
+    """The compiled loop ``func`` of one ``signature``, compiled (or loaded) on first use."""
+    disp = _DISPATCHERS.get(func.__name__)
+    if disp is None:
+        disp = _DISPATCHERS[func.__name__] = numba.njit(signature, cache=True,
+                                                        error_model="numpy")(func)
+    return disp
+
+
 def compiled_kernel(name: str) -> Any:
     """The compiled batch loop of a batch function, compiled on first use.
 
@@ -695,10 +704,7 @@ def capsule_pair_distances(
     lead = sa.shape[:-3]
     out = np.empty((math.prod(lead), len(idx)), dtype=np.float64)
     if out.size:
-        disp = _DISPATCHERS.get("capsule_pairs")
-        if disp is None:
-            disp = numba.njit(_PAIRS_SIG, cache=True, error_model="numpy")(_capsule_pairs)
-            _DISPATCHERS["capsule_pairs"] = disp
+        disp = _loop(_capsule_pairs, _PAIRS_SIG)
         disp(out, sa.reshape((-1,) + sa.shape[-3:]), ra, sb.reshape((-1,) + sb.shape[-3:]), rb,
              idx)
     return out.reshape(lead + (len(idx),))
@@ -1235,11 +1241,7 @@ class ChainCapsules:
         seg = np.empty((n, self.n_capsules, 2, 3))
         if n:
             cos, sin = self._trig(q)
-            disp = _DISPATCHERS.get("chain_segments")
-            if disp is None:
-                disp = numba.njit(_SEGMENTS_SIG, cache=True, error_model="numpy")(
-                    _chain_segments)
-                _DISPATCHERS["chain_segments"] = disp
+            disp = _loop(_chain_segments, _SEGMENTS_SIG)
             disp(seg, cos, sin, *self._args[:9], np.empty((nj, 3, 3)), np.empty((nj, 3)))
         return seg
 
@@ -1286,10 +1288,7 @@ class ChainCapsules:
                                 "index out of range")
         out = np.empty((arrays[0].shape[0], len(arrays[6]) + len(arrays[8])))
         if len(out):
-            disp = _DISPATCHERS.get("margin_rates")
-            if disp is None:
-                disp = numba.njit(_RATES_SIG, cache=True, error_model="numpy")(_margin_rates)
-                _DISPATCHERS["margin_rates"] = disp
+            disp = _loop(_margin_rates, _RATES_SIG)
             disp(out, *arrays)
         return out
 
@@ -1309,11 +1308,7 @@ class ChainCapsules:
         out = np.zeros((n, q.shape[1], self.n_capsules))
         if n:
             cos, sin = self._trig(q)
-            disp = _DISPATCHERS.get("chain_axis_distances")
-            if disp is None:
-                disp = numba.njit(_AXIS_SIG, cache=True, error_model="numpy")(
-                    _chain_axis_distances)
-                _DISPATCHERS["chain_axis_distances"] = disp
+            disp = _loop(_chain_axis_distances, _AXIS_SIG)
             mv = np.array(moves, dtype=bool, order="C")
             _expect("axis_distances", "moves", mv, (self.nq, self.n_capsules))
             disp(out, cos, sin, *self._args[:9], self._idx_q_ro, mv, np.empty((nj, 3, 3)),
@@ -1327,10 +1322,7 @@ class ChainCapsules:
         out = np.empty((n, self.n_capsules + self.n_pairs))
         if n:
             cos, sin = self._trig(q)
-            disp = _DISPATCHERS.get("chain_capsules")
-            if disp is None:
-                disp = numba.njit(_CHAIN_SIG, cache=True, error_model="numpy")(_chain_capsules)
-                _DISPATCHERS["chain_capsules"] = disp
+            disp = _loop(_chain_capsules, _CHAIN_SIG)
             disp(out, cos, sin, *self._args, np.empty((nj, 3, 3)), np.empty((nj, 3)),
                  np.empty((self.n_capsules, 2, 3)))
         return out
@@ -1380,10 +1372,7 @@ class ChainCapsules:
         counts = np.zeros(1, dtype=np.int64)
         needs = np.zeros(e, dtype=bool)
         if e:
-            disp = _DISPATCHERS.get("certify_chain")
-            if disp is None:
-                disp = numba.njit(_CERTIFY_SIG, cache=True, error_model="numpy")(_certify_chain)
-                _DISPATCHERS["certify_chain"] = disp
+            disp = _loop(_certify_chain, _CERTIFY_SIG)
             disp(free, hit, counts, *arrays, self._idx_q_ro, float(clearance), int(max_depth),
                  *self._args, False, arrays[3], arrays[4], self._idx_q_ro, *self._args[:10],
                  float(refine_below), needs)
@@ -1427,10 +1416,7 @@ class ChainCapsules:
             _expect("certify_pair", what, arr, (e, self.n_capsules * other.n_capsules))
         free = np.ones(e, dtype=bool)
         if e:
-            disp = _DISPATCHERS.get("certify_chain")
-            if disp is None:
-                disp = numba.njit(_CERTIFY_SIG, cache=True, error_model="numpy")(_certify_chain)
-                _DISPATCHERS["certify_chain"] = disp
+            disp = _loop(_certify_chain, _CERTIFY_SIG)
             disp(free, np.full(e, np.nan), np.zeros(1, dtype=np.int64), *arrays[:5],
                  self._idx_q_ro, float(clearance), int(max_depth), *self._args, True,
                  arrays[5], arrays[6], other._idx_q_ro, *other._args[:10], -math.inf,
