@@ -42,9 +42,11 @@ from typing import Any
 import numba
 import numpy as np
 
+from robots.parallel import for_row_chunks
+
 __all__ = ["solve"]
 
-_jit = numba.njit(cache=True, error_model="numpy")
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
@@ -303,15 +305,19 @@ def solve(chain: Any, joint: int, placement: np.ndarray, target_position: np.nda
     flags = np.zeros((n, 2), dtype=bool)
     errs = np.zeros((n, 3))
     if n:
-        _dls(q, flags, errs, tp, tr, seeds, full, chain.parents.astype(np.int64),
-             chain.idx_q.astype(np.int64), chain.aligned.astype(np.int64),
-             np.ascontiguousarray(chain.place_r), np.ascontiguousarray(chain.place_p),
-             np.ascontiguousarray(chain.base_r), np.ascontiguousarray(chain.base_p),
-             np.ascontiguousarray(chain.lower, dtype=float),
-             np.ascontiguousarray(chain.upper, dtype=float), int(joint),
-             np.array(joints, dtype=np.int64),
-             np.ascontiguousarray(placement[:3, :3], dtype=float), f_p, float(tolerance),
-             int(max_iterations), float(damping), float(max_step), int(stall_window))
+        fixed = (chain.parents.astype(np.int64), chain.idx_q.astype(np.int64),
+                 chain.aligned.astype(np.int64), np.ascontiguousarray(chain.place_r),
+                 np.ascontiguousarray(chain.place_p), np.ascontiguousarray(chain.base_r),
+                 np.ascontiguousarray(chain.base_p),
+                 np.ascontiguousarray(chain.lower, dtype=float),
+                 np.ascontiguousarray(chain.upper, dtype=float), int(joint),
+                 np.array(joints, dtype=np.int64),
+                 np.ascontiguousarray(placement[:3, :3], dtype=float), f_p, float(tolerance),
+                 int(max_iterations), float(damping), float(max_step), int(stall_window))
+        # rows are solved independently: chunks on threads give the serial result
+        for_row_chunks(n, lambda lo, hi: _dls(q[lo:hi], flags[lo:hi], errs[lo:hi], tp[lo:hi],
+                                              tr[lo:hi], seeds[lo:hi], full, *fixed),
+                       min_rows=64)
     iterations = int(errs[~flags[:, 1], 2].max()) if (~flags[:, 1]).any() else 0
     return q, flags[:, 0].copy(), errs[:, 0].copy(), errs[:, 1].copy(), flags[:, 1].copy(), \
         iterations

@@ -93,14 +93,33 @@ class ArmCspace:
     removed_q: np.ndarray = field(repr=False)
     timing: dict[str, float] = field(repr=False)
     _index: dict[tuple[int, int, int], int] = field(repr=False)
-    _adjacency: list[tuple[tuple[tuple[int, int, int], float], ...]] = field(repr=False)
+    #: the adjacency in compressed rows: node i's neighbours are rows
+    #: ``_adj_rows[_adj_start[i]:_adj_start[i + 1]]``, at ``_adj_cost`` [m]
+    _adj_start: np.ndarray = field(repr=False)
+    _adj_rows: np.ndarray = field(repr=False)
+    _adj_cost: np.ndarray = field(repr=False)
+    _node_t: list[tuple[int, int, int]] = field(repr=False)
+    #: each node's neighbour tuple, built when a search first asks (a memo, not state)
+    _adjacency: list = field(repr=False, compare=False)
     #: integer-cost adjacency per quantum, filled on first use (a memo, not state)
     _quantised: dict = field(default_factory=dict, repr=False, compare=False)
 
     # -- graph contract ---------------------------------------------------------------
     def neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
-        """Joined neighbours of a node with edge costs [m]."""
-        return self._adjacency[self._index[node]]
+        """Joined neighbours of a node with edge costs [m].
+
+        In a fixed order (the order of :attr:`edge_rows`); built on first use,
+        so a search pays only for the nodes it touches.
+        """
+        i = self._index[node]
+        adj = self._adjacency[i]
+        if adj is None:
+            lo, hi = int(self._adj_start[i]), int(self._adj_start[i + 1])
+            names = self._node_t
+            adj = self._adjacency[i] = tuple(zip(
+                [names[r] for r in self._adj_rows[lo:hi].tolist()],
+                self._adj_cost[lo:hi].tolist(), strict=True))
+        return adj
 
     def quantised_neighbors(self, quantum: float) -> Callable[[Node], list[tuple[Node, int]]]:
         """Integer-cost adjacency for A*'s optional hook (:mod:`planner.search`)."""
@@ -110,12 +129,18 @@ class ArmCspace:
             from planner.search import quantise_cost
 
             ints: dict[float, int] = {}
-            table = {
-                node: [(v, ints.setdefault(c, quantise_cost(c, quantum))) for v, c in adj]
-                for node, adj in zip(self._index, self._adjacency, strict=True)
-            }
-            cache[quantum] = table
-        return table.__getitem__
+            memo: dict[Node, list[tuple[Node, int]]] = {}
+
+            def quantised(node: Node) -> list[tuple[Node, int]]:
+                hit = memo.get(node)
+                if hit is None:
+                    hit = memo[node] = [
+                        (v, ints.setdefault(c, quantise_cost(c, quantum)))
+                        for v, c in self.neighbors(node)]
+                return hit
+
+            cache[quantum] = table = quantised
+        return table
 
     def heuristic(self, node: tuple[int, int, int], goal: tuple[int, int, int]) -> float:
         """Euclidean distance between the nodes' positions [m] (consistent)."""
@@ -185,12 +210,19 @@ def assemble(
     """Build the adjacency lists and freeze everything into an :class:`ArmCspace`."""
     nodes = np.array(nodes, dtype=np.int64).reshape(-1, 3)
     q = np.array(q, dtype=float).reshape(nodes.shape[0], robot.nq)
+    src = np.asarray(src, dtype=np.int64)
+    dst = np.asarray(dst, dtype=np.int64)
     cost = grid.resolution * np.linalg.norm(nodes[dst] - nodes[src], axis=1)
     node_t = [tuple(n) for n in nodes.tolist()]
-    adj: list[list[tuple[tuple[int, int, int], float]]] = [[] for _ in node_t]
-    for s, d, c in zip(src.tolist(), dst.tolist(), cost.tolist(), strict=True):
-        adj[s].append((node_t[d], c))
-        adj[d].append((node_t[s], c))
+    # each edge (s, d) lists d among s's neighbours, then s among d's, in edge order
+    owner = np.stack([src, dst], axis=1).ravel()
+    order = np.argsort(owner, kind="stable")
+    adj_rows = np.stack([dst, src], axis=1).ravel()[order]
+    adj_cost = np.repeat(cost, 2)[order]
+    adj_start = np.zeros(len(node_t) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(owner, minlength=len(node_t)), out=adj_start[1:])
+    for a in (adj_rows, adj_cost, adj_start):
+        a.setflags(write=False)
     nodes.setflags(write=False)
     q.setflags(write=False)
     edges = np.stack([src, dst], axis=1).astype(np.int64)
@@ -213,7 +245,11 @@ def assemble(
         removed_q=_frozen(removed_q),
         timing=dict(timing or {}),
         _index={n: i for i, n in enumerate(node_t)},
-        _adjacency=[tuple(a) for a in adj],
+        _adj_start=adj_start,
+        _adj_rows=adj_rows,
+        _adj_cost=adj_cost,
+        _node_t=node_t,
+        _adjacency=[None] * len(node_t),
     )
 
 

@@ -82,6 +82,7 @@ from numba import types
 from numpy.typing import ArrayLike
 
 from planner.ssv.validation import FloatArray
+from robots.parallel import for_row_chunks
 
 __all__ = [
     "COMPILED", "ChainCapsules", "capsule_pair_distances", "compiled_kernel", "run", "run_prepared",
@@ -522,7 +523,7 @@ def _loop(func: Callable[..., None], signature: Any) -> Any:
     """The compiled loop ``func`` of one ``signature``, compiled (or loaded) on first use."""
     disp = _DISPATCHERS.get(func.__name__)
     if disp is None:
-        disp = _DISPATCHERS[func.__name__] = numba.njit(signature, cache=True,
+        disp = _DISPATCHERS[func.__name__] = numba.njit(signature, cache=True, nogil=True,
                                                         error_model="numpy")(func)
     return disp
 
@@ -1242,7 +1243,9 @@ class ChainCapsules:
         if n:
             cos, sin = self._trig(q)
             disp = _loop(_chain_segments, _SEGMENTS_SIG)
-            disp(seg, cos, sin, *self._args[:9], np.empty((nj, 3, 3)), np.empty((nj, 3)))
+            for_row_chunks(n, lambda lo, hi: disp(
+                seg[lo:hi], cos[lo:hi], sin[lo:hi], *self._args[:9], np.empty((nj, 3, 3)),
+                np.empty((nj, 3))))
         return seg
 
     def margin_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray,
@@ -1289,7 +1292,8 @@ class ChainCapsules:
         out = np.empty((arrays[0].shape[0], len(arrays[6]) + len(arrays[8])))
         if len(out):
             disp = _loop(_margin_rates, _RATES_SIG)
-            disp(out, *arrays)
+            for_row_chunks(len(out), lambda lo, hi: disp(
+                out[lo:hi], *(x[lo:hi] for x in arrays[:4]), *arrays[4:]))
         return out
 
     def axis_distances(self, q: np.ndarray, moves: np.ndarray) -> np.ndarray:
@@ -1311,8 +1315,9 @@ class ChainCapsules:
             disp = _loop(_chain_axis_distances, _AXIS_SIG)
             mv = np.array(moves, dtype=bool, order="C")
             _expect("axis_distances", "moves", mv, (self.nq, self.n_capsules))
-            disp(out, cos, sin, *self._args[:9], self._idx_q_ro, mv, np.empty((nj, 3, 3)),
-                 np.empty((nj, 3)), np.empty((self.n_capsules, 2, 3)))
+            for_row_chunks(n, lambda lo, hi: disp(
+                out[lo:hi], cos[lo:hi], sin[lo:hi], *self._args[:9], self._idx_q_ro, mv,
+                np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((self.n_capsules, 2, 3))))
         return out
 
     def distances(self, q: np.ndarray) -> np.ndarray:
@@ -1323,8 +1328,9 @@ class ChainCapsules:
         if n:
             cos, sin = self._trig(q)
             disp = _loop(_chain_capsules, _CHAIN_SIG)
-            disp(out, cos, sin, *self._args, np.empty((nj, 3, 3)), np.empty((nj, 3)),
-                 np.empty((self.n_capsules, 2, 3)))
+            for_row_chunks(n, lambda lo, hi: disp(
+                out[lo:hi], cos[lo:hi], sin[lo:hi], *self._args, np.empty((nj, 3, 3)),
+                np.empty((nj, 3)), np.empty((self.n_capsules, 2, 3))))
         return out
 
     def certify(self, q0: np.ndarray, q1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
@@ -1369,14 +1375,21 @@ class ChainCapsules:
             _expect("certify", what, arr, (e, self.n_capsules + self.n_pairs))
         free = np.ones(e, dtype=bool)
         hit = np.full(e, np.nan)
-        counts = np.zeros(1, dtype=np.int64)
         needs = np.zeros(e, dtype=bool)
+        counts: list[int] = []
         if e:
             disp = _loop(_certify_chain, _CERTIFY_SIG)
-            disp(free, hit, counts, *arrays, self._idx_q_ro, float(clearance), int(max_depth),
-                 *self._args, False, arrays[3], arrays[4], self._idx_q_ro, *self._args[:10],
-                 float(refine_below), needs)
-        return free, hit, int(counts[0]), needs
+
+            def chunk(lo: int, hi: int) -> None:
+                part = [x[lo:hi] for x in arrays]
+                samples = np.zeros(1, dtype=np.int64)
+                disp(free[lo:hi], hit[lo:hi], samples, *part, self._idx_q_ro,
+                     float(clearance), int(max_depth), *self._args, False, part[3], part[4],
+                     self._idx_q_ro, *self._args[:10], float(refine_below), needs[lo:hi])
+                counts.append(int(samples[0]))
+
+            for_row_chunks(e, chunk)
+        return free, hit, sum(counts), needs
 
     def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
                      b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
@@ -1417,8 +1430,13 @@ class ChainCapsules:
         free = np.ones(e, dtype=bool)
         if e:
             disp = _loop(_certify_chain, _CERTIFY_SIG)
-            disp(free, np.full(e, np.nan), np.zeros(1, dtype=np.int64), *arrays[:5],
-                 self._idx_q_ro, float(clearance), int(max_depth), *self._args, True,
-                 arrays[5], arrays[6], other._idx_q_ro, *other._args[:10], -math.inf,
-                 np.zeros(e, dtype=bool))
+
+            def chunk(lo: int, hi: int) -> None:
+                part = [x[lo:hi] for x in arrays]
+                disp(free[lo:hi], np.full(hi - lo, np.nan), np.zeros(1, dtype=np.int64),
+                     *part[:5], self._idx_q_ro, float(clearance), int(max_depth), *self._args,
+                     True, part[5], part[6], other._idx_q_ro, *other._args[:10], -math.inf,
+                     np.zeros(hi - lo, dtype=bool))
+
+            for_row_chunks(e, chunk)
         return free

@@ -1,0 +1,133 @@
+"""Row-parallel calls of compiled loops on a small, shared thread pool.
+
+The compiled loops (:mod:`robots.compiled_ik`, :mod:`planner.ssv.compiled`)
+release the GIL and treat every row of a batch on its own: row ``i`` of the
+output depends only on row ``i`` of the inputs. So a batch can be cut into
+contiguous chunks of rows, each written by whichever thread takes it, and the
+result is the serial one bit for bit, whatever the number of threads and
+however they interleave. Chunks are many and small (their cost varies a lot
+from row to row: a motion's bisection may stop at once or go ten levels deep),
+and the threads take them in turn, so neither thread idles while the other
+has work.
+
+``SSVPLAN_THREADS`` sets the number of threads; ``1`` runs every loop in the
+calling thread. Unset, the convention of OpenMP programs holds: a positive
+``OMP_NUM_THREADS`` (Ray sets it to a task's CPUs, so the workers of a sweep,
+which already share the machine, take one thread each), else the processors
+this process may run on, at most :data:`MAX_THREADS`.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+__all__ = ["MAX_THREADS", "THREADS_ENV", "for_row_chunks", "thread_count"]
+
+#: The environment variable that sets the number of threads.
+THREADS_ENV = "SSVPLAN_THREADS"
+
+#: Threads used at most when ``SSVPLAN_THREADS`` is unset.
+MAX_THREADS = 8
+
+#: Rows below which a batch is not worth cutting (a chunk costs about 20 us).
+MIN_ROWS = 256
+
+#: Chunks per thread: enough for the threads to even out uneven rows.
+CHUNKS_PER_THREAD = 16
+
+_PREFIX = "ssvplan-rows"
+_lock = threading.Lock()
+_pool: ThreadPoolExecutor | None = None
+_pool_key: tuple[int, int] = (0, 0)
+
+
+def thread_count() -> int:
+    """Threads a batch may use: ``SSVPLAN_THREADS``, ``OMP_NUM_THREADS``, or the processors.
+
+    Raises:
+        RobotError: If ``SSVPLAN_THREADS`` is not a positive integer.
+    """
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if raw:
+        try:
+            n = int(raw)
+        except ValueError:
+            n = 0
+        if n < 1:
+            from robots.errors import RobotError
+
+            raise RobotError(f"{THREADS_ENV} must be a positive integer (1: no threads), "
+                             f"got {raw!r}")
+        return n
+    omp = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+    if omp.isdigit() and int(omp) > 0:  # anything else is OpenMP's business, not ours
+        return min(MAX_THREADS, int(omp))
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        usable = os.cpu_count() or 1
+    return max(1, min(MAX_THREADS, usable))
+
+
+def _executor(n: int) -> ThreadPoolExecutor:
+    """The shared pool of ``n`` threads (a new one after a fork or a change of ``n``)."""
+    global _pool, _pool_key
+    key = (os.getpid(), n)
+    with _lock:
+        if _pool is None or _pool_key != key:
+            if _pool is not None and _pool_key[0] == key[0]:
+                _pool.shutdown(wait=False)  # idle threads of the old size
+            # a forked child inherits the parent's pool object but not its threads
+            _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix=_PREFIX)
+            _pool_key = key
+        return _pool
+
+
+def for_row_chunks(n: int, run: Callable[[int, int], object], *,
+                   min_rows: int = MIN_ROWS) -> None:
+    """Call ``run(lo, hi)`` on chunks of rows that cover ``range(n)`` once each.
+
+    ``run`` must write only rows ``lo:hi`` of its outputs and release the GIL
+    for the work to overlap. The calling thread takes chunks too. With one
+    thread, or fewer than ``2 * min_rows`` rows, it is one call ``run(0, n)``
+    in the calling thread. If a chunk raises, no new chunk starts, and the
+    first exception is raised here once the running chunks have finished.
+
+    Args:
+        n: Rows in the batch.
+        run: The chunk's work.
+        min_rows: Smallest chunk worth a thread.
+    """
+    threads = thread_count() if n >= 2 * min_rows else 1
+    if threads == 1 or threading.current_thread().name.startswith(_PREFIX):
+        # (a chunk that cuts a batch of its own runs it itself: never wait on the pool from it)
+        run(0, n)
+        return
+    size = max(min_rows, -(-n // (threads * CHUNKS_PER_THREAD)))
+    starts = range(0, n, size)
+    turn = iter(starts)
+    lock = threading.Lock()
+    errors: list[BaseException] = []
+
+    def work() -> None:
+        while True:
+            with lock:
+                lo = None if errors else next(turn, None)
+            if lo is None:
+                return
+            try:
+                run(lo, min(lo + size, n))
+            except BaseException as err:  # re-raised by the caller below
+                with lock:
+                    errors.append(err)
+
+    pool = _executor(threads - 1)
+    helpers = [pool.submit(work) for _ in range(min(threads, len(starts)) - 1)]
+    work()
+    for h in helpers:
+        h.result()
+    if errors:
+        raise errors[0]

@@ -1,0 +1,208 @@
+"""Row-parallel compiled loops (robots.parallel): the threaded results are the serial ones.
+
+Every compiled loop writes row i of its outputs from row i of its inputs
+only, so cutting a batch into chunks on several threads must give the
+one-thread result bit for bit. The oracle is the same call with
+``SSVPLAN_THREADS=1``; three threads are forced so the chunks interleave even
+on a one-processor machine.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+
+import numpy as np
+import pytest
+
+from planner.cspace.motions import check_motions, margin_rates, node_margins
+from planner.ssv import Rectangle, Sphere
+from planner.world import Obstacles, arm_bodies
+from robots import RobotError, load_robot, pose_from_xyz_rpy
+from robots.parallel import THREADS_ENV, for_row_chunks, thread_count
+
+numba = pytest.importorskip("numba")
+
+OBSTACLES = Obstacles([
+    Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025),
+    Rectangle.from_block([0.0, 0.35, 0.95], np.eye(3), [0.05, 0.025, 0.005]),
+])
+
+
+def _serial_and_threaded(monkeypatch: pytest.MonkeyPatch, fn):
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    monkeypatch.setenv(THREADS_ENV, "1")
+    one = fn()
+    monkeypatch.setenv(THREADS_ENV, "3")
+    return one, fn()
+
+
+@pytest.mark.parametrize(("n", "min_rows"), [(0, 4), (1, 4), (7, 4), (8, 4), (1000, 4),
+                                             (1001, 256), (5000, 1)])
+def test_chunks_cover_every_row_once(monkeypatch: pytest.MonkeyPatch, n: int,
+                                     min_rows: int) -> None:
+    monkeypatch.setenv(THREADS_ENV, "3")
+    seen = np.zeros(n, dtype=np.int64)
+    lock = threading.Lock()
+    names = set()
+
+    def run(lo: int, hi: int) -> None:
+        assert 0 <= lo < hi <= n or n == 0
+        with lock:
+            seen[lo:hi] += 1
+            names.add(threading.current_thread().name)
+
+    for_row_chunks(n, run, min_rows=min_rows)
+    assert np.all(seen == 1)
+    if n < 2 * min_rows:  # small batches stay in the calling thread
+        assert names <= {threading.current_thread().name}
+
+
+def test_a_failing_chunk_raises_in_the_caller(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "2")
+
+    def run(lo: int, hi: int) -> None:
+        if lo <= 700 < hi:
+            raise ValueError("chunk failed")
+
+    with pytest.raises(ValueError, match="chunk failed"):
+        for_row_chunks(2000, run, min_rows=100)
+    done = []  # the pool still works afterwards
+    for_row_chunks(2000, lambda lo, hi: done.append(hi - lo), min_rows=100)
+    assert sum(done) == 2000
+
+
+def test_a_chunk_that_cuts_a_batch_runs_it_itself(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No deadlock: a chunk on a pool thread runs its inner batch serially."""
+    monkeypatch.setenv(THREADS_ENV, "2")
+    total = []
+    lock = threading.Lock()
+
+    def inner(lo: int, hi: int) -> None:
+        with lock:
+            total.append(hi - lo)
+
+    for_row_chunks(4000, lambda lo, hi: for_row_chunks(1000, inner, min_rows=10), min_rows=500)
+    assert sum(total) == 4 * 1000 * 2  # every outer chunk ran its whole inner batch
+
+
+def test_thread_count_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # as Ray sets it for a one-CPU task
+    assert thread_count() == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "4,2")
+    assert thread_count() == 4
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert 1 <= thread_count() <= 8
+    monkeypatch.setenv(THREADS_ENV, "2")
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert thread_count() == 2  # ours wins
+    for bad in ("0", "-1", "two", "1.5"):
+        monkeypatch.setenv(THREADS_ENV, bad)
+        with pytest.raises(RobotError, match="SSVPLAN_THREADS must be a positive integer"):
+            thread_count()
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_forked_child_gets_a_pool_of_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "2")
+    for_row_chunks(1000, lambda lo, hi: None, min_rows=10)  # the parent's pool exists
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child: must not wait forever on the parent's threads
+        rows = []
+        for_row_chunks(1000, lambda lo, hi: rows.append(hi - lo), min_rows=10)
+        os.write(write, str(sum(rows)).encode())
+        os._exit(0)
+    os.close(write)
+    _, status = os.waitpid(pid, 0)
+    assert os.WEXITSTATUS(status) == 0
+    assert os.read(read, 64) == b"1000"
+
+
+def _arm(name: str):
+    return load_robot(name, base=pose_from_xyz_rpy([0.1, 0.2, 0.3], [math.pi, 0.2, 0.1]))
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5"])
+def test_kernels_on_threads_equal_one_thread(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """Distances, rates, certificate (decisions, first hits, sample counts) and IK."""
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(arm.chain.lower, arm.chain.upper, size=(4000, arm.nq))
+    q1 = q0 + rng.normal(size=q0.shape) * rng.choice([0.01, 0.1, 0.5], size=(4000, 1))
+    fused = bodies.compiled(OBSTACLES)
+
+    def everything():
+        m0 = node_margins(bodies, q0, OBSTACLES, 0.005)
+        m1 = node_margins(bodies, q1, OBSTACLES, 0.005)
+        rate = margin_rates(bodies, q0, q1)
+        cert = fused.certify(q0, q1, m0, m1, rate, 0.005, 10)
+        free = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
+        rot, pos = arm.chain.frame_poses(q1, arm.ee_joint, arm.ee_placement)
+        ik = arm.chain.ik(arm.ee_joint, arm.ee_placement, pos, q0, target_rotation=rot,
+                          tolerance=1e-10, max_iterations=60)
+        return [m0, m1, rate, bodies.place(q0)[0], *cert, free, ik.q, ik.success]
+
+    one, three = _serial_and_threaded(monkeypatch, everything)
+    assert 0 < one[4].sum() < len(q0)  # both certificate outcomes occur
+    for a, b in zip(one, three, strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_pair_certificate_on_threads_equals_one_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    from planner.coordination.prioritised import motions_free
+
+    arm_a = load_robot("ur5", base=pose_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    arm_b = load_robot("ur5", base=pose_from_xyz_rpy([0.7, 0.1, 0.0], [0.0, 0.0, math.pi]))
+    ba, bb = arm_bodies(arm_a, "capsules"), arm_bodies(arm_b, "capsules")
+    rng = np.random.default_rng(5)
+    a0 = rng.uniform(arm_a.chain.lower, arm_a.chain.upper, size=(3000, 6))
+    b0 = rng.uniform(arm_b.chain.lower, arm_b.chain.upper, size=(3000, 6))
+    a1, b1 = a0 + rng.normal(size=a0.shape) * 0.2, b0 + rng.normal(size=b0.shape) * 0.2
+    one, three = _serial_and_threaded(
+        monkeypatch, lambda: motions_free(ba, a0, a1, bb, b0, b1, 0.005))
+    assert 0 < one.sum() < len(one)
+    assert np.array_equal(one, three)
+
+
+def test_cspace_on_threads_equals_one_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    from planner.cspace import build_cspace
+    from planner.world.grid import Grid
+
+    arm = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0, 0, 0], [math.pi, 0, 0]))
+    seed = np.radians([180.4, 85.5, -70.1, -127.5, -84.9, -91.5])
+    q_start = arm.ik([-0.403946, 0.0760782, 1.27503], seed=seed, restarts=0).q
+    grid = Grid((-0.6, -0.2, 0.5), (0.6, 0.6, 1.4), 0.06)
+
+    def build():
+        cs = build_cspace(arm, grid, OBSTACLES, q_start)
+        return cs.to_arrays()
+
+    one, three = _serial_and_threaded(monkeypatch, build)
+    assert one["nodes"].shape[0] > 1000
+    for key in one:
+        assert np.array_equal(one[key], three[key]), key
+
+
+def test_control_a_loop_that_reads_other_rows_is_caught(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Negative control: the one-thread oracle detects a loop whose rows are not independent.
+
+    A running sum restarts at every chunk, so cutting the batch changes it; the
+    comparison the tests above make must see that.
+    """
+    x = np.random.default_rng(0).normal(size=5000)
+
+    def running_sum() -> np.ndarray:
+        out = np.empty_like(x)
+
+        def run(lo: int, hi: int) -> None:
+            out[lo:hi] = np.cumsum(x[lo:hi])  # depends on where the chunk starts
+
+        for_row_chunks(len(x), run)
+        return out
+
+    one, three = _serial_and_threaded(monkeypatch, running_sum)
+    assert not np.array_equal(one, three)
