@@ -261,3 +261,57 @@ def test_certify_refuses_edges_with_removed_ends() -> None:
                 if tuple(int(v) for v in n) not in lz)
     with pytest.raises(PlannerError, match="kept nodes"):
         lz.certify([(s, gone)])
+
+
+def _grid_distances(shape, goal) -> dict:
+    """Dijkstra from ``goal`` over every node of an empty 26-neighbour grid [nodes]."""
+    offs = [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)]
+    dist = {goal: 0.0}
+    heap = [(0.0, goal)]
+    while heap:
+        d, a = heapq.heappop(heap)
+        if d > dist[a]:
+            continue
+        for o in offs:
+            b = (a[0] + o[0], a[1] + o[1], a[2] + o[2])
+            if all(0 <= b[i] < shape[i] for i in range(3)):
+                nd = d + float(np.sqrt(np.dot(o, o)))
+                if nd < dist.get(b, np.inf):
+                    dist[b] = nd
+                    heapq.heappush(heap, (nd, b))
+    return dist
+
+
+def _heuristic_faults(h, cs: LazyCspace, goal, dist) -> tuple[int, int]:
+    """(overestimates of the true grid distance, edges where h drops by more than the step)."""
+    eps = 8 * np.finfo(float).eps * max(dist.values()) * cs.grid.resolution
+    over = sum(h(n, goal) > dist[n] * cs.grid.resolution + eps for n in dist)
+    jumps = 0
+    for n in dist:
+        for o in itertools.product((-1, 0, 1), repeat=3):
+            m = (n[0] + o[0], n[1] + o[1], n[2] + o[2])
+            if o != (0, 0, 0) and m in dist:
+                jumps += h(n, goal) > cs.edge_cost(n, m) + h(m, goal) + eps
+    return int(over), int(jumps)
+
+
+def test_heuristic_is_the_empty_grid_distance_and_consistent() -> None:
+    """Oracle: Dijkstra on the empty grid. The octile heuristic equals it (so it is
+    admissible on any Cspace, whose nodes and edges are a subset) and is consistent;
+    a heuristic 2 % too large is caught by the same checks (negative control)."""
+    robot, start_q, _ = six_axis_task()
+    grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.05)
+    cs = LazyCspace(robot, grid, Obstacles([]), start_q)
+    goal = (3, 5, 2)
+    dist = _grid_distances(grid.shape, goal)
+    assert len(dist) == grid.size
+    tight = max(abs(cs.heuristic(n, goal) - d * grid.resolution) for n, d in dist.items())
+    assert tight <= 8 * np.finfo(float).eps * max(dist.values()) * grid.resolution
+    assert _heuristic_faults(cs.heuristic, cs, goal, dist) == (0, 0)
+    over, jumps = _heuristic_faults(lambda a, b: 1.02 * cs.heuristic(a, b), cs, goal, dist)
+    assert over > 0 and jumps > 0
+    # every listed edge costs what edge_cost says
+    node = (2, 2, 2)
+    listed = cs.neighbors(node)
+    assert len(listed) == 26
+    assert all(c == cs.edge_cost(node, m) for m, c in listed)

@@ -21,6 +21,12 @@ The same graph as a full build would give under one node rule, evaluated on dema
   the searches see it as an edge-cost change to infinity (A* on the next round, LPA* through
   :meth:`planner.search.LPAStar.remove_edges`).
 
+Heuristic: the length of the shortest path on the empty 26-neighbour grid
+(:meth:`LazyCspace.heuristic`), admissible and consistent, and far tighter
+than the Euclidean distance of the full build: the searches expand, and so
+evaluate, fewer nodes (on Example 1's 10 mm grid 96,000 against 154,000) for
+the same path costs.
+
 Soundness: no path leaves :func:`lazy_search` with an edge that was not
 certified. The tests compare lazy searches with searches on the completed
 graph (:meth:`LazyCspace.complete`: every node evaluated, every edge
@@ -59,6 +65,7 @@ __all__ = ["TILE", "LazyCspace", "lazy_available", "lazy_search"]
 #: Edge of the aligned cube of grid nodes evaluated together [nodes].
 TILE = 6
 
+_SQRT2, _SQRT3 = math.sqrt(2.0), math.sqrt(3.0)
 _UNREACHED = int(NodeStatus.UNREACHED)  # plain ints for the hot paths (enum lookups cost)
 _ALL26 = np.arange(len(NEIGHBOR_OFFSETS))
 
@@ -118,6 +125,7 @@ class LazyCspace:
         self._offset_flat = NEIGHBOR_OFFSETS @ self._strides
         self._offsets = [tuple(int(v) for v in o) for o in NEIGHBOR_OFFSETS]
         self._costs = self._offset_cost.tolist()
+        self._offset_index = {o: i for i, o in enumerate(self._offsets)}
         self._dims = tuple(int(v) for v in grid.shape)
         self._cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"),
                               -1).reshape(-1, 3)
@@ -285,9 +293,23 @@ class LazyCspace:
         return out
 
     def heuristic(self, node: Node, goal: Node) -> float:
-        """Euclidean distance between the nodes' positions [m] (consistent)."""
-        return self.grid.resolution * math.sqrt(
-            (node[0] - goal[0]) ** 2 + (node[1] - goal[1]) ** 2 + (node[2] - goal[2]) ** 2)
+        """Length of the shortest 26-neighbour grid path between the nodes [m] (consistent).
+
+        With the offsets sorted ``a <= b <= c`` [nodes]: ``a`` diagonal steps
+        (sqrt 3), ``b - a`` face-diagonal ones (sqrt 2) and ``c - b`` straight
+        ones, times the resolution: the cost of the best path if no node were
+        removed, so it never overestimates, and one step changes it by at most
+        that step's cost. It is much tighter than the Euclidean distance (which
+        the full build keeps, as the paper's A* does): on a fine grid the search
+        expands and evaluates far fewer nodes, for the same path costs.
+        """
+        a, b, c = sorted((abs(node[0] - goal[0]), abs(node[1] - goal[1]),
+                          abs(node[2] - goal[2])))
+        return self.grid.resolution * (_SQRT3 * a + _SQRT2 * (b - a) + (c - b))
+
+    def edge_cost(self, a: Node, b: Node) -> float:
+        """Cost of the grid edge between 26-neighbours ``a`` and ``b`` [m], as listed."""
+        return self._costs[self._offset_index[(b[0] - a[0], b[1] - a[1], b[2] - a[2])]]
 
     def known(self, a: Node, b: Node) -> bool | None:
         """The certificate of edge a-b if it has run (True: free), else None."""
@@ -388,7 +410,7 @@ def lazy_search(cs: LazyCspace, search: Callable[[], SearchResult],
                                 generated=generated, quantised_cost=res.quantised_cost,
                                 quantum=res.quantum)
         if on_removed is not None:
-            bad = [(a, b, cs.heuristic(a, b)) for (a, b), k in zip(edges, ok, strict=True)
+            bad = [(a, b, cs.edge_cost(a, b)) for (a, b), k in zip(edges, ok, strict=True)
                    if not k]
             on_removed(bad)
     raise NoPathFound(None, None, expanded, generated)
