@@ -292,3 +292,16 @@ def test_neighbour_lists_hold_each_nodes_edges_in_edge_order(cspace):
         got = cspace.neighbors(n)
         assert [m for m, _ in got] == [m for m, _ in w]
         assert [c for _, c in got] == pytest.approx([c for _, c in w], rel=4 * np.finfo(float).eps)
+
+
+def test_edges_certified_in_chunks_are_the_same(monkeypatch, cspace, r1_arm, grid, obstacles,
+                                                r1_start_q):
+    """The full build certifies its edges a chunk at a time; the chunk size changes nothing."""
+    import planner.cspace.build as build_mod
+
+    monkeypatch.setattr(build_mod, "EDGE_CHUNK", 37)
+    other = build_cspace(r1_arm, grid, obstacles, r1_start_q)
+    assert cspace.edges > 37 * 10
+    for key, a in cspace.to_arrays().items():
+        np.testing.assert_array_equal(a, other.to_arrays()[key], err_msg=key)
+    assert other.rejected_edges == cspace.rejected_edges

@@ -83,6 +83,10 @@ _SEED_RANK = np.argsort(_SEED_RANK)
 _HALF = np.array([d for d in NEIGHBOR_OFFSETS if tuple(d) > (0, 0, 0)], dtype=int)
 
 
+#: Edges certified per call in a full build (memory and cache, not results: each
+#: motion is decided on its own).
+EDGE_CHUNK = 8192
+
 #: Configurations sampled for an arm's singularity reference value.
 SINGULARITY_SAMPLES = 4096
 
@@ -287,11 +291,16 @@ def build_cspace(
     rejected = {"joint_step": int((~small).sum()), "motion": 0}
     src, dst = src[small], dst[small]
     rho = motion_bounds(robot).axis_distances(kept_q)
-    free = check_motions(
-        bodies, kept_q[src], kept_q[dst], obstacles, opts.clearance,
-        margin0=kept_m[src], margin1=kept_m[dst], rho0=rho[src], rho1=rho[dst],
-        max_depth=opts.max_depth,
-    )
+    # a chunk of edges at a time: each motion is decided on its own, and the gathered
+    # end-point arrays (margins, axis distances: ~1 kB per edge) stay small and reused
+    free = np.zeros(src.size, dtype=bool)
+    for lo in range(0, src.size, EDGE_CHUNK):
+        a, b = src[lo:lo + EDGE_CHUNK], dst[lo:lo + EDGE_CHUNK]
+        free[lo:lo + EDGE_CHUNK] = check_motions(
+            bodies, kept_q[a], kept_q[b], obstacles, opts.clearance,
+            margin0=kept_m[a], margin1=kept_m[b], rho0=rho[a], rho1=rho[b],
+            max_depth=opts.max_depth,
+        )
     rejected["motion"] = int((~free).sum())
     src, dst = src[free], dst[free]
     t3 = time.perf_counter()
