@@ -899,6 +899,14 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, 
     adq = np.empty(nq)
     c = np.empty((nq, nk))
     cb = np.empty((nq, nb))
+    # the joints after each joint, in joint order (the terms the sum below adds, in order)
+    n_after = np.zeros(nq, dtype=np.int64)
+    later = np.empty((nq, nq), dtype=np.int64)
+    for j in range(nq):
+        for jp in range(nq):
+            if after[j, jp]:
+                later[j, n_after[j]] = jp
+                n_after[j] += 1
     for e in range(out.shape[0]):
         for j in range(nq):
             adq[j] = abs(q1[e, j] - q0[e, j])
@@ -906,9 +914,9 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, 
         for j in range(nq):
             for k in range(nk):
                 x = 0.0
-                for jp in range(nq):
-                    if after[j, jp]:
-                        x = x + adq[jp] * lever[jp, k]
+                for t in range(n_after[j]):
+                    jp = later[j, t]
+                    x = x + adq[jp] * lever[jp, k]
                 c[j, k] = adq[j] * _min(0.5 * (rho0[e, j, k] + rho1[e, j, k]) + 0.5 * x,
                                         lever[j, k])
         # ArmBodies.joint_levers: each body its capsule's, plus the refined parts' |dq| r
