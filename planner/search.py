@@ -104,7 +104,8 @@ implies that ``h_int`` is admissible for the integer costs, so A* and LPA*
 are exactly optimal on the integer graph (and A* never reopens a node).
 The ``+ 2`` is exactly the slack that absorbs both floors and the few-ulp
 float error of the heuristic (e.g. a correctly rounded Euclidean distance
-violates the triangle inequality by at most ~1.5 ulp of ``h``).
+violates the triangle inequality by at most ~1.5 ulp of ``h``; the lazy
+Cspace's empty-grid distance, a sum of three rounded products, by a few ulp).
 
 Choice of ``q``. By default ``q`` is the largest power of two not above
 ``scale * 2**-QUANTUM_BITS`` with ``QUANTUM_BITS = 40`` and ``scale = max(h(start,

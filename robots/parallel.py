@@ -14,17 +14,24 @@ has work.
 calling thread. Unset, the convention of OpenMP programs holds: a positive
 ``OMP_NUM_THREADS`` (Ray sets it to a task's CPUs, so the workers of a sweep,
 which already share the machine, take one thread each), else the processors
-this process may run on, at most :data:`MAX_THREADS`.
+this process may run on, at most :data:`MAX_THREADS`. An exported
+``SSVPLAN_THREADS`` reaches Ray's workers too (they inherit the environment),
+so leave it unset, or set it to 1, for a sweep.
+
+Only the loops that call :func:`for_row_chunks` are cut (the arm kernels of
+:class:`planner.ssv.compiled.ChainCapsules` and the compiled IK); the single
+SSV batch kernels run in the calling thread.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
-__all__ = ["MAX_THREADS", "THREADS_ENV", "for_row_chunks", "thread_count"]
+__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "for_row_chunks", "thread_count"]
 
 #: The environment variable that sets the number of threads.
 THREADS_ENV = "SSVPLAN_THREADS"
@@ -32,38 +39,47 @@ THREADS_ENV = "SSVPLAN_THREADS"
 #: Threads used at most when ``SSVPLAN_THREADS`` is unset.
 MAX_THREADS = 8
 
-#: Rows below which a batch is not worth cutting (a chunk costs about 20 us).
+#: Smallest chunk worth a thread [rows]; a batch of fewer than twice this is not cut
+#: (a chunk costs about 20 us of bookkeeping).
 MIN_ROWS = 256
 
 #: Chunks per thread: enough for the threads to even out uneven rows.
 CHUNKS_PER_THREAD = 16
 
 _PREFIX = "ssvplan-rows"
+_POSITIVE = re.compile(r"[0-9]+")
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
 _pool_key: tuple[int, int] = (0, 0)
+
+
+def _reset_after_fork() -> None:
+    """In a forked child: the parent's pool has no threads here, and its lock may be held."""
+    global _lock, _pool, _pool_key
+    _lock = threading.Lock()
+    _pool, _pool_key = None, (0, 0)
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_reset_after_fork)
 
 
 def thread_count() -> int:
     """Threads a batch may use: ``SSVPLAN_THREADS``, ``OMP_NUM_THREADS``, or the processors.
 
     Raises:
-        RobotError: If ``SSVPLAN_THREADS`` is not a positive integer.
+        RobotError: If ``SSVPLAN_THREADS`` is set but not a positive integer.
     """
     raw = os.environ.get(THREADS_ENV, "").strip()
     if raw:
-        try:
-            n = int(raw)
-        except ValueError:
-            n = 0
-        if n < 1:
+        if not _POSITIVE.fullmatch(raw) or int(raw) < 1:
             from robots.errors import RobotError
 
             raise RobotError(f"{THREADS_ENV} must be a positive integer (1: no threads), "
                              f"got {raw!r}")
-        return n
+        return int(raw)
     omp = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
-    if omp.isdigit() and int(omp) > 0:  # anything else is OpenMP's business, not ours
+    if _POSITIVE.fullmatch(omp) and int(omp) > 0:  # anything else is OpenMP's business
         return min(MAX_THREADS, int(omp))
     try:
         usable = len(os.sched_getaffinity(0))
@@ -80,7 +96,6 @@ def _executor(n: int) -> ThreadPoolExecutor:
         if _pool is None or _pool_key != key:
             if _pool is not None and _pool_key[0] == key[0]:
                 _pool.shutdown(wait=False)  # idle threads of the old size
-            # a forked child inherits the parent's pool object but not its threads
             _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix=_PREFIX)
             _pool_key = key
         return _pool
@@ -93,17 +108,22 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
     ``run`` must write only rows ``lo:hi`` of its outputs and release the GIL
     for the work to overlap. The calling thread takes chunks too. With one
     thread, or fewer than ``2 * min_rows`` rows, it is one call ``run(0, n)``
-    in the calling thread. If a chunk raises, no new chunk starts, and the
-    first exception is raised here once the running chunks have finished.
+    in the calling thread; so is a call from inside a chunk (a nested batch
+    runs in the thread that asks for it). If a chunk raises, or the caller is
+    interrupted, no new chunk starts, and the first exception is raised here
+    once the running chunks have finished.
 
     Args:
         n: Rows in the batch.
         run: The chunk's work.
         min_rows: Smallest chunk worth a thread.
+
+    Raises:
+        RobotError: If ``SSVPLAN_THREADS`` is not a positive integer (checked
+            on every call, whatever the batch size).
     """
-    threads = thread_count() if n >= 2 * min_rows else 1
-    if threads == 1 or threading.current_thread().name.startswith(_PREFIX):
-        # (a chunk that cuts a batch of its own runs it itself: never wait on the pool from it)
+    threads = thread_count()
+    if threads == 1 or n < 2 * min_rows or threading.current_thread().name.startswith(_PREFIX):
         run(0, n)
         return
     size = max(min_rows, -(-n // (threads * CHUNKS_PER_THREAD)))
@@ -111,11 +131,12 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
     turn = iter(starts)
     lock = threading.Lock()
     errors: list[BaseException] = []
+    stop = False
 
     def work() -> None:
         while True:
             with lock:
-                lo = None if errors else next(turn, None)
+                lo = None if (stop or errors) else next(turn, None)
             if lo is None:
                 return
             try:
@@ -124,10 +145,18 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
                 with lock:
                     errors.append(err)
 
-    pool = _executor(threads - 1)
-    helpers = [pool.submit(work) for _ in range(min(threads, len(starts)) - 1)]
-    work()
-    for h in helpers:
-        h.result()
+    helpers: list[Future] = []
+    try:
+        try:
+            pool = _executor(threads - 1)
+            for _ in range(min(threads, len(starts)) - 1):
+                helpers.append(pool.submit(work))
+        except RuntimeError:  # the interpreter is shutting down: the caller does it all
+            pass
+        work()
+    finally:
+        stop = True  # an interrupt in the caller: the helpers start nothing new
+        for h in helpers:
+            h.exception()  # wait; work() records its own exceptions
     if errors:
         raise errors[0]

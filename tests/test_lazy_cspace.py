@@ -314,4 +314,6 @@ def test_heuristic_is_the_empty_grid_distance_and_consistent() -> None:
     node = (2, 2, 2)
     listed = cs.neighbors(node)
     assert len(listed) == 26
-    assert all(c == cs.edge_cost(node, m) for m, c in listed)
+    for m, c in listed:  # the listed cost, the cost lazy_search reports, the grid step
+        step = np.subtract(m, node)
+        assert c == cs.edge_cost(node, m) == grid.resolution * np.sqrt(np.dot(step, step))

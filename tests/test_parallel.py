@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -22,16 +23,16 @@ from planner.world import Obstacles, arm_bodies
 from robots import RobotError, load_robot, pose_from_xyz_rpy
 from robots.parallel import THREADS_ENV, for_row_chunks, thread_count
 
-numba = pytest.importorskip("numba")
-
 OBSTACLES = Obstacles([
     Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025),
     Rectangle.from_block([0.0, 0.35, 0.95], np.eye(3), [0.05, 0.025, 0.005]),
 ])
 
 
-def _serial_and_threaded(monkeypatch: pytest.MonkeyPatch, fn):
-    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+def _serial_and_threaded(monkeypatch: pytest.MonkeyPatch, fn, kernels: bool = True):
+    if kernels:
+        pytest.importorskip("numba")
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
     monkeypatch.setenv(THREADS_ENV, "1")
     one = fn()
     monkeypatch.setenv(THREADS_ENV, "3")
@@ -57,6 +58,42 @@ def test_chunks_cover_every_row_once(monkeypatch: pytest.MonkeyPatch, n: int,
     assert np.all(seen == 1)
     if n < 2 * min_rows:  # small batches stay in the calling thread
         assert names <= {threading.current_thread().name}
+
+
+def test_a_pool_thread_takes_chunks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The first two chunks wait for each other: only two threads get both through."""
+    monkeypatch.setenv(THREADS_ENV, "2")
+    meet = threading.Barrier(2, timeout=20)
+    names = []
+
+    def run(lo: int, hi: int) -> None:
+        names.append(threading.current_thread().name)
+        if lo < 2 * 100:  # the first two chunks (100 rows each)
+            meet.wait()
+
+    for_row_chunks(3000, run, min_rows=100)
+    assert threading.current_thread().name in names
+    assert any(n.startswith("ssvplan-rows") for n in names)
+
+
+def test_a_bad_thread_setting_is_refused_on_any_batch(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "lots")
+    with pytest.raises(RobotError, match="SSVPLAN_THREADS"):
+        for_row_chunks(3, lambda lo, hi: None)
+
+
+def test_the_planner_refuses_a_bad_thread_setting_in_its_own_family(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("numba")
+    from planner.errors import PlannerError
+    from planner.ssv.batch import kernel_backend
+
+    monkeypatch.setenv("SSVPLAN_KERNELS", "auto")
+    monkeypatch.setenv(THREADS_ENV, "0")
+    with pytest.raises(PlannerError, match="SSVPLAN_THREADS must be a positive integer"):
+        kernel_backend()
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")  # no compiled loop, no threads to set
+    assert kernel_backend() == "numpy"
 
 
 def test_a_failing_chunk_raises_in_the_caller(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -98,7 +135,7 @@ def test_thread_count_settings(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(THREADS_ENV, "2")
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
     assert thread_count() == 2  # ours wins
-    for bad in ("0", "-1", "two", "1.5"):
+    for bad in ("0", "-1", "two", "1.5", "1_0", "\u00b2"):
         monkeypatch.setenv(THREADS_ENV, bad)
         with pytest.raises(RobotError, match="SSVPLAN_THREADS must be a positive integer"):
             thread_count()
@@ -111,12 +148,25 @@ def test_a_forked_child_gets_a_pool_of_its_own(monkeypatch: pytest.MonkeyPatch) 
     read, write = os.pipe()
     pid = os.fork()
     if pid == 0:  # child: must not wait forever on the parent's threads
-        rows = []
-        for_row_chunks(1000, lambda lo, hi: rows.append(hi - lo), min_rows=10)
-        os.write(write, str(sum(rows)).encode())
-        os._exit(0)
+        code = 1
+        try:
+            rows = []
+            for_row_chunks(1000, lambda lo, hi: rows.append(hi - lo), min_rows=10)
+            os.write(write, str(sum(rows)).encode())
+            code = 0
+        finally:
+            os._exit(code)
     os.close(write)
-    _, status = os.waitpid(pid, 0)
+    deadline = time.monotonic() + 60
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:
+            os.kill(pid, 9)
+            os.waitpid(pid, 0)
+            pytest.fail("the forked child hung on the parent's pool")
+        time.sleep(0.01)
     assert os.WEXITSTATUS(status) == 0
     assert os.read(read, 64) == b"1000"
 
@@ -139,7 +189,8 @@ def test_kernels_on_threads_equal_one_thread(monkeypatch: pytest.MonkeyPatch, na
         m0 = node_margins(bodies, q0, OBSTACLES, 0.005)
         m1 = node_margins(bodies, q1, OBSTACLES, 0.005)
         rate = margin_rates(bodies, q0, q1)
-        cert = fused.certify(q0, q1, m0, m1, rate, 0.005, 10)
+        below = bodies.refine_below if bodies.refined else -math.inf  # as check_motions
+        cert = fused.certify(q0, q1, m0, m1, rate, 0.005, 10, below)
         free = check_motions(bodies, q0, q1, OBSTACLES, 0.005)
         rot, pos = arm.chain.frame_poses(q1, arm.ee_joint, arm.ee_placement)
         ik = arm.chain.ik(arm.ee_joint, arm.ee_placement, pos, q0, target_rotation=rot,
@@ -148,6 +199,8 @@ def test_kernels_on_threads_equal_one_thread(monkeypatch: pytest.MonkeyPatch, na
 
     one, three = _serial_and_threaded(monkeypatch, everything)
     assert 0 < one[4].sum() < len(q0)  # both certificate outcomes occur
+    if name == "ur5":  # mesh-refined self pairs: some motions go back to NumPy
+        assert one[7].any()
     for a, b in zip(one, three, strict=True):
         assert np.array_equal(a, b, equal_nan=True)
 
@@ -204,5 +257,5 @@ def test_control_a_loop_that_reads_other_rows_is_caught(monkeypatch: pytest.Monk
         for_row_chunks(len(x), run)
         return out
 
-    one, three = _serial_and_threaded(monkeypatch, running_sum)
+    one, three = _serial_and_threaded(monkeypatch, running_sum, kernels=False)
     assert not np.array_equal(one, three)

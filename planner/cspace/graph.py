@@ -207,7 +207,10 @@ def assemble(
     rejected: dict[str, int], src: np.ndarray, dst: np.ndarray, status: np.ndarray,
     removed_flat: np.ndarray, removed_q: np.ndarray, timing: dict[str, float] | None = None,
 ) -> ArmCspace:
-    """Build the adjacency lists and freeze everything into an :class:`ArmCspace`."""
+    """Index the adjacency (compressed rows, edge order) and freeze it into an :class:`ArmCspace`.
+
+    The per-node neighbour tuples are built on first use (:meth:`ArmCspace.neighbors`).
+    """
     nodes = np.array(nodes, dtype=np.int64).reshape(-1, 3)
     q = np.array(q, dtype=float).reshape(nodes.shape[0], robot.nq)
     src = np.asarray(src, dtype=np.int64)

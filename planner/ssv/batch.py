@@ -210,19 +210,31 @@ def kernel_backend() -> str:
 
     Raises:
         PlannerError: If :data:`KERNELS_ENV` has another value, or is
-            ``numba`` and numba cannot be imported.
+            ``numba`` and numba cannot be imported; or if the compiled kernels
+            are chosen and ``SSVPLAN_THREADS`` (:mod:`robots.parallel`) is not
+            a positive integer.
     """
     want = os.environ.get(KERNELS_ENV, "").strip().lower()
     if want == "numpy":
         return "numpy"
     if want in ("", "auto"):
-        return "numba" if _compiled_module() is not None else "numpy"
-    if want != "numba":
+        backend = "numba" if _compiled_module() is not None else "numpy"
+    elif want != "numba":
         raise PlannerError(f"{KERNELS_ENV} must be 'auto', 'numba' or 'numpy', got {want!r}")
-    if _compiled_module() is None:
+    elif _compiled_module() is None:
         raise PlannerError(f"{KERNELS_ENV}=numba but numba cannot be imported "
                            "(pip install numba)")
-    return "numba"
+    else:
+        backend = "numba"
+    if backend == "numba":
+        from robots.errors import RobotError
+        from robots.parallel import thread_count
+
+        try:
+            thread_count()
+        except RobotError as exc:  # the planner's own error family, the same message
+            raise PlannerError(str(exc)) from None
+    return backend
 
 
 # --------------------------------------------------------------------------
