@@ -15,7 +15,10 @@ the process's CPU time (numpy runs single-threaded here), which stays
 meaningful when other work shares the machine. Each cell is first built once
 on a 200 mm grid (``warm_up_s``), so that the compiled kernels (``kernels``:
 ``numba`` by default, ``SSVPLAN_KERNELS=numpy`` for the reference) have loaded
-before the timed build.
+before the timed build. ``threads`` is the number of threads the compiled
+loops share a batch among (``SSVPLAN_THREADS``, see :mod:`robots.parallel`);
+the same build is then timed again on one thread, side by side
+(``one_thread_*``).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -33,6 +37,7 @@ from planner.ssv.batch import kernel_backend
 from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
+from robots.parallel import THREADS_ENV, thread_count
 
 
 def _cell(name: str, res: float) -> tuple:
@@ -57,6 +62,21 @@ def _cell(name: str, res: float) -> tuple:
     return arm, grid, obs, q0
 
 
+def _one_thread_wall(arm: object, grid: Grid, obs: Obstacles, q0: np.ndarray) -> float:
+    """Wall time [s] of the same build with ``SSVPLAN_THREADS=1`` (the side-by-side figure)."""
+    before = os.environ.get(THREADS_ENV)
+    os.environ[THREADS_ENV] = "1"
+    try:
+        t0 = time.perf_counter()
+        build_cspace(arm, grid, obs, q0)
+        return time.perf_counter() - t0
+    finally:
+        if before is None:
+            del os.environ[THREADS_ENV]
+        else:
+            os.environ[THREADS_ENV] = before
+
+
 def bench(name: str, res: float) -> dict:
     arm, grid, obs, q0 = _cell(name, res)
     # warm up: the compiled kernels load (or compile) on their first call in a process
@@ -66,7 +86,11 @@ def bench(name: str, res: float) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     cs = build_cspace(arm, grid, obs, q0)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    one = _one_thread_wall(arm, grid, obs, q0)
     return {
+        "threads": thread_count(),
+        "one_thread_wall_s": one,
+        "one_thread_end_to_end_nodes_per_s": cs.evaluated / one,
         "nodes_evaluated": cs.evaluated,
         "nodes_kept": len(cs),
         "edges": cs.edges,
@@ -93,6 +117,10 @@ def main() -> None:
         "nodes_per_s_ur5": round(ur5["nodes_per_s"], 1),
         "end_to_end_nodes_per_s_six_axis_arm": round(six["end_to_end_nodes_per_s"], 1),
         "end_to_end_nodes_per_s_ur5": round(ur5["end_to_end_nodes_per_s"], 1),
+        "one_thread_end_to_end_nodes_per_s_six_axis_arm":
+            round(six["one_thread_end_to_end_nodes_per_s"], 1),
+        "one_thread_end_to_end_nodes_per_s_ur5": round(ur5["one_thread_end_to_end_nodes_per_s"], 1),
+        "threads": thread_count(),
         "kernels": kernel_backend(),
         "six_axis_arm": six,
         "ur5": ur5,
@@ -100,13 +128,15 @@ def main() -> None:
     if args.json:
         print(json.dumps(out))
         return
+    print(f"kernels {out['kernels']}, {out['threads']} threads")
     print(f"{'cell':<14}{'evaluated':>10}{'kept':>8}{'edges':>9}{'wall [s]':>10}"
-          f"{'cpu [s]':>9}{'nodes/s':>10}{'with edges':>12}   split [s]")
+          f"{'cpu [s]':>9}{'nodes/s':>10}{'with edges':>12}{'1 thread':>10}   split [s]")
     for name, r in (("six_axis_arm", six), ("ur5", ur5)):
         split = ", ".join(f"{k} {v:.2f}" for k, v in r["split_s"].items())
         print(f"{name:<14}{r['nodes_evaluated']:>10}{r['nodes_kept']:>8}{r['edges']:>9}"
               f"{r['wall_s']:>10.2f}{r['cpu_s']:>9.2f}{r['nodes_per_s']:>10.0f}"
-              f"{r['end_to_end_nodes_per_s']:>12.0f}   {split}")
+              f"{r['end_to_end_nodes_per_s']:>12.0f}"
+              f"{r['one_thread_end_to_end_nodes_per_s']:>10.0f}   {split}")
 
 
 if __name__ == "__main__":
