@@ -32,6 +32,9 @@ Like :mod:`planner.ssv.compiled`, the loop compiles on first use or loads
 from numba's on-disk cache. Importing this module imports numba;
 :meth:`Chain.ik <robots.chain.Chain.ik>` does so only where ``SSVPLAN_KERNELS``
 allows it (unset or ``auto``, the default, or ``numba``; ``numpy`` never).
+The loop releases the GIL and solves each target on its own, so a batch of
+at least 128 targets is cut into chunks that several threads share
+(:func:`robots.parallel.for_row_chunks`): the same results as on one thread.
 """
 
 from __future__ import annotations

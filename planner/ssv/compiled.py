@@ -68,6 +68,14 @@ checks that they agree). numba would replace them with Intel's SVML, which is
 not correctly rounded, if the ``icc_rt`` package were installed; the results
 would then differ from NumPy's in the last bits (the certificate stays sound,
 its decisions could differ at a margin within an ulp of zero).
+
+**Threads.** The arm loops of :class:`ChainCapsules` compile with
+``nogil=True``, and each writes row i of its outputs from row i of its inputs
+only, so their batches are cut into row chunks that the calling thread and a
+small pool share (:func:`robots.parallel.for_row_chunks`, ``SSVPLAN_THREADS``):
+the results are the one-thread results bit for bit. Each chunk gets its own
+scratch arrays. The single batch kernels of :func:`compiled_kernel` run in the
+calling thread.
 """
 
 from __future__ import annotations
