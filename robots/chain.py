@@ -260,9 +260,18 @@ class Chain:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Frame poses and 6 x nq Jacobians (world-aligned, linear rows first).
 
+        Compiled (:func:`robots.compiled_ik.frame_jacobians`, the same values
+        bit for bit) where ``SSVPLAN_KERNELS`` allows it and the chain has only
+        revolute joints about coordinate axes.
+
         Returns:
             Rotations (N, 3, 3), positions (N, 3) [m] and Jacobians (N, 6, nq).
         """
+        fast = _compiled_ik()
+        if fast is not None:
+            got = fast.frame_jacobians(self, q, joint, placement)
+            if got is not None:
+                return got
         rot, pos = self.joint_poses(q)
         r_f, p_f = self._frame_from(rot, pos, joint, placement)
         n = rot.shape[0]

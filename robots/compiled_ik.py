@@ -47,7 +47,7 @@ import numpy as np
 
 from robots.parallel import for_row_chunks
 
-__all__ = ["solve"]
+__all__ = ["frame_jacobians", "solve"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -324,3 +324,54 @@ def solve(chain: Any, joint: int, placement: np.ndarray, target_position: np.nda
     iterations = int(errs[~flags[:, 1], 2].max()) if (~flags[:, 1]).any() else 0
     return q, flags[:, 0].copy(), errs[:, 0].copy(), errs[:, 1].copy(), flags[:, 1].copy(), \
         iterations
+
+
+@_jit
+def _jacobian_rows(r_out: Any, p_out: Any, jac_out: Any, qs: Any, parents: Any, idx_q: Any,
+                   aligned: Any, place_r: Any, place_p: Any, base_r: Any, base_p: Any,
+                   joint: int, chain_joints: Any, f_r: Any, f_p: Any) -> None:
+    """The loop of :func:`frame_jacobians`: one configuration per row."""
+    nj = parents.shape[0]
+    rot = np.empty((nj, 3, 3))
+    pos = np.empty((nj, 3))
+    for t in range(qs.shape[0]):
+        _pose_jacobian(qs[t], parents, idx_q, aligned, place_r, place_p, base_r, base_p,
+                       joint, chain_joints, f_r, f_p, rot, pos, r_out[t], p_out[t], jac_out[t])
+
+
+def frame_jacobians(chain: Any, q: np.ndarray, joint: int,
+                    placement: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:meth:`Chain.frame_jacobians <robots.chain.Chain.frame_jacobians>` compiled, or None.
+
+    The same operations in the same order as the NumPy version (its joint
+    poses, ``_frame_from`` and ``_cross``; the cosines from the C library, as
+    NumPy's), so the same values bit for bit (``tests/test_compiled_ik.py``).
+    None where the chain needs NumPy (a prismatic joint, or an axis that is
+    not a coordinate axis).
+
+    Returns:
+        Rotations ``(N, 3, 3)``, positions ``(N, 3)`` [m] and Jacobians ``(N, 6, nq)``.
+    """
+    if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
+        return None
+    qs = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+    n = qs.shape[0]
+    joints = []
+    j = joint
+    while j > 0:
+        joints.append(j)
+        j = chain.parents[j]
+    r_f = np.empty((n, 3, 3))
+    p_f = np.empty((n, 3))
+    jac = np.zeros((n, 6, chain.nq))
+    if n:
+        fixed = (chain.parents.astype(np.int64), chain.idx_q.astype(np.int64),
+                 chain.aligned.astype(np.int64), np.ascontiguousarray(chain.place_r),
+                 np.ascontiguousarray(chain.place_p), np.ascontiguousarray(chain.base_r),
+                 np.ascontiguousarray(chain.base_p), int(joint),
+                 np.array(joints, dtype=np.int64),
+                 np.ascontiguousarray(placement[:3, :3], dtype=float),
+                 np.ascontiguousarray(placement[:3, 3], dtype=float))
+        for_row_chunks(n, lambda lo, hi: _jacobian_rows(r_f[lo:hi], p_f[lo:hi], jac[lo:hi],
+                                                        qs[lo:hi], *fixed))
+    return r_f, p_f, jac

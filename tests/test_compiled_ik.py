@@ -120,3 +120,28 @@ def test_numba_setting_insists(monkeypatch: pytest.MonkeyPatch) -> None:
         chain_mod._compiled_ik()
     monkeypatch.setenv("SSVPLAN_KERNELS", "auto")
     assert chain_mod._compiled_ik() is None
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_frame_jacobians_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The compiled frame poses and Jacobians equal the NumPy ones exactly (threads included)."""
+    arm = load_robot(name, base=BASE)
+    rng = np.random.default_rng(7)
+    q = rng.uniform(arm.chain.lower, arm.chain.upper, size=(1500, arm.nq))
+    placement = pose_from_xyz_rpy([0.01, -0.02, 0.15], [0.3, -0.2, 0.1]) @ arm.ee_placement
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = arm.chain.frame_jacobians(q, arm.ee_joint, placement)
+    calls = []
+    real = compiled_ik.frame_jacobians
+    monkeypatch.setattr(compiled_ik, "frame_jacobians",
+                        lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "auto")
+    monkeypatch.setenv("SSVPLAN_THREADS", "3")
+    got = arm.chain.frame_jacobians(q, arm.ee_joint, placement)
+    assert calls
+    for a, b in zip(got, ref, strict=True):
+        assert a.shape == b.shape and np.array_equal(a, b)
+    # and against Robot.jacobian (Pinocchio, an independent oracle) at the arm's own frame
+    _, _, jac = arm.chain.frame_jacobians(q[::300], arm.ee_joint, arm.ee_placement)
+    for qi, ji in zip(q[::300], jac, strict=True):
+        np.testing.assert_allclose(ji, arm.jacobian(qi), rtol=0.0, atol=1e-12)
