@@ -296,10 +296,11 @@ def build_cspace(
     free = np.zeros(src.size, dtype=bool)
     for lo in range(0, src.size, EDGE_CHUNK):
         a, b = src[lo:lo + EDGE_CHUNK], dst[lo:lo + EDGE_CHUNK]
+        q0, q1, m0, m1, r0, r1 = (np.take(x, i, axis=0) for x in (kept_q, kept_m, rho)
+                                  for i in (a, b))  # (take: twice as fast as x[i] here)
         free[lo:lo + EDGE_CHUNK] = check_motions(
-            bodies, kept_q[a], kept_q[b], obstacles, opts.clearance,
-            margin0=kept_m[a], margin1=kept_m[b], rho0=rho[a], rho1=rho[b],
-            max_depth=opts.max_depth,
+            bodies, q0, q1, obstacles, opts.clearance, margin0=m0, margin1=m1, rho0=r0,
+            rho1=r1, max_depth=opts.max_depth,
         )
     rejected["motion"] = int((~free).sum())
     src, dst = src[free], dst[free]
