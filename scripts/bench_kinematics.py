@@ -10,13 +10,16 @@ compiled by default, NumPy with ``SSVPLAN_KERNELS=numpy``; ``kernels`` says
 which). The closed-form IK (:mod:`robots.analytic_ik`, all 8 branches of a
 pose in one call, no seed) is timed for the Table I arm and the UR5, one pose
 per call and batched (per pose), next to the batched DLS IK of the UR5 (one
-branch, seeded 0.05 rad away).
+branch, seeded 0.05 rad away). The batched Jacobians and IK are warmed up
+first (a fresh checkout compiles them once), then timed on ``threads``
+threads (``SSVPLAN_THREADS``) and again on one, side by side.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -24,6 +27,7 @@ import numpy as np
 from planner.ssv.batch import kernel_backend
 from robots import load_robot
 from robots.analytic_ik import analytic_solver
+from robots.parallel import THREADS_ENV, thread_count
 
 
 def _time(fn, n: int) -> float:
@@ -79,14 +83,31 @@ def main() -> None:
     ik = _time(one_ik, 200)
     n = 10000
     qb = rng.uniform(arm.lower, arm.upper, size=(n, 6))
-    t0 = time.perf_counter()
-    arm.chain.frame_jacobians(qb, arm.ee_joint, arm.ee_placement)
-    batch_jac = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
     tgt = arm.chain.frame_poses(qb, arm.ee_joint, arm.ee_placement)
-    res = arm.chain.ik(arm.ee_joint, arm.ee_placement, tgt[1], np.clip(qb + 0.05, arm.lower,
-                       arm.upper), target_rotation=tgt[0])
-    batch_ik = (time.perf_counter() - t0) / n * 1e6
+    seeds_b = np.clip(qb + 0.05, arm.lower, arm.upper)
+
+    def batch() -> tuple[float, float, object]:
+        t0 = time.perf_counter()
+        arm.chain.frame_jacobians(qb, arm.ee_joint, arm.ee_placement)
+        t1 = time.perf_counter()
+        res = arm.chain.ik(arm.ee_joint, arm.ee_placement, tgt[1], seeds_b,
+                           target_rotation=tgt[0])
+        return (t1 - t0) / n * 1e6, (time.perf_counter() - t1) / n * 1e6, res
+
+    # warm up: the compiled loops load (or, on a fresh checkout, compile) on first use
+    arm.chain.frame_jacobians(qb[:300], arm.ee_joint, arm.ee_placement)
+    arm.chain.ik(arm.ee_joint, arm.ee_placement, tgt[1][:300], seeds_b[:300],
+                 target_rotation=tgt[0][:300])
+    batch_jac, batch_ik, res = batch()
+    saved = os.environ.get(THREADS_ENV)
+    os.environ[THREADS_ENV] = "1"  # the same batches on one thread, side by side
+    try:
+        jac_1, ik_1, _ = batch()
+    finally:
+        if saved is None:
+            del os.environ[THREADS_ENV]
+        else:
+            os.environ[THREADS_ENV] = saved
     a_single, a_batch, a_valid = _analytic(arm, n, rng)
     ur5 = load_robot("ur5")
     u_single, u_batch, u_valid = _analytic(ur5, n, rng)
@@ -103,6 +124,9 @@ def main() -> None:
         "batch_jacobian_us": round(batch_jac, 3),
         "batch_ik_us": round(batch_ik, 3),
         "batch_ik_success": float(np.mean(res.success)),
+        "batch_jacobian_us_one_thread": round(jac_1, 3),
+        "batch_ik_us_one_thread": round(ik_1, 3),
+        "threads": thread_count(),
         "analytic_ik_us_six_axis": round(a_batch, 3),
         "analytic_ik_single_us_six_axis": round(a_single, 2),
         "analytic_ik_valid_six_axis": round(a_valid, 3),
@@ -120,10 +144,11 @@ def main() -> None:
     print(f"  FK (Pinocchio, ee pose)             {fk:9.2f}")
     print(f"  Jacobian (Pinocchio, 6 x 6)         {jac:9.2f}")
     print(f"  IK (DLS, position + orientation)    {ik:9.2f}")
-    print(f"  batch Jacobian (numpy, per config)  {batch_jac:9.3f}")
+    label = f"batch Jacobian ({out['kernels']}, per config)"
+    print(f"  {label:<36}{batch_jac:9.3f}  ({jac_1:.3f} on one thread)")
     ok = np.mean(res.success)
     label = f"batch IK ({out['kernels']}, per config)"
-    print(f"  {label:<36}{batch_ik:9.3f}  success {ok:.3f}")
+    print(f"  {label:<36}{batch_ik:9.3f}  ({ik_1:.3f} on one thread)  success {ok:.3f}")
     print("  closed-form IK, all 8 branches (robots.analytic_ik):")
     print(f"    single pose per call              {a_single:9.2f}")
     print(f"    batch (per pose)                  {a_batch:9.3f}  valid branches {a_valid:.2f}")
