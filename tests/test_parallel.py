@@ -110,6 +110,28 @@ def test_a_failing_chunk_raises_in_the_caller(monkeypatch: pytest.MonkeyPatch) -
     assert sum(done) == 2000
 
 
+def test_an_interrupt_stops_new_chunks_and_reaches_the_caller(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C in the calling thread's chunk: no chunk starts after it, and it propagates."""
+    monkeypatch.setenv(THREADS_ENV, "2")
+    caller = threading.current_thread().name
+    started = []
+    lock = threading.Lock()
+
+    def run(lo: int, hi: int) -> None:
+        with lock:
+            started.append(lo)
+        if threading.current_thread().name == caller:
+            raise KeyboardInterrupt
+        time.sleep(0.002)
+
+    with pytest.raises(KeyboardInterrupt):
+        for_row_chunks(64_000, run, min_rows=100)
+    # 64,000 rows on two threads: 32 chunks of 2,000; the caller's first one raised, the
+    # helper was inside one or two 2 ms chunks, and no other started
+    assert len(started) <= 4
+
+
 def test_a_chunk_that_cuts_a_batch_runs_it_itself(monkeypatch: pytest.MonkeyPatch) -> None:
     """No deadlock: a chunk on a pool thread runs its inner batch serially."""
     monkeypatch.setenv(THREADS_ENV, "2")
