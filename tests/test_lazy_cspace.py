@@ -317,3 +317,122 @@ def test_heuristic_is_the_empty_grid_distance_and_consistent() -> None:
     for m, c in listed:  # the listed cost, the cost lazy_search reports, the grid step
         step = np.subtract(m, node)
         assert c == cs.edge_cost(node, m) == grid.resolution * np.sqrt(np.dot(step, step))
+
+
+# -- the disk cache of what was evaluated -----------------------------------------------------
+def _lazy_run(lz: LazyCspace, s, g):
+    lpa = LPAStar(lz, s, g)
+    return lazy_search(lz, lpa.plan, lpa.remove_edges)
+
+
+def _work(monkeypatch: pytest.MonkeyPatch) -> dict:
+    """Counts the edges whose certificate runs, from here on."""
+    done = {"edges": 0}
+    real_check = lazy_mod.check_motions
+
+    def check(bodies, q0, *a, **k):
+        done["edges"] += len(q0)
+        return real_check(bodies, q0, *a, **k)
+
+    monkeypatch.setattr(lazy_mod, "check_motions", check)
+    return done
+
+
+def _cell_and_goals():
+    robot, qs, qg = six_axis_task()
+    grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.025)
+    obs = Obstacles([Sphere(np.array([0.8, 0.0, 1.0]), 0.05)])
+    s, g = nodes_of(robot, grid, qs), nodes_of(robot, grid, qg)
+    other = (1, 16, 1)  # a second goal in the same cell, in tiles the first run left alone
+    return robot, grid, obs, qs, s, g, other
+
+
+def _count_ik(monkeypatch: pytest.MonkeyPatch, lz: LazyCspace) -> list[int]:
+    rows: list[int] = []
+    real = lz._solver.on_branch
+    monkeypatch.setattr(lz._solver, "on_branch",
+                        lambda poses, *a: rows.append(len(poses)) or real(poses, *a))
+    return rows
+
+
+def test_a_restored_lazy_cspace_plans_as_a_fresh_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A search on a Cspace restored from an earlier run's snapshot returns the same path,
+    cost and counts as on a fresh Cspace, evaluating only what the earlier run had not."""
+    robot, grid, obs, qs, s, g, other = _cell_and_goals()
+    first = LazyCspace(robot, grid, obs, qs)
+    _lazy_run(first, s, g)  # the earlier run
+    snap = first.snapshot()
+    assert snap["flat"].size == first.evaluated and snap["edge_a"].size == first.certified
+    for goal in (g, other):  # the same task, then another goal in the same cell
+        fresh = LazyCspace(robot, grid, obs, qs)
+        want = _lazy_run(fresh, s, goal)
+        warm = LazyCspace(robot, grid, obs, qs)
+        assert warm.restore(snap)
+        rows = _count_ik(monkeypatch, warm)
+        edges = _work(monkeypatch)
+        got = _lazy_run(warm, s, goal)
+        monkeypatch.undo()
+        assert got.path == want.path and got.cost == want.cost
+        assert (got.expanded, got.generated) == (want.expanded, want.generated)
+        assert warm.counts() == fresh.counts()
+        assert warm.rejected_edges == fresh.rejected_edges
+        if goal == g:  # everything was known: no IK, no certificate ran
+            assert sum(rows) == 0 and edges["edges"] == 0
+        else:  # only what the first run had not evaluated
+            assert 0 < sum(rows) < fresh.evaluated
+    # the snapshot of a restored Cspace holds both runs' nodes
+    assert warm.snapshot()["flat"].size >= max(first.evaluated, warm.evaluated)
+
+
+def test_control_a_tampered_snapshot_changes_the_plan() -> None:
+    """Negative control: the restored certificates are really used (a certificate turned
+    to False on the path makes the search go round it), so the equality above means
+    something; and a snapshot that does not fit is refused."""
+    robot, grid, obs, qs, s, g, _ = _cell_and_goals()
+    first = LazyCspace(robot, grid, obs, qs)
+    want = _lazy_run(first, s, g)
+    snap = first.snapshot()
+    a, b = want.path[len(want.path) // 2], want.path[len(want.path) // 2 + 1]
+    fa, fb = grid.flat(np.array([a, b]))
+    hit = ((snap["edge_a"] == fa) & (snap["edge_b"] == fb)) | (
+        (snap["edge_a"] == fb) & (snap["edge_b"] == fa))
+    assert hit.sum() == 1
+    bad = {**snap, "edge_free": np.where(hit, False, snap["edge_free"])}
+    warm = LazyCspace(robot, grid, obs, qs)
+    assert warm.restore(bad)
+    got = _lazy_run(warm, s, g)
+    used = {frozenset(e) for e in itertools.pairwise(got.path)}
+    assert got.path != want.path and frozenset((a, b)) not in used
+    for broken in ({**snap, "q": snap["q"][:, :3]}, {**snap, "flat": snap["flat"] + grid.size},
+                   {k: v for k, v in snap.items() if k != "margins"}):
+        assert not LazyCspace(robot, grid, obs, qs).restore(broken)
+
+
+def test_the_cache_keeps_what_lazy_plans_evaluated(tmp_path) -> None:
+    """Through prepare_cell / plan: a second run reads the first's entry and gives the same
+    result; a corrupt entry is dropped and costs nothing but the caching."""
+    from planner.cspace.cache import CspaceCache
+
+    scn = planner.load_scenario("example1")
+    scn = replace(scn, planner=replace(scn.planner, cspace="lazy"))
+    results, counts = [], []
+    for _ in range(2):
+        cache = CspaceCache(tmp_path)
+        cell = planner.prepare_cell(scn, cache=cache)
+        results.append(planner.plan(scn, "lpa", cell=cell))
+        counts.append([a.cspace.counts() for a in cell.arms])
+        assert (cache.hits, cache.misses) == ((0, 2) if len(results) == 1 else (2, 0))
+    entries = sorted(tmp_path.glob("lazy-*.npz"))
+    assert len(entries) == 2
+    a, b = results
+    assert a.status == b.status and a.episodes == b.episodes
+    for x, y in zip(a.arms, b.arms, strict=True):
+        assert np.array_equal(x.path.q, y.path.q)
+    assert counts[0] == counts[1]
+    entries[0].write_bytes(b"not an npz")
+    cache = CspaceCache(tmp_path)
+    cell = planner.prepare_cell(scn, cache=cache)
+    again = planner.plan(scn, "lpa", cell=cell)
+    assert (cache.hits, cache.misses) == (1, 1)
+    assert all(np.array_equal(x.path.q, y.path.q) for x, y in zip(a.arms, again.arms,
+                                                                   strict=True))

@@ -366,9 +366,14 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
     for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
         opts = cspace_options(scn, spec)
         if scn.planner.cspace == "lazy" and lazy_available(robot, opts):
-            # nothing is evaluated yet: the searches evaluate what they touch
-            cspaces.append(LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
-                                      rotation=rotations[i]))
+            # nothing is evaluated yet: the searches evaluate what they touch (or take it
+            # from the cache, where an earlier run of the same inputs evaluated it)
+            if cache is not None:
+                cspaces.append(cache.lazy(robot, scn.grid, obstacles, start_q[i], opts,
+                                          rotations[i]))
+            else:
+                cspaces.append(LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
+                                          rotation=rotations[i]))
             continue
 
         def layer_progress(done: int, total: int, _name: str = spec.name) -> None:

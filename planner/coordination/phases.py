@@ -157,6 +157,10 @@ def plan(
     )
     timing = dict(cell.timing)
     timing.update({"phase1_s": t1 - t0, "phase2_s": t2 - t1})
+    for arm in cell.arms:  # a lazy Cspace from the disk cache keeps what this plan evaluated
+        persist = getattr(arm.cspace, "persist", None)
+        if persist is not None:
+            persist()
     return PlanResult(
         scenario=scn, algorithm=ALGORITHMS[algorithm],
         status="coordinated" if failure is None else "failed",

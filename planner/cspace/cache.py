@@ -7,7 +7,9 @@ and its meshes' for the ``"urdf"`` collision model), the end-effector frame,
 the base pose, the capsule model, the grid, every obstacle, the start
 configuration, the fixed orientation and every Cspace option. A changed input
 therefore never reads a stale entry. Entries are ``.npz`` files written
-atomically (temporary file + rename).
+atomically (temporary file + rename): ``cspace-<key>.npz`` a full build,
+``lazy-<key>.npz`` what the lazy Cspaces of those inputs have evaluated so far
+(:meth:`CspaceCache.lazy`).
 
 The code: :func:`source_hash` is a SHA-256 over every ``.py`` file of the
 ``planner`` and ``robots`` packages, found recursively (so sub-packages count
@@ -45,6 +47,7 @@ import numpy as np
 from planner._version import __version__
 from planner.cspace.build import ProgressFn, build_cspace
 from planner.cspace.graph import ArmCspace, cspace_from_arrays
+from planner.cspace.lazy import LazyCspace
 from planner.cspace.options import CspaceOptions
 from planner.files import atomic_path
 from planner.world import Obstacles, obstacle_json
@@ -242,6 +245,46 @@ class CspaceCache:
             except OSError as exc:
                 print(f"ssvplan: warning: Cspace cache not written ({exc})", file=sys.stderr)
             return cs
+
+    def lazy(self, robot: Robot, grid: Grid, obstacles: Obstacles, start_q: np.ndarray,
+             options: CspaceOptions, rotation: np.ndarray | None) -> LazyCspace:
+        """A lazy Cspace that knows what earlier runs of the same inputs evaluated.
+
+        The entry (``lazy-<key>.npz``, the key of :func:`cspace_key` and the
+        node rule's tag) holds the nodes and edges evaluated so far
+        (:meth:`LazyCspace.snapshot`); the Cspace takes them instead of
+        evaluating them again, with the same results and counts
+        (:meth:`LazyCspace.restore`), and :meth:`LazyCspace.persist` writes
+        back what it adds. An unreadable entry is dropped; a folder that cannot
+        be written only costs the caching.
+        """
+        cs = LazyCspace(robot, grid, obstacles, start_q, options=options, rotation=rotation)
+        key = cspace_key(robot, grid, obstacles, start_q, options, cs.rotation)
+        path = self.folder / f"lazy-{key}.npz"
+        restored = False
+        with self.entry_lock(key):
+            if path.is_file():
+                try:
+                    with np.load(path, allow_pickle=False) as z:
+                        restored = cs.restore({k: z[k] for k in z.files})
+                except Exception:  # noqa: BLE001 - any unreadable entry is dropped
+                    restored = False
+                if not restored:
+                    path.unlink(missing_ok=True)
+        if restored:
+            self.hits += 1
+        else:
+            self.misses += 1
+
+        def persist(c: LazyCspace) -> None:
+            try:
+                with self.entry_lock(key), atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                    np.savez(fh, **c.snapshot())
+            except OSError as exc:
+                print(f"ssvplan: warning: lazy Cspace cache not written ({exc})", file=sys.stderr)
+
+        cs.persist_to = persist
+        return cs
 
     def entry_lock(self, key: str) -> contextlib.AbstractContextManager:
         """Held while one entry is looked up and, if missing, built and stored.

@@ -27,6 +27,13 @@ than the Euclidean distance of the full build: the searches expand, and so
 evaluate, fewer nodes (on Example 1's 10 mm grid 96,000 against 154,000) for
 the same path costs.
 
+Cache: :meth:`LazyCspace.snapshot` gives what was evaluated (nodes and edge
+certificates), :meth:`LazyCspace.restore` takes an earlier snapshot of the same
+inputs, whose entries then stand in for evaluations as the searches ask for
+them, in the same order and with the same counts, so a warm run is a cold one,
+only faster; :meth:`planner.cspace.cache.CspaceCache.lazy` keeps the
+snapshots on disk.
+
 Soundness: no path leaves :func:`lazy_search` with an edge that was not
 certified. The tests compare lazy searches with searches on the completed
 graph (:meth:`LazyCspace.complete`: every node evaluated, every edge
@@ -132,6 +139,16 @@ class LazyCspace:
         self.evaluated = 0
         self.certified = 0
         self.rejected_edges = {"joint_step": 0, "motion": 0}
+        # what an earlier run evaluated (restore): used in place of evaluating, never shown
+        # to the searches before this run asks, so a warm run behaves as a cold one
+        self._pre_status: np.ndarray | None = None
+        self._pre_row: np.ndarray | None = None
+        self._pre_q = np.zeros((0, robot.nq))
+        self._pre_m = np.zeros((0, 0))
+        self._pre_edges: dict[tuple[Node, Node], bool] = {}
+        self._dirty = False
+        #: Where :meth:`persist` writes (set by :meth:`planner.cspace.cache.CspaceCache.lazy`).
+        self.persist_to: Callable[[LazyCspace], None] | None = None
 
     # -- nodes -----------------------------------------------------------------------------
     def _flat(self, nodes: np.ndarray) -> np.ndarray:
@@ -157,6 +174,14 @@ class LazyCspace:
         flat = nodes @ self._strides  # distinct tiles: distinct nodes
         flat = flat[self._status[flat] == _UNREACHED]
         self.evaluated += flat.size
+        if self._pre_status is not None:  # an earlier run's results for these nodes
+            known = self._pre_status[flat] != _UNREACHED
+            if known.any():
+                self._recall(flat[known])
+                flat = flat[~known]
+                if not flat.size:
+                    return
+        self._dirty = True  # something new for the cache
         pos = self.grid.position(self.grid.unflat(flat))
         poses = np.repeat(np.eye(4)[None], flat.size, axis=0)
         poses[:, :3, :3] = self.rotation
@@ -181,6 +206,14 @@ class LazyCspace:
             status[rows] = st
             good = st == NodeStatus.KEPT
             self._store(flat[rows[good]], qv[good], m[good])
+        self._status[flat] = status
+
+    def _recall(self, flat: np.ndarray) -> None:
+        """Take nodes' status, configuration and margins from the restored tables."""
+        status = self._pre_status[flat]
+        kept = flat[status == NodeStatus.KEPT]
+        rows = self._pre_row[kept]
+        self._store(kept, self._pre_q[rows], self._pre_m[rows])
         self._status[flat] = status
 
     def _store(self, flat: np.ndarray, q: np.ndarray, m: np.ndarray) -> None:
@@ -334,13 +367,24 @@ class LazyCspace:
             else:
                 out[i] = v
         if todo:
-            fa = self._flat(np.array([edges[i][0] for i in todo]))
-            fb = self._flat(np.array([edges[i][1] for i in todo]))
-            ra, rb = self._row[fa], self._row[fb]
-            q0, q1 = self._Q[ra], self._Q[rb]
-            m0, m1 = self._M[ra], self._M[rb]
-            free = check_motions(self.bodies, q0, q1, self.obstacles, self.options.clearance,
-                                 margin0=m0, margin1=m1, max_depth=self.options.max_depth)
+            free = np.zeros(len(todo), dtype=bool)
+            fresh = []
+            for t, i in enumerate(todo):  # an earlier run's certificate, where there is one
+                v = self._pre_edges.get(_key(*edges[i]))
+                if v is None:
+                    fresh.append(t)
+                else:
+                    free[t] = v
+            if fresh:
+                fa = self._flat(np.array([edges[todo[t]][0] for t in fresh]))
+                fb = self._flat(np.array([edges[todo[t]][1] for t in fresh]))
+                ra, rb = self._row[fa], self._row[fb]
+                q0, q1 = self._Q[ra], self._Q[rb]
+                m0, m1 = self._M[ra], self._M[rb]
+                free[fresh] = check_motions(
+                    self.bodies, q0, q1, self.obstacles, self.options.clearance,
+                    margin0=m0, margin1=m1, max_depth=self.options.max_depth)
+                self._dirty = True
             self.certified += len(todo)
             for i, ok in zip(todo, free, strict=True):
                 a, b = edges[i]
@@ -352,6 +396,87 @@ class LazyCspace:
                         if x in self._adj:
                             self._adj[x] = tuple(e for e in self._adj[x] if e[0] != y)
         return out
+
+    # -- what was evaluated, for the disk cache --------------------------------------------
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """Everything evaluated so far, this run's and the restored tables', as arrays.
+
+        ``flat`` / ``status``: the evaluated grid nodes and their status;
+        ``kept_flat`` / ``q`` / ``margins``: the kept ones' configurations [rad]
+        and margins [m]; ``edge_a`` / ``edge_b`` / ``edge_free``: the certified
+        edges (flat indices of their ends) and their certificates.
+        """
+        status = self._status.copy()
+        if self._pre_status is not None:
+            fill = status == _UNREACHED
+            status[fill] = self._pre_status[fill]
+        flat = np.flatnonzero(status != _UNREACHED)
+        kept_flat = flat[status[flat] == NodeStatus.KEPT]
+        q = np.zeros((kept_flat.size, self.robot.nq))
+        width = self._M.shape[1] if self._M is not None else self._pre_m.shape[1]
+        m = np.zeros((kept_flat.size, width))
+        mine = self._row[kept_flat]
+        have = mine >= 0
+        q[have], m[have] = self._Q[mine[have]], self._M[mine[have]]
+        if (~have).any():
+            pre = self._pre_row[kept_flat[~have]]
+            q[~have], m[~have] = self._pre_q[pre], self._pre_m[pre]
+        certs = {**self._pre_edges, **self._edges}
+        ends = np.array([[*a, *b] for a, b in certs], dtype=np.int64).reshape(-1, 6)
+        return {"flat": flat.astype(np.int64), "status": status[flat].astype(np.int8),
+                "kept_flat": kept_flat.astype(np.int64), "q": q, "margins": m,
+                "edge_a": self._flat(ends[:, :3]) if len(ends) else np.zeros(0, np.int64),
+                "edge_b": self._flat(ends[:, 3:]) if len(ends) else np.zeros(0, np.int64),
+                "edge_free": np.array(list(certs.values()), dtype=bool)}
+
+    def restore(self, arrays: dict[str, np.ndarray]) -> bool:
+        """Take an earlier run's :meth:`snapshot` (of the same inputs) as known results.
+
+        Nothing is shown to the searches before they ask: a node or edge they
+        ask about is taken from these tables instead of being evaluated, with
+        the same counts, so the run is the one without them. Returns False
+        (and takes nothing) when the arrays do not fit this Cspace.
+        """
+        try:
+            flat = np.asarray(arrays["flat"], dtype=np.int64)
+            status = np.asarray(arrays["status"], dtype=np.int8)
+            kept = np.asarray(arrays["kept_flat"], dtype=np.int64)
+            q = np.asarray(arrays["q"], dtype=float)
+            m = np.asarray(arrays["margins"], dtype=float)
+            ea = np.asarray(arrays["edge_a"], dtype=np.int64)
+            eb = np.asarray(arrays["edge_b"], dtype=np.int64)
+            ok = np.asarray(arrays["edge_free"], dtype=bool)
+        except (KeyError, TypeError, ValueError):
+            return False
+        size = self.grid.size
+        width = len(self.bodies) + len(getattr(self.bodies, "self_pairs", ()))
+        fits = (flat.ndim == 1 and status.shape == flat.shape and kept.ndim == 1
+                and q.shape == (kept.size, self.robot.nq) and m.shape == (kept.size, width)
+                and ea.shape == eb.shape == ok.shape and ea.ndim == 1
+                and all(x.size == 0 or (x.min() >= 0 and x.max() < size)
+                        for x in (flat, kept, ea, eb))
+                and bool(np.all((status >= int(NodeStatus.KEPT))
+                                & (status <= max(int(s) for s in NodeStatus)))))
+        if not fits:
+            return False
+        pre = np.full(size, _UNREACHED, dtype=np.int8)
+        pre[flat] = status
+        if not np.array_equal(np.sort(kept), np.sort(flat[status == NodeStatus.KEPT])):
+            return False
+        row = np.full(size, -1, dtype=np.int64)
+        row[kept] = np.arange(kept.size)
+        na, nb = self.grid.unflat(ea), self.grid.unflat(eb)
+        self._pre_edges = {
+            _key(tuple(a), tuple(b)): bool(v)
+            for a, b, v in zip(na.tolist(), nb.tolist(), ok.tolist(), strict=True)}
+        self._pre_status, self._pre_row, self._pre_q, self._pre_m = pre, row, q, m
+        return True
+
+    def persist(self) -> None:
+        """Write what was evaluated to the cache this Cspace came from (if any, if new)."""
+        if self.persist_to is not None and self._dirty:
+            self.persist_to(self)
+            self._dirty = False
 
     def complete(self) -> LazyCspace:
         """Evaluate every node reachable from the start's node and certify every edge.
