@@ -347,7 +347,8 @@ def frame_jacobians(chain: Any, q: np.ndarray, joint: int,
     poses, ``_frame_from`` and ``_cross``; the cosines from the C library, as
     NumPy's), so the same values bit for bit (``tests/test_compiled_ik.py``).
     None where the chain needs NumPy (a prismatic joint, or an axis that is
-    not a coordinate axis).
+    not a coordinate axis), and for inputs of the wrong shape or a joint out of
+    range (the NumPy version then raises as it always did).
 
     Returns:
         Rotations ``(N, 3, 3)``, positions ``(N, 3)`` [m] and Jacobians ``(N, 6, nq)``.
@@ -355,6 +356,8 @@ def frame_jacobians(chain: Any, q: np.ndarray, joint: int,
     if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
         return None
     qs = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+    if qs.ndim != 2 or qs.shape[1] != chain.nq or not 0 <= int(joint) < len(chain.parents):
+        return None  # the loop does not check indices: NumPy reports the bad input
     n = qs.shape[0]
     joints = []
     j = joint

@@ -151,6 +151,22 @@ def test_changed_library_version_changes_the_key(module, key_of, monkeypatch):
     assert key_of() == base
 
 
+def test_the_kernels_and_numba_are_in_the_key(key_of, monkeypatch):
+    """An entry built with the NumPy kernels is not read with the compiled ones (their IK
+    agrees to 1e-8 rad, not bit for bit), nor across numba versions."""
+    pytest.importorskip("numba")
+    base = key_of()
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    assert cache.library_versions()["kernels"] == "numpy"
+    assert key_of() != base
+    monkeypatch.delenv("SSVPLAN_KERNELS")
+    assert key_of() == base
+    import numba
+
+    monkeypatch.setattr(numba, "__version__", numba.__version__ + ".post99")
+    assert key_of() != base
+
+
 def test_changed_python_version_changes_the_key(key_of, monkeypatch):
     base = key_of()
     versions = dict(cache.library_versions(), python="3.99")
@@ -160,7 +176,8 @@ def test_changed_python_version_changes_the_key(key_of, monkeypatch):
 
 def test_library_versions_are_the_installed_ones():
     v = cache.library_versions()
-    assert set(v) == {"python", "numpy", "pinocchio", "coal"}
+    assert set(v) == {"python", "numpy", "pinocchio", "coal", "numba", "kernels"}
+    assert v["kernels"] in ("numba", "numpy")
     assert v["python"] == f"{sys.version_info.major}.{sys.version_info.minor}"
     assert v["numpy"] == importlib.metadata.version("numpy") == np.__version__
     assert v["pinocchio"] == importlib.metadata.version("pin")

@@ -416,13 +416,18 @@ def test_the_cache_keeps_what_lazy_plans_evaluated(tmp_path) -> None:
     scn = planner.load_scenario("example1")
     scn = replace(scn, planner=replace(scn.planner, cspace="lazy"))
     results, counts = [], []
+    stamps = None
     for _ in range(2):
         cache = CspaceCache(tmp_path)
         cell = planner.prepare_cell(scn, cache=cache)
         results.append(planner.plan(scn, "lpa", cell=cell))
         counts.append([a.cspace.counts() for a in cell.arms])
         assert (cache.hits, cache.misses) == ((0, 2) if len(results) == 1 else (2, 0))
-    entries = sorted(tmp_path.glob("lazy-*.npz"))
+        now = {p.name: p.read_bytes() for p in tmp_path.glob("cspace-lazy-*.npz")}
+        if stamps is not None:  # the warm run evaluated nothing new: nothing rewritten
+            assert now == stamps
+        stamps = now
+    entries = sorted(tmp_path.glob("cspace-lazy-*.npz"))
     assert len(entries) == 2
     a, b = results
     assert a.status == b.status and a.episodes == b.episodes
@@ -436,3 +441,91 @@ def test_the_cache_keeps_what_lazy_plans_evaluated(tmp_path) -> None:
     assert (cache.hits, cache.misses) == (1, 1)
     assert all(np.array_equal(x.path.q, y.path.q) for x, y in zip(a.arms, again.arms,
                                                                    strict=True))
+
+
+def test_a_restored_cspace_gives_back_its_snapshot_and_runs_goal_after_goal() -> None:
+    """snapshot() of a restored Cspace that evaluated nothing yet is the snapshot it took;
+    a warm Cspace planning to several goals in turn, with A* and LPA* alternating, gives
+    what a fresh one gives at every step."""
+    robot, grid, obs, qs, s, g, other = _cell_and_goals()
+    first = LazyCspace(robot, grid, obs, qs)
+    _lazy_run(first, s, g)
+    snap = first.snapshot()
+    warm = LazyCspace(robot, grid, obs, qs)
+    assert warm.restore(snap)
+    back = warm.snapshot()  # nothing kept by this one yet
+    for k in snap:
+        assert np.array_equal(back[k], snap[k]), k
+    fresh = LazyCspace(robot, grid, obs, qs)
+    for goal, kind in ((other, "astar"), (g, "lpa"), ((8, 16, 1), "astar"), (other, "lpa")):
+        runs = []
+        for lz in (warm, fresh):
+            if kind == "astar":
+                runs.append(lazy_search(lz, lambda lz=lz, goal=goal: astar(lz, s, goal)))
+            else:
+                runs.append(_lazy_run(lz, s, goal))
+        a, b = runs
+        assert (a.path, a.cost, a.expanded, a.generated) == (b.path, b.cost, b.expanded,
+                                                             b.generated), (goal, kind)
+        assert warm.counts() == fresh.counts() and list(warm._edges.items()) == list(
+            fresh._edges.items())
+
+
+def test_two_runs_from_one_entry_keep_both_in_the_cache(tmp_path) -> None:
+    """Two runs that start from the same entry and write in turn: the entry keeps the union
+    (the second writer merges what the first one wrote), and it restores."""
+    from planner.cspace.cache import CspaceCache
+
+    robot, grid, obs, qs, s, g, other = _cell_and_goals()
+    opts = CspaceOptions()
+    cache = CspaceCache(tmp_path)
+    one = cache.lazy(robot, grid, obs, qs, opts, None)
+    two = cache.lazy(robot, grid, obs, qs, opts, None)
+    _lazy_run(one, s, g)
+    _lazy_run(two, s, other)
+    one.persist()
+    two.persist()
+    (entry,) = tmp_path.glob("cspace-lazy-*.npz")
+    with np.load(entry) as z:
+        kept = {k: z[k] for k in z.files}
+    for run in (one, two):
+        mine = run.snapshot()
+        assert set(mine["flat"].tolist()) <= set(kept["flat"].tolist())
+        assert set(zip(mine["edge_a"].tolist(), mine["edge_b"].tolist())) <= set(
+            zip(kept["edge_a"].tolist(), kept["edge_b"].tolist()))
+    assert kept["flat"].size > max(one.evaluated, two.evaluated)
+    third = cache.lazy(robot, grid, obs, qs, opts, None)
+    assert cache.hits == 1  # the merged entry fits
+    fresh = LazyCspace(robot, grid, obs, qs)
+    assert _lazy_run(third, s, other).path == _lazy_run(fresh, s, other).path
+
+
+def test_the_cache_never_costs_the_plan(tmp_path, monkeypatch: pytest.MonkeyPatch,
+                                       capsys: pytest.CaptureFixture) -> None:
+    """A snapshot that fails to write, or an unreadable entry that cannot be removed (a
+    read-only folder), costs the caching only: a warning, never an exception."""
+    from pathlib import Path
+
+    from planner.cspace.cache import CspaceCache
+
+    robot, grid, obs, qs, s, g, _ = _cell_and_goals()
+    cache = CspaceCache(tmp_path)
+    lz = cache.lazy(robot, grid, obs, qs, CspaceOptions(), None)
+    _lazy_run(lz, s, g)
+
+    def boom(self):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(LazyCspace, "snapshot", boom)
+    lz.persist()
+    assert "lazy Cspace cache not written (disk on fire)" in capsys.readouterr().err
+    monkeypatch.undo()
+    entry = tmp_path / "cspace-lazy-x.npz"
+    entry.write_bytes(b"junk")
+
+    def read_only(self, missing_ok=False):
+        raise PermissionError("read-only folder")
+
+    monkeypatch.setattr(Path, "unlink", read_only)
+    assert CspaceCache._read_lazy(entry) == {}
+    assert entry.exists()

@@ -112,24 +112,46 @@ def test_a_failing_chunk_raises_in_the_caller(monkeypatch: pytest.MonkeyPatch) -
 
 def test_an_interrupt_stops_new_chunks_and_reaches_the_caller(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """Ctrl-C in the calling thread's chunk: no chunk starts after it, and it propagates."""
+    """Ctrl-C in the calling thread between chunks (while it takes the next one, outside
+    any chunk): no chunk starts after it, and it reaches the caller."""
+    import types
+
+    import robots.parallel as par
+
     monkeypatch.setenv(THREADS_ENV, "2")
-    caller = threading.current_thread().name
+    caller = threading.current_thread()
+    entries = []
+
+    class InterruptedLock:
+        """The chunk queue's lock; the caller's second turn at it is interrupted."""
+
+        def __init__(self) -> None:
+            self._lock = threading.Lock()
+
+        def __enter__(self):
+            if threading.current_thread() is caller:
+                entries.append(1)
+                if len(entries) == 2:
+                    raise KeyboardInterrupt
+            return self._lock.__enter__()
+
+        def __exit__(self, *exc):
+            return self._lock.__exit__(*exc)
+
+    fake = types.SimpleNamespace(Lock=InterruptedLock, current_thread=threading.current_thread)
+    monkeypatch.setattr(par, "threading", fake)
     started = []
-    lock = threading.Lock()
 
     def run(lo: int, hi: int) -> None:
-        with lock:
-            started.append(lo)
-        if threading.current_thread().name == caller:
-            raise KeyboardInterrupt
+        started.append(lo)
         time.sleep(0.002)
 
     with pytest.raises(KeyboardInterrupt):
         for_row_chunks(64_000, run, min_rows=100)
-    # 64,000 rows on two threads: 32 chunks of 2,000; the caller's first one raised, the
-    # helper was inside one or two 2 ms chunks, and no other started
-    assert len(started) <= 4
+    # 64,000 rows on two threads: 32 chunks of 2,000; the caller ran one, the helper was
+    # inside one or two when the interrupt came, and no other started (without the stop
+    # check the helper would run all the rest)
+    assert 2 <= len(started) <= 4
 
 
 def test_a_chunk_that_cuts_a_batch_runs_it_itself(monkeypatch: pytest.MonkeyPatch) -> None:

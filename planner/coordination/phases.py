@@ -128,7 +128,19 @@ def plan(
             "the prepared cell belongs to another scenario (grid, arms, obstacles or "
             "clearance differ); prepare_cell(scenario) again"
         )
-    scn = scenario
+    try:
+        return _coordinate(scenario, algorithm, cell, method, progress, log)
+    finally:  # a lazy Cspace from the disk cache keeps what this plan evaluated, even
+        for arm in cell.arms:  # when the plan raises (an arm with no path alone)
+            persist = getattr(arm.cspace, "persist", None)
+            if persist is not None:
+                persist()
+
+
+def _coordinate(scn: Scenario, algorithm: str, cell: Cell, method: str,
+                progress: ProgressFn | None,
+                log: Callable[[str], None] | None) -> PlanResult:
+    """:func:`plan` on a prepared cell: phase 1, then the coordination method."""
     t0 = time.perf_counter()
     planners, phase1 = _phase1(scn, cell, algorithm)
     t1 = time.perf_counter()
@@ -157,10 +169,6 @@ def plan(
     )
     timing = dict(cell.timing)
     timing.update({"phase1_s": t1 - t0, "phase2_s": t2 - t1})
-    for arm in cell.arms:  # a lazy Cspace from the disk cache keeps what this plan evaluated
-        persist = getattr(arm.cspace, "persist", None)
-        if persist is not None:
-            persist()
     return PlanResult(
         scenario=scn, algorithm=ALGORITHMS[algorithm],
         status="coordinated" if failure is None else "failed",

@@ -8,8 +8,8 @@ the base pose, the capsule model, the grid, every obstacle, the start
 configuration, the fixed orientation and every Cspace option. A changed input
 therefore never reads a stale entry. Entries are ``.npz`` files written
 atomically (temporary file + rename): ``cspace-<key>.npz`` a full build,
-``lazy-<key>.npz`` what the lazy Cspaces of those inputs have evaluated so far
-(:meth:`CspaceCache.lazy`).
+``cspace-lazy-<key>.npz`` what the lazy Cspaces of those inputs have evaluated
+so far (:meth:`CspaceCache.lazy`).
 
 The code: :func:`source_hash` is a SHA-256 over every ``.py`` file of the
 ``planner`` and ``robots`` packages, found recursively (so sub-packages count
@@ -24,8 +24,9 @@ other code. Whole packages are hashed on purpose, rather than a hand-kept
 list of the modules that build Cspaces, which would silently go stale.
 
 The libraries: the versions of numpy, Pinocchio (module ``pinocchio``,
-package ``pin``) and coal, and Python's major.minor version, since any of
-them may change the kinematics, distances or floating-point results.
+package ``pin``), coal and numba, Python's major.minor version, and which
+kernels run (compiled or NumPy), since any of them may change the kinematics,
+distances or floating-point results.
 :data:`CACHE_FORMAT` stays for changes of the entry layout itself.
 """
 
@@ -47,7 +48,7 @@ import numpy as np
 from planner._version import __version__
 from planner.cspace.build import ProgressFn, build_cspace
 from planner.cspace.graph import ArmCspace, cspace_from_arrays
-from planner.cspace.lazy import LazyCspace
+from planner.cspace.lazy import LazyCspace, merge_snapshots
 from planner.cspace.options import CspaceOptions
 from planner.files import atomic_path
 from planner.world import Obstacles, obstacle_json
@@ -137,10 +138,22 @@ def _version(module: str, dist: str) -> str:
 
 
 def library_versions() -> dict[str, str]:
-    """Versions of Python (major.minor), numpy, pinocchio and coal."""
+    """Versions of Python (major.minor), numpy, pinocchio, coal and numba, and the kernels.
+
+    ``kernels`` is :func:`planner.ssv.batch.kernel_backend` (the compiled IK
+    agrees with NumPy's to 1e-8 rad, not bit for bit, so an entry built with
+    one is not read with the other); ``numba`` is its version, or ``none``.
+    """
+    from planner.ssv.batch import kernel_backend
+
     out = {"python": f"{sys.version_info.major}.{sys.version_info.minor}"}
     for module, dist in KEY_LIBRARIES:
         out[module] = _version(module, dist)
+    try:
+        out["numba"] = _version("numba", "numba")
+    except ImportError:
+        out["numba"] = "none"
+    out["kernels"] = kernel_backend()
     return out
 
 
@@ -236,7 +249,8 @@ class CspaceCache:
                     self.hits += 1
                     return cs
                 except Exception:  # noqa: BLE001 - any unreadable entry is rebuilt
-                    path.unlink(missing_ok=True)
+                    with contextlib.suppress(OSError):  # a read-only folder keeps it
+                        path.unlink(missing_ok=True)
             cs = build_cspace(robot, grid, obstacles, start_q, options=options,
                               rotation=rotation, progress=progress)
             self.misses += 1
@@ -250,27 +264,21 @@ class CspaceCache:
              options: CspaceOptions, rotation: np.ndarray | None) -> LazyCspace:
         """A lazy Cspace that knows what earlier runs of the same inputs evaluated.
 
-        The entry (``lazy-<key>.npz``, the key of :func:`cspace_key` and the
-        node rule's tag) holds the nodes and edges evaluated so far
-        (:meth:`LazyCspace.snapshot`); the Cspace takes them instead of
-        evaluating them again, with the same results and counts
-        (:meth:`LazyCspace.restore`), and :meth:`LazyCspace.persist` writes
-        back what it adds. An unreadable entry is dropped; a folder that cannot
-        be written only costs the caching.
+        The entry (``cspace-lazy-<key>.npz``, with the key of :func:`cspace_key`
+        for the same inputs; the ``lazy`` name keeps it apart from a full build's)
+        holds the nodes and edges evaluated so far (:meth:`LazyCspace.snapshot`);
+        the Cspace takes them instead of evaluating them again, with the same
+        results and counts (:meth:`LazyCspace.restore`), and
+        :meth:`LazyCspace.persist` writes back the union of the entry as it is
+        then (another run may have added to it) and what this run knows. An
+        unreadable entry is dropped; a folder that cannot be read or written
+        only costs the caching, never the plan.
         """
         cs = LazyCspace(robot, grid, obstacles, start_q, options=options, rotation=rotation)
-        key = cspace_key(robot, grid, obstacles, start_q, options, cs.rotation)
-        path = self.folder / f"lazy-{key}.npz"
-        restored = False
+        key = "lazy-" + cspace_key(robot, grid, obstacles, start_q, options, cs.rotation)
+        path = self.path(key)
         with self.entry_lock(key):
-            if path.is_file():
-                try:
-                    with np.load(path, allow_pickle=False) as z:
-                        restored = cs.restore({k: z[k] for k in z.files})
-                except Exception:  # noqa: BLE001 - any unreadable entry is dropped
-                    restored = False
-                if not restored:
-                    path.unlink(missing_ok=True)
+            restored = cs.restore(self._read_lazy(path))
         if restored:
             self.hits += 1
         else:
@@ -278,13 +286,32 @@ class CspaceCache:
 
         def persist(c: LazyCspace) -> None:
             try:
-                with self.entry_lock(key), atomic_path(path) as tmp, open(tmp, "wb") as fh:
-                    np.savez(fh, **c.snapshot())
-            except OSError as exc:
+                with self.entry_lock(key):
+                    snap = c.snapshot()
+                    old = self._read_lazy(path)
+                    if old and LazyCspace(robot, grid, obstacles, start_q, options=options,
+                                          rotation=cs.rotation).restore(old):
+                        snap = merge_snapshots(snap, old)
+                    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                        np.savez(fh, **snap)
+            except Exception as exc:  # noqa: BLE001 - the cache never costs the plan
                 print(f"ssvplan: warning: lazy Cspace cache not written ({exc})", file=sys.stderr)
 
         cs.persist_to = persist
         return cs
+
+    @staticmethod
+    def _read_lazy(path: Path) -> dict[str, np.ndarray]:
+        """A lazy entry's arrays, or ``{}`` (missing or unreadable: then dropped)."""
+        if not path.is_file():
+            return {}
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        except Exception:  # noqa: BLE001 - any unreadable entry is dropped
+            with contextlib.suppress(OSError):  # a read-only folder keeps it
+                path.unlink(missing_ok=True)
+            return {}
 
     def entry_lock(self, key: str) -> contextlib.AbstractContextManager:
         """Held while one entry is looked up and, if missing, built and stored.

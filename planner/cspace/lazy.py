@@ -67,7 +67,7 @@ from planner.world import ArmBodies, Obstacles, arm_bodies
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
 
-__all__ = ["TILE", "LazyCspace", "lazy_available", "lazy_search"]
+__all__ = ["TILE", "LazyCspace", "lazy_available", "lazy_search", "merge_snapshots"]
 
 #: Edge of the aligned cube of grid nodes evaluated together [nodes].
 TILE = 6
@@ -417,7 +417,8 @@ class LazyCspace:
         m = np.zeros((kept_flat.size, width))
         mine = self._row[kept_flat]
         have = mine >= 0
-        q[have], m[have] = self._Q[mine[have]], self._M[mine[have]]
+        if have.any():  # (this run may have kept nothing: then there is no _M)
+            q[have], m[have] = self._Q[mine[have]], self._M[mine[have]]
         if (~have).any():
             pre = self._pre_row[kept_flat[~have]]
             q[~have], m[~have] = self._pre_q[pre], self._pre_m[pre]
@@ -434,20 +435,21 @@ class LazyCspace:
 
         Nothing is shown to the searches before they ask: a node or edge they
         ask about is taken from these tables instead of being evaluated, with
-        the same counts, so the run is the one without them. Returns False
-        (and takes nothing) when the arrays do not fit this Cspace.
+        the same counts, so the run is the one without them (only the internal
+        row order of the kept nodes may differ, which nothing reads). Returns
+        False (and takes nothing) when the arrays do not fit this Cspace: a
+        missing array or another dtype, wrong shapes, indices outside the grid,
+        repeated nodes, configurations that are not finite, NaN margins.
         """
-        try:
-            flat = np.asarray(arrays["flat"], dtype=np.int64)
-            status = np.asarray(arrays["status"], dtype=np.int8)
-            kept = np.asarray(arrays["kept_flat"], dtype=np.int64)
-            q = np.asarray(arrays["q"], dtype=float)
-            m = np.asarray(arrays["margins"], dtype=float)
-            ea = np.asarray(arrays["edge_a"], dtype=np.int64)
-            eb = np.asarray(arrays["edge_b"], dtype=np.int64)
-            ok = np.asarray(arrays["edge_free"], dtype=bool)
-        except (KeyError, TypeError, ValueError):
-            return False
+        want = {"flat": np.int64, "status": np.int8, "kept_flat": np.int64, "q": np.float64,
+                "margins": np.float64, "edge_a": np.int64, "edge_b": np.int64,
+                "edge_free": np.bool_}
+        got = {k: arrays.get(k) for k in want}
+        if not all(isinstance(v, np.ndarray) and v.dtype == want[k] for k, v in got.items()):
+            return False  # a missing array, or another type: not ours
+        flat, status, kept, q, m = (got[k] for k in ("flat", "status", "kept_flat", "q",
+                                                     "margins"))
+        ea, eb, ok = got["edge_a"], got["edge_b"], got["edge_free"]
         size = self.grid.size
         width = len(self.bodies) + len(getattr(self.bodies, "self_pairs", ()))
         fits = (flat.ndim == 1 and status.shape == flat.shape and kept.ndim == 1
@@ -455,6 +457,8 @@ class LazyCspace:
                 and ea.shape == eb.shape == ok.shape and ea.ndim == 1
                 and all(x.size == 0 or (x.min() >= 0 and x.max() < size)
                         for x in (flat, kept, ea, eb))
+                and np.unique(flat).size == flat.size and np.unique(kept).size == kept.size
+                and bool(np.isfinite(q).all()) and not bool(np.isnan(m).any())
                 and bool(np.all((status >= int(NodeStatus.KEPT))
                                 & (status <= max(int(s) for s in NodeStatus)))))
         if not fits:
@@ -502,6 +506,34 @@ class LazyCspace:
 
 def _key(a: Node, b: Node) -> tuple[Node, Node]:
     return (a, b) if a <= b else (b, a)
+
+
+def merge_snapshots(mine: dict[str, np.ndarray],
+                    theirs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The union of two :meth:`LazyCspace.snapshot` of the same inputs (``mine`` first).
+
+    For the disk cache, when two runs add to one entry: a node or edge in both
+    is the same result (the node rule and the certificate depend on it alone),
+    so either copy will do.
+    """
+    out = {}
+    flat = np.concatenate([mine["flat"], theirs["flat"]])
+    _, first = np.unique(flat, return_index=True)
+    out["flat"] = flat[first]
+    out["status"] = np.concatenate([mine["status"], theirs["status"]])[first]
+    kept = np.concatenate([mine["kept_flat"], theirs["kept_flat"]])
+    _, first = np.unique(kept, return_index=True)
+    out["kept_flat"] = kept[first]
+    for k in ("q", "margins"):
+        out[k] = np.concatenate([mine[k], theirs[k]])[first]
+    a = np.concatenate([mine["edge_a"], theirs["edge_a"]])
+    b = np.concatenate([mine["edge_b"], theirs["edge_b"]])
+    pair = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    _, first = np.unique(pair, axis=0, return_index=True) if len(pair) else (None, [])
+    first = np.sort(np.asarray(first, dtype=np.int64))
+    out["edge_a"], out["edge_b"] = a[first], b[first]
+    out["edge_free"] = np.concatenate([mine["edge_free"], theirs["edge_free"]])[first]
+    return out
 
 
 def lazy_search(cs: LazyCspace, search: Callable[[], SearchResult],

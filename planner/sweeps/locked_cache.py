@@ -37,7 +37,9 @@ class LockedCspaceCache(CspaceCache):
         events: One entry per :meth:`get_or_build` call, in call order:
             ``"hit"`` (read from the folder) or ``"miss"`` (built and stored).
         robot_ids: ``id()`` of the robot of each call (arms with a lazy Cspace
-            make no call, so call order alone does not name the arm).
+            make no such call: they go through :meth:`CspaceCache.lazy`, which
+            counts in ``hits`` / ``misses`` only, so call order alone does not
+            name the arm).
     """
 
     def __init__(self, folder: Path) -> None:
