@@ -139,8 +139,8 @@ def test_frame_jacobians_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str)
     monkeypatch.setenv("SSVPLAN_THREADS", "3")
     got = arm.chain.frame_jacobians(q, arm.ee_joint, placement)
     assert calls
-    for a, b in zip(got, ref, strict=True):
-        assert a.shape == b.shape and np.array_equal(a, b)
+    for a, b in zip(got, ref, strict=True):  # as bits: signed zeros count too
+        assert a.shape == b.shape and np.array_equal(a.view(np.uint64), b.view(np.uint64))
     # and against Robot.jacobian (Pinocchio, an independent oracle) at the arm's own frame
     _, _, jac = arm.chain.frame_jacobians(q[::300], arm.ee_joint, arm.ee_placement)
     for qi, ji in zip(q[::300], jac, strict=True):
