@@ -277,6 +277,26 @@ def _solve(a: Any, b: Any, x: Any, m: int) -> None:
         x[i] = s / lu[i, i]
 
 
+def _chain_arrays(chain: Any, joint: int, placement: np.ndarray) -> tuple:
+    """The chain's arrays as the loops take them.
+
+    ``parents, idx_q, aligned, place_r, place_p, base_r, base_p, joint,
+    chain_joints, f_r, f_p``: ``chain_joints`` from ``joint`` to the root,
+    ``f_r`` and ``f_p`` the frame's placement on ``joint``.
+    """
+    joints = []
+    j = joint
+    while j > 0:
+        joints.append(j)
+        j = chain.parents[j]
+    return (chain.parents.astype(np.int64), chain.idx_q.astype(np.int64),
+            chain.aligned.astype(np.int64), np.ascontiguousarray(chain.place_r),
+            np.ascontiguousarray(chain.place_p), np.ascontiguousarray(chain.base_r),
+            np.ascontiguousarray(chain.base_p), int(joint), np.array(joints, dtype=np.int64),
+            np.ascontiguousarray(placement[:3, :3], dtype=float),
+            np.ascontiguousarray(placement[:3, 3], dtype=float))
+
+
 def solve(chain: Any, joint: int, placement: np.ndarray, target_position: np.ndarray,
           seed: np.ndarray, target_rotation: np.ndarray | None, tolerance: float,
           max_iterations: int, damping: float, max_step: float,
@@ -298,24 +318,13 @@ def solve(chain: Any, joint: int, placement: np.ndarray, target_position: np.nda
     full = target_rotation is not None
     tr = (np.ascontiguousarray(np.broadcast_to(target_rotation, (n, 3, 3)), dtype=float)
           if full else np.zeros((n, 3, 3)))
-    joints = []
-    j = joint
-    while j > 0:
-        joints.append(j)
-        j = chain.parents[j]
-    f_p = np.ascontiguousarray(placement[:3, 3], dtype=float)
     q = np.empty((n, chain.nq))
     flags = np.zeros((n, 2), dtype=bool)
     errs = np.zeros((n, 3))
     if n:
-        fixed = (chain.parents.astype(np.int64), chain.idx_q.astype(np.int64),
-                 chain.aligned.astype(np.int64), np.ascontiguousarray(chain.place_r),
-                 np.ascontiguousarray(chain.place_p), np.ascontiguousarray(chain.base_r),
-                 np.ascontiguousarray(chain.base_p),
-                 np.ascontiguousarray(chain.lower, dtype=float),
-                 np.ascontiguousarray(chain.upper, dtype=float), int(joint),
-                 np.array(joints, dtype=np.int64),
-                 np.ascontiguousarray(placement[:3, :3], dtype=float), f_p, float(tolerance),
+        geo = _chain_arrays(chain, joint, placement)
+        fixed = (*geo[:7], np.ascontiguousarray(chain.lower, dtype=float),
+                 np.ascontiguousarray(chain.upper, dtype=float), *geo[7:], float(tolerance),
                  int(max_iterations), float(damping), float(max_step), int(stall_window))
         # rows are solved independently: chunks on threads give the serial result
         for_row_chunks(n, lambda lo, hi: _dls(q[lo:hi], flags[lo:hi], errs[lo:hi], tp[lo:hi],
@@ -359,22 +368,11 @@ def frame_jacobians(chain: Any, q: np.ndarray, joint: int,
     if qs.ndim != 2 or qs.shape[1] != chain.nq or not 0 <= int(joint) < len(chain.parents):
         return None  # the loop does not check indices: NumPy reports the bad input
     n = qs.shape[0]
-    joints = []
-    j = joint
-    while j > 0:
-        joints.append(j)
-        j = chain.parents[j]
     r_f = np.empty((n, 3, 3))
     p_f = np.empty((n, 3))
     jac = np.zeros((n, 6, chain.nq))
     if n:
-        fixed = (chain.parents.astype(np.int64), chain.idx_q.astype(np.int64),
-                 chain.aligned.astype(np.int64), np.ascontiguousarray(chain.place_r),
-                 np.ascontiguousarray(chain.place_p), np.ascontiguousarray(chain.base_r),
-                 np.ascontiguousarray(chain.base_p), int(joint),
-                 np.array(joints, dtype=np.int64),
-                 np.ascontiguousarray(placement[:3, :3], dtype=float),
-                 np.ascontiguousarray(placement[:3, 3], dtype=float))
+        fixed = _chain_arrays(chain, joint, placement)
         for_row_chunks(n, lambda lo, hi: _jacobian_rows(r_f[lo:hi], p_f[lo:hi], jac[lo:hi],
                                                         qs[lo:hi], *fixed))
     return r_f, p_f, jac

@@ -25,13 +25,15 @@ SSV batch kernels run in the calling thread.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
-__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "for_row_chunks", "thread_count"]
+__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "for_row_chunks", "thread_count",
+           "threads"]
 
 #: The environment variable that sets the number of threads.
 THREADS_ENV = "SSVPLAN_THREADS"
@@ -86,6 +88,20 @@ def thread_count() -> int:
     except (AttributeError, OSError):  # not on Linux
         usable = os.cpu_count() or 1
     return max(1, min(MAX_THREADS, usable))
+
+
+@contextlib.contextmanager
+def threads(n: int) -> Iterator[None]:
+    """``SSVPLAN_THREADS=n`` within the block (for side-by-side timings), as it was after."""
+    before = os.environ.get(THREADS_ENV)
+    os.environ[THREADS_ENV] = str(int(n))
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ[THREADS_ENV]
+        else:
+            os.environ[THREADS_ENV] = before
 
 
 def _executor(n: int) -> ThreadPoolExecutor:

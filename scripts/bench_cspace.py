@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 
 import numpy as np
@@ -37,7 +36,7 @@ from planner.ssv.batch import kernel_backend
 from planner.world import Obstacles, self_collision_pairs
 from planner.world.grid import Grid
 from robots import load_robot, pose_from_xyz_rpy
-from robots.parallel import THREADS_ENV, thread_count
+from robots.parallel import thread_count, threads
 
 
 def _cell(name: str, res: float) -> tuple:
@@ -64,17 +63,10 @@ def _cell(name: str, res: float) -> tuple:
 
 def _one_thread_wall(arm: object, grid: Grid, obs: Obstacles, q0: np.ndarray) -> float:
     """Wall time [s] of the same build with ``SSVPLAN_THREADS=1`` (the side-by-side figure)."""
-    before = os.environ.get(THREADS_ENV)
-    os.environ[THREADS_ENV] = "1"
-    try:
+    with threads(1):
         t0 = time.perf_counter()
         build_cspace(arm, grid, obs, q0)
         return time.perf_counter() - t0
-    finally:
-        if before is None:
-            del os.environ[THREADS_ENV]
-        else:
-            os.environ[THREADS_ENV] = before
 
 
 def bench(name: str, res: float) -> dict:

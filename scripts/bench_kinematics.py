@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 
 import numpy as np
@@ -27,7 +26,7 @@ import numpy as np
 from planner.ssv.batch import kernel_backend
 from robots import load_robot
 from robots.analytic_ik import analytic_solver
-from robots.parallel import THREADS_ENV, thread_count
+from robots.parallel import thread_count, threads
 
 
 def _time(fn, n: int) -> float:
@@ -99,15 +98,8 @@ def main() -> None:
     arm.chain.ik(arm.ee_joint, arm.ee_placement, tgt[1][:300], seeds_b[:300],
                  target_rotation=tgt[0][:300])
     batch_jac, batch_ik, res = batch()
-    saved = os.environ.get(THREADS_ENV)
-    os.environ[THREADS_ENV] = "1"  # the same batches on one thread, side by side
-    try:
+    with threads(1):  # the same batches on one thread, side by side
         jac_1, ik_1, _ = batch()
-    finally:
-        if saved is None:
-            del os.environ[THREADS_ENV]
-        else:
-            os.environ[THREADS_ENV] = saved
     a_single, a_batch, a_valid = _analytic(arm, n, rng)
     ur5 = load_robot("ur5")
     u_single, u_batch, u_valid = _analytic(ur5, n, rng)

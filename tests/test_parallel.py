@@ -21,7 +21,7 @@ from planner.cspace.motions import check_motions, margin_rates, node_margins
 from planner.ssv import Rectangle, Sphere
 from planner.world import Obstacles, arm_bodies
 from robots import RobotError, load_robot, pose_from_xyz_rpy
-from robots.parallel import THREADS_ENV, for_row_chunks, thread_count
+from robots.parallel import THREADS_ENV, for_row_chunks, thread_count, threads
 
 OBSTACLES = Obstacles([
     Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025),
@@ -303,3 +303,15 @@ def test_control_a_loop_that_reads_other_rows_is_caught(monkeypatch: pytest.Monk
 
     one, three = _serial_and_threaded(monkeypatch, running_sum, kernels=False)
     assert not np.array_equal(one, three)
+
+
+def test_threads_sets_the_count_for_a_block_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    with threads(1):
+        assert thread_count() == 1
+    assert THREADS_ENV not in os.environ
+    monkeypatch.setenv(THREADS_ENV, "3")
+    with pytest.raises(ValueError), threads(1):
+        assert thread_count() == 1
+        raise ValueError("inside")
+    assert os.environ[THREADS_ENV] == "3"

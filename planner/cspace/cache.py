@@ -289,8 +289,7 @@ class CspaceCache:
                 with self.entry_lock(key):
                     snap = c.snapshot()
                     old = self._read_lazy(path)
-                    if old and LazyCspace(robot, grid, obstacles, start_q, options=options,
-                                          rotation=cs.rotation).restore(old):
+                    if old and c.fits(old):
                         snap = merge_snapshots(snap, old)
                     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
                         np.savez(fh, **snap)

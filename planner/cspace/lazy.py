@@ -430,16 +430,12 @@ class LazyCspace:
                 "edge_b": self._flat(ends[:, 3:]) if len(ends) else np.zeros(0, np.int64),
                 "edge_free": np.array(list(certs.values()), dtype=bool)}
 
-    def restore(self, arrays: dict[str, np.ndarray]) -> bool:
-        """Take an earlier run's :meth:`snapshot` (of the same inputs) as known results.
+    def fits(self, arrays: dict[str, np.ndarray]) -> bool:
+        """Whether ``arrays`` can be a :meth:`snapshot` of this Cspace's inputs.
 
-        Nothing is shown to the searches before they ask: a node or edge they
-        ask about is taken from these tables instead of being evaluated, with
-        the same counts, so the run is the one without them (only the internal
-        row order of the kept nodes may differ, which nothing reads). Returns
-        False (and takes nothing) when the arrays do not fit this Cspace: a
-        missing array or another dtype, wrong shapes, indices outside the grid,
-        repeated nodes, configurations that are not finite, NaN margins.
+        Not: a missing array or another dtype, wrong shapes, indices outside the
+        grid, repeated nodes, kept nodes that are not those of status kept,
+        configurations that are not finite, NaN margins.
         """
         want = {"flat": np.int64, "status": np.int8, "kept_flat": np.int64, "q": np.float64,
                 "margins": np.float64, "edge_a": np.int64, "edge_b": np.int64,
@@ -452,7 +448,7 @@ class LazyCspace:
         ea, eb, ok = got["edge_a"], got["edge_b"], got["edge_free"]
         size = self.grid.size
         width = len(self.bodies) + len(getattr(self.bodies, "self_pairs", ()))
-        fits = (flat.ndim == 1 and status.shape == flat.shape and kept.ndim == 1
+        return (flat.ndim == 1 and status.shape == flat.shape and kept.ndim == 1
                 and q.shape == (kept.size, self.robot.nq) and m.shape == (kept.size, width)
                 and ea.shape == eb.shape == ok.shape and ea.ndim == 1
                 and all(x.size == 0 or (x.min() >= 0 and x.max() < size)
@@ -460,20 +456,32 @@ class LazyCspace:
                 and np.unique(flat).size == flat.size and np.unique(kept).size == kept.size
                 and bool(np.isfinite(q).all()) and not bool(np.isnan(m).any())
                 and bool(np.all((status >= int(NodeStatus.KEPT))
-                                & (status <= max(int(s) for s in NodeStatus)))))
-        if not fits:
+                                & (status <= max(int(s) for s in NodeStatus))))
+                and np.array_equal(np.sort(kept), np.sort(flat[status == NodeStatus.KEPT])))
+
+    def restore(self, arrays: dict[str, np.ndarray]) -> bool:
+        """Take an earlier run's :meth:`snapshot` (of the same inputs) as known results.
+
+        Nothing is shown to the searches before they ask: a node or edge they
+        ask about is taken from these tables instead of being evaluated, with
+        the same counts, so the run is the one without them (only the internal
+        row order of the kept nodes may differ, which nothing reads). Returns
+        False (and takes nothing) when the arrays do not :meth:`fits` this Cspace.
+        """
+        if not self.fits(arrays):
             return False
-        pre = np.full(size, _UNREACHED, dtype=np.int8)
+        flat, status, kept = arrays["flat"], arrays["status"], arrays["kept_flat"]
+        pre = np.full(self.grid.size, _UNREACHED, dtype=np.int8)
         pre[flat] = status
-        if not np.array_equal(np.sort(kept), np.sort(flat[status == NodeStatus.KEPT])):
-            return False
-        row = np.full(size, -1, dtype=np.int64)
+        row = np.full(self.grid.size, -1, dtype=np.int64)
         row[kept] = np.arange(kept.size)
-        na, nb = self.grid.unflat(ea), self.grid.unflat(eb)
+        na, nb = self.grid.unflat(arrays["edge_a"]), self.grid.unflat(arrays["edge_b"])
         self._pre_edges = {
             _key(tuple(a), tuple(b)): bool(v)
-            for a, b, v in zip(na.tolist(), nb.tolist(), ok.tolist(), strict=True)}
-        self._pre_status, self._pre_row, self._pre_q, self._pre_m = pre, row, q, m
+            for a, b, v in zip(na.tolist(), nb.tolist(), arrays["edge_free"].tolist(),
+                               strict=True)}
+        self._pre_status, self._pre_row = pre, row
+        self._pre_q, self._pre_m = arrays["q"], arrays["margins"]
         return True
 
     def persist(self) -> None:
