@@ -241,9 +241,16 @@ class Chain:
     ) -> tuple[np.ndarray, np.ndarray]:
         """World poses of a frame fixed to ``joint`` at ``placement`` (4 x 4).
 
+        Compiled where :meth:`frame_jacobians` is (the same values bit for bit).
+
         Returns:
             Rotations (N, 3, 3) and positions (N, 3) [m].
         """
+        fast = _compiled_ik()
+        if fast is not None:
+            got = fast.frame_jacobians(self, q, joint, placement)
+            if got is not None:
+                return got[0], got[1]
         rot, pos = self.joint_poses(q)
         return self._frame_from(rot, pos, joint, placement)
 

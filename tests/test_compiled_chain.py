@@ -312,6 +312,38 @@ def test_margin_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) ->
     assert margin_rates(bodies, q0[:0], q1[:0]).shape == (0, ref.shape[1])
 
 
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_body_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The bodies' displacement bounds (the arm-arm checks' rates), compiled, equal NumPy's.
+
+    The reference is the sum of ``joint_levers`` over the joints, as the coordination
+    code took it before; the rows are independent (threads, one row, no row).
+    """
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 700, 14)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = bodies.joint_levers(q0, q1).sum(axis=1)
+    assert np.array_equal(bodies.body_rates(q0, q1), ref)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    monkeypatch.setenv("SSVPLAN_THREADS", "3")
+    calls = []
+    real = bodies.compiled_rates
+    monkeypatch.setattr(bodies, "compiled_rates", lambda: calls.append(1) or real())
+    got = bodies.body_rates(q0, q1)
+    assert calls and real() is not None
+    assert got.shape == ref.shape == (len(q0), len(bodies))
+    assert np.array_equal(got.view(np.uint64), ref.view(np.uint64))
+    assert np.array_equal(bodies.body_rates(q0[3], q1[3]), ref[3:4])
+    assert bodies.body_rates(q0[:0], q1[:0]).shape == (0, len(bodies))
+    # with the axis distances given (as the callers pass them)
+    from planner.world.motion_bound import motion_bounds
+
+    mb = motion_bounds(arm)
+    r0, r1 = mb.axis_distances(q0), mb.axis_distances(q1)
+    assert np.array_equal(bodies.body_rates(q0, q1, r0, r1), ref)
+
+
 def test_wrong_shapes_never_reach_the_compiled_loops(monkeypatch: pytest.MonkeyPatch) -> None:
     """The loops do not check indices: every entry point checks the shapes first."""
     arm = _arm("six_axis_arm_tool")

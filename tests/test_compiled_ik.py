@@ -131,6 +131,7 @@ def test_frame_jacobians_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str)
     placement = pose_from_xyz_rpy([0.01, -0.02, 0.15], [0.3, -0.2, 0.1]) @ arm.ee_placement
     monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
     ref = arm.chain.frame_jacobians(q, arm.ee_joint, placement)
+    ref_poses = arm.chain.frame_poses(q, arm.ee_joint, placement)
     calls = []
     real = compiled_ik.frame_jacobians
     monkeypatch.setattr(compiled_ik, "frame_jacobians",
@@ -140,6 +141,12 @@ def test_frame_jacobians_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str)
     got = arm.chain.frame_jacobians(q, arm.ee_joint, placement)
     assert calls
     for a, b in zip(got, ref, strict=True):  # as bits: signed zeros count too
+        assert a.shape == b.shape and np.array_equal(a.view(np.uint64), b.view(np.uint64))
+    # frame_poses takes the same compiled loop (the paths' lengths, the connectors)
+    n_calls = len(calls)
+    poses = arm.chain.frame_poses(q, arm.ee_joint, placement)
+    assert len(calls) == n_calls + 1
+    for a, b in zip(poses, ref_poses, strict=True):
         assert a.shape == b.shape and np.array_equal(a.view(np.uint64), b.view(np.uint64))
     # and against Robot.jacobian (Pinocchio, an independent oracle) at the arm's own frame
     _, _, jac = arm.chain.frame_jacobians(q[::300], arm.ee_joint, arm.ee_placement)

@@ -626,6 +626,49 @@ def test_max_episodes_is_reported() -> None:
     assert plan(base, "lpa").status == "coordinated"
 
 
+def test_connector_certificates_are_kept_per_arm_and_obstacle_set(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """arm_path decides a connector once per arm and obstacle set, as a fresh check would.
+
+    Every episode asks about the same start and goal connectors again: the second
+    plan on a prepared cell certifies none of them, and gives the same paths. Another
+    obstacle set (here one that blocks the goal connector) is certified afresh, so a
+    kept decision never stands in for another set's.
+    """
+    from planner.coordination import paths as paths_mod
+    from planner.ssv import Sphere
+    from planner.world import Obstacles
+
+    scn = load_scenario(SCENARIOS / "small.toml")
+    cell = prepare_cell(scn)
+    first = plan(scn, "lpa", cell=cell)
+    assert any(a.joins for a in cell.arms)  # connectors were decided and kept
+    calls = []
+    real = paths_mod.check_motions
+    monkeypatch.setattr(paths_mod, "check_motions",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    again = plan(scn, "lpa", cell=cell)
+    assert not calls
+    for a, b in zip(first.arms, again.arms, strict=True):
+        assert np.array_equal(a.path.q, b.path.q)
+    # every kept decision is what a fresh certificate says
+    arm = cell.arms[0]
+    opts = arm.cspace.options
+    for (_, qa, qb), kept in arm.joins.items():
+        q0, q1 = (np.frombuffer(x, dtype=float) for x in (qa, qb))
+        assert kept == bool(real(arm.bodies, q0, q1, cell.obstacles, opts.clearance,
+                                 max_depth=opts.max_depth)[0])
+    # another obstacle set: a sphere on the arm's start and goal end effectors
+    nodes = tuple(n for n in first.arms[0].path.nodes if n is not None)
+    kept = dict(arm.joins)
+    blocker = Obstacles([Sphere(arm.robot.ee_position(q), 0.05)
+                         for q in (arm.start_q, arm.goal_q)])
+    paths_mod.arm_path(arm, blocker, nodes)
+    fresh = {k: v for k, v in arm.joins.items() if k[0] == id(blocker)}
+    assert calls and fresh and not any(fresh.values())  # asked afresh, and blocked
+    assert all(arm.joins[k] == v for k, v in kept.items())  # the cell's decisions stand
+
+
 def test_plan_with_a_cell_honours_the_scenario_passed() -> None:
     base = load_scenario(SCENARIOS / "small.toml")
     cell = prepare_cell(base)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -55,6 +55,11 @@ class CellArm:
         goal_q: Goal configuration [rad].
         start_node: The grid node joined to the start.
         goal_node: The grid node joined to the goal.
+        joins: Certified single motions of this arm (against the obstacles and
+            itself) already decided, by the obstacle set's ``id`` and the two
+            configurations' bytes: the
+            path connectors of :func:`planner.coordination.paths.arm_path`,
+            which every replanning episode asks about again.
     """
 
     spec: RobotSpec
@@ -65,6 +70,8 @@ class CellArm:
     goal_q: np.ndarray
     start_node: Node
     goal_node: Node
+    joins: dict[tuple[int, bytes, bytes], bool] = field(default_factory=dict, compare=False,
+                                                   repr=False)
 
 
 def _per_arm(name: str, doc: str) -> property:

@@ -85,8 +85,8 @@ def _first_pair_collision(ba: ArmBodies, qa: np.ndarray, bb: ArmBodies, qb: np.n
         # the transitions are consecutive lockstep rows: axis distances once per row
         rho_a = motion_bounds(ba.robot).axis_distances(qa[:first])
         rho_b = motion_bounds(bb.robot).axis_distances(qb[:first])
-        la = ba.joint_levers(q0a, q1a, rho_a[:-1], rho_a[1:]).sum(axis=1)
-        lb = bb.joint_levers(q0b, q1b, rho_b[:-1], rho_b[1:]).sum(axis=1)
+        la = ba.body_rates(q0a, q1a, rho_a[:-1], rho_a[1:])
+        lb = bb.body_rates(q0b, q1b, rho_b[:-1], rho_b[1:])
         rate = (la[:, :, None] + lb[:, None, :]).reshape(la.shape[0], -1)
         free = pair_motions_free(ba, q0a, q1a, bb, q0b, q1b, m[t_idx - 1], m[t_idx], rate,
                                  clearance, max_depth)

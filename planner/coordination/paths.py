@@ -47,8 +47,14 @@ def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> Arm
     opts = cs.options
 
     def joins(a: np.ndarray, b: np.ndarray) -> bool:
-        return bool(check_motions(arm.bodies, a, b, obstacles, opts.clearance,
-                                  max_depth=opts.max_depth)[0])
+        # the same motion gets the same certificate: episodes ask about the same connectors
+        key = (id(obstacles), a.tobytes(), b.tobytes())
+        hit = arm.joins.get(key)
+        if hit is None:
+            hit = arm.joins[key] = bool(check_motions(arm.bodies, a, b, obstacles,
+                                                      opts.clearance,
+                                                      max_depth=opts.max_depth)[0])
+        return hit
 
     keep = np.ones(len(q), dtype=bool)
     if np.max(np.abs(q[1] - q[0])) < _SAME_Q and (len(q) < 3 or joins(q[0], q[2])):

@@ -109,7 +109,7 @@ def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmB
 
     def levers(body: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         mb = motion_bounds(body.robot)
-        return body.joint_levers(q0, q1, mb.axis_distances(q0), mb.axis_distances(q1)).sum(axis=1)
+        return body.body_rates(q0, q1, mb.axis_distances(q0), mb.axis_distances(q1))
 
     la, lb = levers(body_a, a0, a1), levers(body_b, b0, b1)
     rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)

@@ -422,7 +422,7 @@ def _segment_levers(body: ArmBodies, q: np.ndarray) -> np.ndarray:
     if len(q) < 2:
         return np.zeros((0, len(body)))
     rho = motion_bounds(body.robot).axis_distances(q)
-    return body.joint_levers(q[:-1], q[1:], rho[:-1], rho[1:]).sum(axis=1)
+    return body.body_rates(q[:-1], q[1:], rho[:-1], rho[1:])
 
 
 class PairGeometry:

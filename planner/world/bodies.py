@@ -63,6 +63,7 @@ Placed = tuple[object, object]
 REFINE_BELOW = 0.01
 
 _NO_OBSTACLES = Obstacles([])  # the compiled placement alone
+_NO_PAIRS = np.zeros((0, 2), dtype=int)  # the bodies' rates alone
 
 
 class ArmBodies(ABC):
@@ -116,6 +117,16 @@ class ArmBodies(ABC):
     def _extra_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Bodies that are their capsule move as its core does: nothing to add."""
         return levers
+
+    def body_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None = None,
+                   rho1: np.ndarray | None = None) -> np.ndarray:
+        """Bounds (E, B) [m] on how far each body moves during q0 -> q1.
+
+        :meth:`joint_levers` summed over the joints, in joint order: the rate
+        of a body's channels against anything at rest (add the other body's
+        when both move).
+        """
+        return self.joint_levers(q0, q1, rho0, rho1).sum(axis=1)
 
     def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
         """Obstacle distances (N, B) then self-pair distances (N, P) [m]."""
@@ -219,8 +230,20 @@ class CapsuleBodies(ArmBodies):
         return np.concatenate([obstacles.distances(seg, radii),
                                self._self_distances(q, seg, radii)], axis=1)
 
+    def body_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None = None,
+                   rho1: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`ArmBodies.body_rates`, compiled where :meth:`compiled_rates` is (bit for bit)."""
+        fast = self.compiled_rates()
+        if fast is None:
+            return super().body_rates(q0, q1, rho0, rho1)
+        q0 = np.atleast_2d(np.asarray(q0, dtype=float))
+        q1 = np.atleast_2d(np.asarray(q1, dtype=float))
+        return fast(q0, q1, rho0, rho1, np.zeros((2, self.robot.nq, 0)), pairs=_NO_PAIRS)
+
     def compiled_rates(self) -> object | None:
         """``margin_rates`` compiled for this arm (``(q0, q1, rho0, rho1, masks) -> rates``).
+
+        ``pairs=`` (keyword) takes other body pairs than the self pairs (with their masks).
 
         None where the kernels are NumPy or the chain is not all coordinate-axis
         revolute joints (see :func:`planner.cspace.motions.margin_rates`).
@@ -235,7 +258,8 @@ class CapsuleBodies(ArmBodies):
 
         def rates(q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None,
                   rho1: np.ndarray | None, masks: np.ndarray,
-                  chunk: int = 20000) -> np.ndarray:
+                  chunk: int = 20000, pairs: np.ndarray | None = None) -> np.ndarray:
+            pairs = self.self_pairs if pairs is None else pairs
             out = []
             for lo in range(0, len(q0), chunk):  # the axis distances a chunk at a time
                 sl = slice(lo, lo + chunk)
@@ -243,9 +267,9 @@ class CapsuleBodies(ArmBodies):
                 r1 = bounds.axis_distances(q1[sl]) if rho1 is None else rho1[sl]
                 out.append(fast.margin_rates(q0[sl], q1[sl], r0, r1, bounds.lever_arms,
                                              bounds._after, self.capsule_of, extra,
-                                             self.self_pairs, masks))
+                                             pairs, masks))
             if not out:
-                return np.zeros((0, len(self) + len(self.self_pairs)))
+                return np.zeros((0, len(self) + len(pairs)))
             return np.concatenate(out, axis=0)
 
         return rates
