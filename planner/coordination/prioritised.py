@@ -109,14 +109,103 @@ def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmB
 
     def levers(body: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         mb = motion_bounds(body.robot)
-        return body.body_rates(q0, q1, mb.axis_distances(q0), mb.axis_distances(q1))
+        rho0 = _same_rows(mb.axis_distances, q0)
+        rho1 = rho0 if q1 is q0 else _same_rows(mb.axis_distances, q1)
+        return _same_rows(lambda x, y, r0, r1: body.body_rates(x, y, r0, r1), q0, q1, rho0, rho1)
 
     la, lb = levers(body_a, a0, a1), levers(body_b, b0, b1)
     rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
-    m0 = bodies_distances(body_a, a0, body_b, b0) - clearance
-    m1 = bodies_distances(body_a, a1, body_b, b1) - clearance
+    m0 = _same_rows(lambda x, y: bodies_distances(body_a, x, body_b, y), a0, b0) - clearance
+    m1 = _same_rows(lambda x, y: bodies_distances(body_a, x, body_b, y), a1, b1) - clearance
     return pair_motions_free(body_a, a0, a1, body_b, b0, b1, m0, m1, rate, clearance,
                              max_depth)
+
+
+def _same_rows(fn: Callable[..., np.ndarray], *arrays: np.ndarray) -> np.ndarray:
+    """``fn(*arrays)``, computed once when every array repeats its first row (a pose at rest).
+
+    ``fn`` treats each row on its own (the batched kernels do), so its first row,
+    repeated, is the whole result.
+    """
+    if len(arrays[0]) > 1 and all((x == x[:1]).all() for x in arrays):
+        one = fn(*(x[:1] for x in arrays))
+        return np.broadcast_to(one, (len(arrays[0]),) + one.shape[1:])
+    return fn(*arrays)
+
+
+class _PairChecks:
+    """:func:`motions_free` for one arm's space-time search, its reusable parts kept.
+
+    A search asks about the same edges at many ticks and about the same nodes
+    against the same poses from many states. The parts of the certificate
+    that depend only on those are computed once each, row by row as
+    :func:`motions_free` computes them (the same values, so the same
+    decisions): an edge's displacement bounds of this arm, another arm's over
+    one of its motions, and the margins of a node against a pose.
+    """
+
+    def __init__(self, cs: object, body: ArmBodies, clearance: float, max_depth: int) -> None:
+        self.cs, self.body, self.clearance, self.max_depth = cs, body, clearance, max_depth
+        self._rates: dict[tuple[Node, Node], np.ndarray] = {}
+        self._margins: dict[tuple[Node, object], np.ndarray] = {}
+        self._other_rates: dict[object, np.ndarray] = {}
+
+    def _edge_rates(self, n: Node, targets: Sequence[Node]) -> np.ndarray:
+        todo = [m for m in targets if (n, m) not in self._rates]
+        if todo:
+            cs = self.cs
+            q0 = np.repeat(cs.config(n)[None], len(todo), axis=0)
+            q1 = np.array([cs.config(m) for m in todo])
+            mb = motion_bounds(self.body.robot)
+            rho1 = mb.axis_distances(q1)
+            rho0 = np.repeat(mb.axis_distances(q0[:1]), len(todo), axis=0)
+            for m, row in zip(todo, self.body.body_rates(q0, q1, rho0, rho1), strict=True):
+                self._rates[(n, m)] = row
+        return np.array([self._rates[(n, m)] for m in targets])
+
+    def _node_margins(self, nodes: Sequence[Node], key: object, other: ArmBodies,
+                      q: np.ndarray) -> np.ndarray:
+        todo = list(dict.fromkeys(m for m in nodes if (m, key) not in self._margins))
+        if todo:
+            qa = np.array([self.cs.config(m) for m in todo])
+            qb = np.repeat(np.asarray(q, dtype=float)[None], len(todo), axis=0)
+            d = bodies_distances(self.body, qa, other, qb) - self.clearance
+            for m, row in zip(todo, d, strict=True):
+                self._margins[(m, key)] = row
+        return np.array([self._margins[(m, key)] for m in nodes])
+
+    def _motion_rates(self, key: object, other: ArmBodies, b0: np.ndarray,
+                      b1: np.ndarray) -> np.ndarray:
+        hit = self._other_rates.get(key)
+        if hit is None:
+            mb = motion_bounds(other.robot)
+            q0, q1 = b0[None], b1[None]
+            hit = self._other_rates[key] = other.body_rates(q0, q1, mb.axis_distances(q0),
+                                                            mb.axis_distances(q1))[0]
+        return hit
+
+    def free(self, n: Node, targets: Sequence[Node], other: ArmBodies, key0: object,
+             b0: np.ndarray, key1: object, b1: np.ndarray) -> np.ndarray:
+        """Whether moving ``n -> m`` (each target m) while ``other`` moves ``b0 -> b1`` is clear.
+
+        ``key0`` and ``key1`` name the poses ``b0`` and ``b1`` (equal keys: at rest).
+        """
+        e = len(targets)
+        if e == 0:
+            return np.zeros(0, dtype=bool)
+        cs = self.cs
+        a0 = np.repeat(cs.config(n)[None], e, axis=0)
+        a1 = np.array([cs.config(m) for m in targets])
+        b0 = np.asarray(b0, dtype=float)
+        b1 = np.asarray(b1, dtype=float)
+        la = self._edge_rates(n, targets)
+        lb = self._motion_rates((key0, key1), other, b0, b1)
+        rate = (la[:, :, None] + lb[None, None, :]).reshape(e, -1)
+        m0 = np.repeat(self._node_margins([n], key0, other, b0), e, axis=0)
+        m1 = self._node_margins(targets, key1, other, b1)
+        return pair_motions_free(self.body, a0, a1, other, np.repeat(b0[None], e, axis=0),
+                                 np.repeat(b1[None], e, axis=0), m0, m1, rate,
+                                 self.clearance, self.max_depth)
 
 
 class NoSpaceTimePath(PlannerError):
@@ -177,6 +266,7 @@ def space_time_search(
     horizon = max((len(m.q) - 1 for m in movers), default=0)
     start, goal = ca.start_node, ca.goal_node
     memo = {} if memo is None else memo
+    checks = _PairChecks(cs, body, clearance, max_depth)
 
     def static_free(n: Node, targets: list[Node]) -> list[bool]:
         ok = [True] * len(targets)
@@ -189,10 +279,7 @@ def space_time_search(
             table = memo.setdefault((arm, *key), {})
             todo = [m for m in targets if (n, m) not in table]
             if todo:
-                q0 = np.repeat(cs.config(n)[None], len(todo), axis=0)
-                q1 = np.array([cs.config(m) for m in todo])
-                qb = np.repeat(np.asarray(q, dtype=float)[None], len(todo), axis=0)
-                free = motions_free(body, q0, q1, other, qb, qb, clearance, max_depth=max_depth)
+                free = checks.free(n, todo, other, key, q, key, q)
                 for m, v in zip(todo, free, strict=True):
                     table[(n, m)] = table[(m, n)] = bool(v)
             ok = [o and table[(n, m)] for o, m in zip(ok, targets, strict=True)]
@@ -202,19 +289,15 @@ def space_time_search(
         ok = np.ones(len(targets), dtype=bool)
         if t >= horizon:
             return ok
-        q0 = np.repeat(cs.config(n)[None], len(targets), axis=0)
-        q1 = np.array([cs.config(m) for m in targets])
-        for mv in movers:
+        for i, mv in enumerate(movers):
             last = len(mv.q) - 1
             if t >= last:  # at rest at its goal: the reservation covers it
                 continue
             idx = np.flatnonzero(ok)
             if not idx.size:
                 break
-            b0 = np.repeat(mv.q[t][None], idx.size, axis=0)
-            b1 = np.repeat(mv.q[t + 1][None], idx.size, axis=0)
-            ok[idx] = motions_free(body, q0[idx], q1[idx], mv.body, b0, b1, clearance,
-                                   max_depth=max_depth)
+            ok[idx] = checks.free(n, [targets[k] for k in idx], mv.body, ("tick", i, t),
+                                  mv.q[t], ("tick", i, t + 1), mv.q[t + 1])
         return ok
 
     # resting at the goal from tick t on: clear of every earlier arm's remaining motion

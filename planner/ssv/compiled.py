@@ -792,19 +792,22 @@ def _place_chain(cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any, p
 
 
 @_jit
-def _place_measure(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, place_r: Any,
-                   place_p: Any, base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any,
-                   cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any, pairs: Any,
-                   rot: Any, pos: Any, seg: Any) -> None:
+def _place_measure(out: Any, skip: Any, cos: Any, sin: Any, parents: Any, aligned: Any,
+                   place_r: Any, place_p: Any, base_r: Any, base_p: Any, cap_joint: Any,
+                   cap_a: Any, cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any,
+                   pairs: Any, rot: Any, pos: Any, seg: Any) -> None:
     """One configuration: obstacle then self-pair distances into ``out`` ``(K + P,)`` [m].
 
     ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``, ``seg``: scratch.
+    Channels with ``skip[c]`` are not measured (``out[c]`` is left as it was).
     """
     nk = cap_joint.shape[0]
     _place_chain(cos, sin, parents, aligned, place_r, place_p, base_r, base_p, cap_joint,
                  cap_a, cap_b, rot, pos, seg)
     # Obstacles.distances: the nearest obstacle of each capsule
     for k in range(nk):
+        if skip[k]:
+            continue
         p0 = (seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2])
         p1 = (seg[k, 1, 0], seg[k, 1, 1], seg[k, 1, 2])
         best = math.inf
@@ -825,6 +828,8 @@ def _place_measure(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pla
         out[k] = best
     # the self pairs (planner.world.capsule_distances.pair_distances)
     for p in range(pairs.shape[0]):
+        if skip[nk + p]:
+            continue
         i = pairs[p, 0]
         k = pairs[p, 1]
         d2 = _segment_segment((seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2]),
@@ -839,8 +844,9 @@ def _chain_capsules(out: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pl
                     cap_b: Any, radii: Any, spheres: Any, capsules: Any, rects: Any,
                     pairs: Any, rot: Any, pos: Any, seg: Any) -> None:
     """The loop of :meth:`ChainCapsules.distances`: :func:`_place_measure` per row."""
+    skip = np.zeros(out.shape[1], dtype=np.bool_)
     for n in range(out.shape[0]):
-        _place_measure(out[n], cos[n], sin[n], parents, aligned, place_r, place_p, base_r,
+        _place_measure(out[n], skip, cos[n], sin[n], parents, aligned, place_r, place_p, base_r,
                        base_p, cap_joint, cap_a, cap_b, radii, spheres, capsules, rects, pairs,
                        rot, pos, seg)
 
@@ -855,13 +861,19 @@ def _chain_segments(seg: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pl
 
 
 @_jit
-def _cross_distances(out: Any, seg: Any, radii: Any, seg_b: Any, radii_b: Any) -> None:
-    """Every capsule pair of two arms, row-major (``pair_distances`` with all pairs) [m]."""
+def _cross_distances(out: Any, skip: Any, seg: Any, radii: Any, seg_b: Any,
+                     radii_b: Any) -> None:
+    """Every capsule pair of two arms, row-major (``pair_distances`` with all pairs) [m].
+
+    Pairs with ``skip[c]`` are not measured (``out[c]`` is left as it was).
+    """
     nb = seg_b.shape[0]
     for i in range(seg.shape[0]):
         p0 = (seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2])
         p1 = (seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2])
         for k in range(nb):
+            if skip[i * nb + k]:
+                continue
             d2 = _segment_segment(p0, p1, (seg_b[k, 0, 0], seg_b[k, 0, 1], seg_b[k, 0, 2]),
                                   (seg_b[k, 1, 0], seg_b[k, 1, 1], seg_b[k, 1, 2]))
             out[i * nb + k] = math.sqrt(d2) - radii[i] - radii_b[k]
@@ -946,6 +958,11 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, 
             out[e, nb + p] = pa + pb
 
 
+#: Slack [m] of the certificate's settled channels (``_certify_chain``): 1 nm, far
+#: above the rounding of distances of metres (1e-15 m) and far below any clearance.
+SETTLE_TOL = 1e-9
+
+
 @_jit
 def _row_min(x: Any) -> float:
     """``x.min(initial=inf)`` with NumPy's NaN propagation."""
@@ -974,7 +991,7 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                    idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
                    place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
                    cap_a_b: Any, cap_b_b: Any, radii_b: Any, refine_below: float,
-                   needs: Any) -> None:
+                   needs: Any, settle_scale: float, settle_tol: float) -> None:
     """The loop of :meth:`ChainCapsules.certify`: each motion's bisection, level by level.
 
     The same intervals, samples and decisions as
@@ -986,6 +1003,20 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     A motion with a sample whose self-pair distance is below ``refine_below``
     (an arm whose self pairs are refined on its meshes there) is given up and
     marked in ``needs``: its margins need the mesh refinement, in NumPy.
+
+    **Settled channels are not measured.** On an interval of width ``w`` whose
+    end margins of channel c are both at least ``w rate_c`` (plus
+    ``settle_tol``), c passes every check of every sub-interval whatever its
+    value at the midpoint: the certificate's bound ``margin(mid) >= min(ends)
+    - rate_c w / 2`` leaves at least ``rate_c w / 2`` there, twice what the
+    checks below it ask for. So the midpoint keeps that bound, not the
+    distance, for c, and no decision, sample count or first hit changes (the
+    tests compare them with NumPy's bisection, which measures everything). The
+    tolerance (1 nm, far above the rounding of distances of metres) keeps the
+    bound clear of zero and of the checks' thresholds. Self pairs refined on
+    the meshes are always measured (their end margins are the meshes', the
+    midpoints the capsules'). ``settle_scale`` is 1; tests raise it to 0 to
+    show the comparison catches a rule that skips too much.
     """
     ne, nc = m0.shape
     nj = idx_q.shape[0]
@@ -1006,6 +1037,9 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     sn_b = np.zeros(njb)
     qb = np.empty(q0b.shape[1])
     mm = np.empty(nc)
+    skip = np.zeros(nc, dtype=np.bool_)
+    low = np.empty(nc)
+    measure_self = refine_below > -math.inf  # refined self pairs: always measured
     lo = np.empty(64)
     hi = np.empty(64)
     a = np.empty((64, nc))
@@ -1059,6 +1093,18 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
             k = 0
             for i in range(n):
                 mid = 0.5 * (lo[i] + hi[i])
+                width = hi[i] - lo[i]
+                half = 0.5 * width
+                for c in range(nc):
+                    r = rate[e, c]
+                    m = _min(a[i, c], b[i, c])
+                    # (NaN and infinite rates are never settled: the comparisons fail)
+                    sk = r < math.inf and m >= settle_scale * width * r + settle_tol
+                    if sk and measure_self and not pair and c >= nk:
+                        sk = False
+                    skip[c] = sk
+                    if sk:
+                        low[c] = m - half * r
                 for t in range(nq):
                     q[t] = q0[e, t] + mid * dq[e, t]
                 for j in range(1, nj):
@@ -1075,18 +1121,18 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                     _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b,
                                  base_r_b, base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b,
                                  pos_b, seg_b)
-                    _cross_distances(mm, seg, radii, seg_b, radii_b)
+                    _cross_distances(mm, skip, seg, radii, seg_b, radii_b)
                 else:
-                    _place_measure(mm, cs, sn, parents, aligned, place_r, place_p, base_r,
-                                   base_p, cap_joint, cap_a, cap_b, radii, spheres, capsules,
-                                   rects, pairs, rot, pos, seg)
+                    _place_measure(mm, skip, cs, sn, parents, aligned, place_r, place_p,
+                                   base_r, base_p, cap_joint, cap_a, cap_b, radii, spheres,
+                                   capsules, rects, pairs, rot, pos, seg)
                     for c in range(nk, nc):
-                        if mm[c] < refine_below:
+                        if not skip[c] and mm[c] < refine_below:
                             needs[e] = True
                     if needs[e]:
                         break
                 for c in range(nc):
-                    mm[c] = mm[c] - clearance
+                    mm[c] = low[c] if skip[c] else mm[c] - clearance
                 total += 1
                 if _row_min(mm) < 0:
                     if free[e] or mid < hit[e]:
@@ -1142,7 +1188,7 @@ _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
     types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, types.float64, types.int64,
     *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10], types.float64,
-    types.Array(types.boolean, 1, "C"),
+    types.Array(types.boolean, 1, "C"), types.float64, types.float64,
 )
 
 
@@ -1219,6 +1265,9 @@ class ChainCapsules:
             _ro(np.reshape(rects, (-1, 15)), np.float64),
             _ro(np.reshape(pairs, (-1, 2)), np.int64),
         )
+        #: The bisection's rule for settled channels (see ``_certify_chain``): scale of
+        #: ``width * rate`` [-] and tolerance [m]. Tests change it, nothing else does.
+        self._settle = (1.0, SETTLE_TOL)
         self.n_capsules = len(self._args[9])
         self.n_pairs = len(self._args[13])
         nj = len(self._args[0])
@@ -1401,7 +1450,8 @@ class ChainCapsules:
                 samples = np.zeros(1, dtype=np.int64)
                 disp(free[lo:hi], hit[lo:hi], samples, *part, self._idx_q_ro,
                      float(clearance), int(max_depth), *self._args, False, part[3], part[4],
-                     self._idx_q_ro, *self._args[:10], float(refine_below), needs[lo:hi])
+                     self._idx_q_ro, *self._args[:10], float(refine_below), needs[lo:hi],
+                     *self._settle)
                 counts.append(int(samples[0]))
 
             for_row_chunks(e, chunk)
@@ -1452,7 +1502,7 @@ class ChainCapsules:
                 disp(free[lo:hi], np.full(hi - lo, np.nan), np.zeros(1, dtype=np.int64),
                      *part[:5], self._idx_q_ro, float(clearance), int(max_depth), *self._args,
                      True, part[5], part[6], other._idx_q_ro, *other._args[:10], -math.inf,
-                     np.zeros(hi - lo, dtype=bool))
+                     np.zeros(hi - lo, dtype=bool), *self._settle)
 
             for_row_chunks(e, chunk)
         return free
