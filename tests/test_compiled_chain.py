@@ -127,6 +127,50 @@ def test_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, clearance: fl
         assert samples == ref.samples
 
 
+def test_settled_channels_rule_is_what_keeps_the_decisions(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Negative control of the settled channels (``_certify_chain``).
+
+    The compiled bisection does not measure a channel whose end margins are both
+    at least the interval's width times its rate. With a rule that settles every
+    channel of positive margin (scale 0, no tolerance), the midpoints keep
+    bounds that are too low, and the comparison with NumPy's bisection that the
+    tests above make fails; one arm, and two arms.
+    """
+    from planner.coordination.prioritised import motions_free
+
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 3000, 4)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    m0 = node_margins(bodies, q0, OBSTACLES, 0.005)
+    m1 = node_margins(bodies, q1, OBSTACLES, 0.005)
+    rate = margin_rates(bodies, q0, q1)
+    dq = q1 - q0
+    ref = certify_motions(
+        m0, m1, rate,
+        lambda i, s: node_margins(bodies, q0[i] + s[:, None] * dq[i], OBSTACLES, 0.005))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    fused = bodies.compiled(OBSTACLES)
+    monkeypatch.setattr(fused, "_settle", (0.0, 0.0))
+    free, hit, samples, _ = fused.certify(q0, q1, m0, m1, rate, 0.005, 10)
+    assert not (np.array_equal(free, ref.free) and np.array_equal(hit, ref.hit_s, equal_nan=True)
+                and samples == ref.samples)
+    monkeypatch.setattr(fused, "_settle", (1.0, math.inf))  # never settles: NumPy's again
+    free, hit, samples, _ = fused.certify(q0, q1, m0, m1, rate, 0.005, 10)
+    assert np.array_equal(free, ref.free) and samples == ref.samples
+    # two arms
+    other = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0.7, 0.1, 0.0],
+                                                                   [0.0, 0.0, math.pi]))
+    bb = arm_bodies(other, "capsules")
+    b0, b1 = _edges(other, 1500, 10)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    monkeypatch.setattr(bodies.kernels(), "_settle", (0.0, 0.0))
+    assert not np.array_equal(motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005), ref)
+
+
 def test_certificate_is_sound_dense_replay(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every motion the compiled certificate passes is clear at 257 samples along it.
 
