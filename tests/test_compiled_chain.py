@@ -316,6 +316,56 @@ def test_arm_pair_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, name
         assert np.array_equal(got, ref)
 
 
+@pytest.mark.parametrize(("name_a", "name_b"), [("six_axis_arm_tool", "six_axis_arm_tool"),
+                                                ("ur5", "panda")])
+def test_coordination_cells_equal_numpy(monkeypatch: pytest.MonkeyPatch, name_a: str,
+                                        name_b: str) -> None:
+    """PairGeometry.cells compiled decides every cell as the NumPy rectangles do.
+
+    Two random paths that cross each other's reach (free, colliding and
+    undecided cells), the default budget and depth, a small budget (cells
+    stopped by it), a shallow depth (cells left unproved), and threads.
+    """
+    from planner.coordination.schedule import PairGeometry
+
+    arm_a = load_robot(name_a, base=pose_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    arm_b = load_robot(name_b, base=pose_from_xyz_rpy([0.75, 0.1, 0.0], [0.0, 0.0, math.pi]))
+    ba, bb = arm_bodies(arm_a, "capsules"), arm_bodies(arm_b, "capsules")
+    rng = np.random.default_rng(21)
+
+    def path(arm, n):
+        ends = rng.uniform(arm.chain.lower, arm.chain.upper, size=(2, arm.nq)) * 0.4
+        s = np.linspace(0.0, 1.0, n)[:, None]
+        return ends[0] + s * (ends[1] - ends[0]) + rng.normal(size=(n, arm.nq)) * 0.05
+
+    qa, qb = path(arm_a, 30), path(arm_b, 26)
+    ii, jj = (x.ravel() for x in np.meshgrid(np.arange(29), np.arange(25), indexing="ij"))
+    monkeypatch.setenv("SSVPLAN_THREADS", "3")
+    outcomes = set()
+    for depth, budget in ((10, 512), (10, 6), (2, 512)):
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+        geo = PairGeometry(ba, qa, bb, qb, 0.005, max_depth=depth)
+        ref = geo.cells(ii, jj, max_evaluations=budget)
+        calls = []
+        original = ChainCapsules.certify_cells
+        monkeypatch.setattr(ChainCapsules, "certify_cells",
+                            lambda self, *a: calls.append(1) or original(self, *a))
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+        got = PairGeometry(ba, qa, bb, qb, 0.005, max_depth=depth).cells(
+            ii, jj, max_evaluations=budget)
+        monkeypatch.setattr(ChainCapsules, "certify_cells", original)
+        assert calls and np.array_equal(got, ref), (depth, budget)
+        assert 0 < ref.sum() < len(ref)
+        outcomes.add(int(ref.sum()))
+        rest = geo.rest
+        assert not got[~(rest[ii, jj] & rest[ii + 1, jj] & rest[ii, jj + 1]
+                         & rest[ii + 1, jj + 1])].any()  # a colliding corner is never free
+    assert len(outcomes) == 3  # the budget and the depth each decide some cells
+    with pytest.raises(GeometryError, match="out of range"):
+        ba.kernels().certify_cells(bb.kernels(), qa, qb, [29], [0], geo.margins, geo.levers_a,
+                                   geo.levers_b, 0.005, 10, 512)
+
+
 @pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
 def test_axis_distances_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
     """The motion bound's distances from the joint axes, compiled, equal NumPy's exactly."""

@@ -49,7 +49,13 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.results import ArmPath, lockstep_indices
-from planner.world import ArmBodies, bodies_distances, motion_bounds, pair_motions_free
+from planner.world import (
+    ArmBodies,
+    CapsuleBodies,
+    bodies_distances,
+    motion_bounds,
+    pair_motions_free,
+)
 
 __all__ = [
     "NoSchedule",
@@ -531,6 +537,12 @@ class PairGeometry:
         free = np.zeros(e, dtype=bool)
         if not e:
             return free
+        ka = self.body_a.kernels() if isinstance(self.body_a, CapsuleBodies) else None
+        kb = self.body_b.kernels() if isinstance(self.body_b, CapsuleBodies) else None
+        if ka is not None and kb is not None:  # the same rectangles and decisions, compiled
+            return ka.certify_cells(kb, self.qa, self.qb, i, j, self.margins, self.levers_a,
+                                    self.levers_b, self.clearance, self.max_depth,
+                                    max_evaluations)
         m = self.margins
         corners = np.stack([m[i, j], m[i + 1, j], m[i, j + 1], m[i + 1, j + 1]])  # (4, E, C)
         la = self.levers_a[i]  # (E, Ba)

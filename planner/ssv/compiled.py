@@ -1158,6 +1158,171 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     counts[0] = total
 
 
+def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: Any, lb: Any,
+                   clearance: float, max_depth: int, max_evaluations: int, idx_q: Any,
+                   parents: Any, aligned: Any, place_r: Any, place_p: Any, base_r: Any,
+                   base_p: Any, cap_joint: Any, cap_a: Any, cap_b: Any, radii: Any,
+                   idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
+                   place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
+                   cap_a_b: Any, cap_b_b: Any, radii_b: Any) -> None:
+    """The loop of :meth:`ChainCapsules.certify_cells`: each cell's rectangles, level by level.
+
+    :meth:`planner.coordination.schedule.PairGeometry.cells` for one cell at a
+    time (its cells never share anything): the same rectangles, centres,
+    halvings and budget, so the same decisions. A cell stops at its first
+    colliding centre or when its budget is spent (then it is not free whatever
+    else its level holds, as there).
+    """
+    ne = ci.shape[0]
+    na = la.shape[1]
+    nb = lb.shape[1]
+    nc = na * nb
+    nj = idx_q.shape[0]
+    njb = idx_qb.shape[0]
+    nqa = qa.shape[1]
+    nqb = qb.shape[1]
+    rot = np.empty((nj, 3, 3))
+    pos = np.empty((nj, 3))
+    seg = np.empty((cap_joint.shape[0], 2, 3))
+    cs = np.zeros(nj)
+    sn = np.zeros(nj)
+    rot_b = np.empty((njb, 3, 3))
+    pos_b = np.empty((njb, 3))
+    seg_b = np.empty((cap_joint_b.shape[0], 2, 3))
+    cs_b = np.zeros(njb)
+    sn_b = np.zeros(njb)
+    x = np.empty(nqa)
+    y = np.empty(nqb)
+    mc = np.empty(nc)
+    skip = np.zeros(nc, dtype=np.bool_)
+    ra = np.empty(nc)
+    rb = np.empty(nc)
+    # pending rectangles of the cell: lower corner (s0, u0), extent (ds, du)
+    s0 = np.empty(64)
+    u0 = np.empty(64)
+    ds = np.empty(64)
+    du = np.empty(64)
+    s0n = np.empty(64)
+    u0n = np.empty(64)
+    dsn = np.empty(64)
+    dun = np.empty(64)
+    for e in range(ne):
+        i = ci[e]
+        j = cj[e]
+        low_min = math.inf
+        ok = True
+        for ka in range(na):
+            for kb in range(nb):
+                c = ka * nb + kb
+                ra[c] = la[i, ka] + 0.0  # PairGeometry._rate: a's bound, b's zero
+                rb[c] = 0.0 + lb[j, kb]
+                low = _min(_min(_min(m[i, j, c], m[i + 1, j, c]), m[i, j + 1, c]),
+                           m[i + 1, j + 1, c])
+                low_min = _min(low_min, low)
+                if not (low >= 0.5 * (ra[c] + rb[c])):
+                    ok = False
+        if low_min < 0:
+            free[e] = False
+            continue
+        if ok:
+            free[e] = True
+            continue
+        n = 1
+        s0[0] = 0.0
+        u0[0] = 0.0
+        ds[0] = 1.0
+        du[0] = 1.0
+        evaluations = 0
+        dead = False
+        unproved = False
+        for depth in range(2 * max_depth + 1):
+            if n == 0:
+                break
+            s0n = _grow(s0n, 2 * n)
+            u0n = _grow(u0n, 2 * n)
+            dsn = _grow(dsn, 2 * n)
+            dun = _grow(dun, 2 * n)
+            k = 0
+            evaluations += n
+            for r in range(n):
+                sc = s0[r] + 0.5 * ds[r]
+                uc = u0[r] + 0.5 * du[r]
+                for t in range(nqa):
+                    x[t] = qa[i, t] + sc * (qa[i + 1, t] - qa[i, t])
+                for t in range(nqb):
+                    y[t] = qb[j, t] + uc * (qb[j + 1, t] - qb[j, t])
+                for t in range(1, nj):
+                    cs[t] = math.cos(x[idx_q[t]])
+                    sn[t] = math.sin(x[idx_q[t]])
+                for t in range(1, njb):
+                    cs_b[t] = math.cos(y[idx_qb[t]])
+                    sn_b[t] = math.sin(y[idx_qb[t]])
+                _place_chain(cs, sn, parents, aligned, place_r, place_p, base_r, base_p,
+                             cap_joint, cap_a, cap_b, rot, pos, seg)
+                _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b, base_r_b,
+                             base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b, pos_b, seg_b)
+                _cross_distances(mc, skip, seg, radii, seg_b, radii_b)
+                row = math.inf
+                proved = True
+                half_s = 0.5 * ds[r]
+                half_u = 0.5 * du[r]
+                worst_a = -math.inf
+                worst_b = -math.inf
+                first = True
+                for c in range(nc):
+                    v = mc[c] - clearance
+                    row = _min(row, v)
+                    need_a = ra[c] * half_s
+                    need_b = rb[c] * half_u
+                    if not (v >= need_a + need_b):
+                        proved = False
+                    if first:
+                        worst_a = need_a
+                        worst_b = need_b
+                        first = False
+                    else:
+                        worst_a = _max(worst_a, need_a)
+                        worst_b = _max(worst_b, need_b)
+                if row < 0:
+                    dead = True
+                    break
+                if proved:
+                    continue
+                if depth == 2 * max_depth:
+                    unproved = True
+                    continue
+                if worst_a >= worst_b:  # halve along s
+                    hs = 0.5 * ds[r]
+                    s0n[k] = s0[r]
+                    u0n[k] = u0[r]
+                    s0n[k + 1] = s0[r] + hs
+                    u0n[k + 1] = u0[r]
+                    dsn[k] = hs
+                    dsn[k + 1] = hs
+                    dun[k] = du[r]
+                    dun[k + 1] = du[r]
+                else:
+                    hu = 0.5 * du[r]
+                    s0n[k] = s0[r]
+                    u0n[k] = u0[r]
+                    s0n[k + 1] = s0[r]
+                    u0n[k + 1] = u0[r] + hu
+                    dsn[k] = ds[r]
+                    dsn[k + 1] = ds[r]
+                    dun[k] = hu
+                    dun[k + 1] = hu
+                k += 2
+            if dead or evaluations > max_evaluations or unproved:
+                dead = True
+                break
+            s0, s0n = s0n, s0
+            u0, u0n = u0n, u0
+            ds, dsn = dsn, ds
+            du, dun = dun, du
+            n = k
+        free[e] = not dead
+
+
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
 _F2 = types.Array(types.float64, 2, "C", readonly=True)
 _F3 = types.Array(types.float64, 3, "C", readonly=True)
@@ -1189,6 +1354,12 @@ _CERTIFY_SIG = types.void(
     types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, types.float64, types.int64,
     *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10], types.float64,
     types.Array(types.boolean, 1, "C"), types.float64, types.float64,
+)
+
+
+_CELLS_SIG = types.void(
+    types.Array(types.boolean, 1, "C"), _I1, _I1, _F2, _F2, _F3, _F2, _F2, types.float64,
+    types.int64, types.int64, _I1, *_GEO_SIG[:10], _I1, *_GEO_SIG[:10],
 )
 
 
@@ -1456,6 +1627,56 @@ class ChainCapsules:
 
             for_row_chunks(e, chunk)
         return free, hit, sum(counts), needs
+
+    def certify_cells(self, other: ChainCapsules, qa: np.ndarray, qb: np.ndarray,
+                      i: np.ndarray, j: np.ndarray, margins: np.ndarray, levers_a: np.ndarray,
+                      levers_b: np.ndarray, clearance: float, max_depth: int,
+                      max_evaluations: int) -> np.ndarray:
+        """:meth:`planner.coordination.schedule.PairGeometry.cells` compiled (the same decisions).
+
+        Args:
+            other: The second arm's kernels (its obstacles are not used).
+            qa: This arm's waypoints ``(P, nq)`` [rad].
+            qb: The other arm's waypoints ``(Q, nq_b)`` [rad].
+            i: This arm's segment of each cell ``(E,)``, in ``0 .. P - 2``.
+            j: The other arm's segment ``(E,)``, in ``0 .. Q - 2``.
+            margins: The margins at every waypoint pair ``(P, Q, K * K_b)`` [m].
+            levers_a: This arm's displacement bounds per segment ``(P - 1, K)`` [m].
+            levers_b: The other arm's ``(Q - 1, K_b)`` [m].
+            clearance: Subtracted from the distances [m].
+            max_depth: Halvings per parameter.
+            max_evaluations: Budget of centre evaluations per cell.
+
+        Returns:
+            ``free`` ``(E,)``.
+        """
+        qa = np.ascontiguousarray(qa, dtype=np.float64)
+        qb = np.ascontiguousarray(qb, dtype=np.float64)
+        p, q = qa.shape[0], qb.shape[0]
+        ka, kb = self.n_capsules, other.n_capsules
+        _expect("certify_cells", "qa", qa, (p, self.nq))
+        _expect("certify_cells", "qb", qb, (q, other.nq))
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (margins, levers_a, levers_b)]
+        for what, arr, shape in (("margins", arrays[0], (p, q, ka * kb)),
+                                 ("levers_a", arrays[1], (p - 1, ka)),
+                                 ("levers_b", arrays[2], (q - 1, kb))):
+            _expect("certify_cells", what, arr, shape)
+        i = np.ascontiguousarray(np.reshape(i, -1), dtype=np.int64)
+        j = np.ascontiguousarray(np.reshape(j, -1), dtype=np.int64)
+        if (len(i) != len(j) or (len(i) and (i.min() < 0 or i.max() > p - 2 or j.min() < 0
+                                             or j.max() > q - 2))):
+            from planner.errors import GeometryError
+
+            raise GeometryError("ChainCapsules.certify_cells: cell indices out of range or of "
+                                "different lengths")
+        free = np.zeros(len(i), dtype=bool)
+        if len(i):
+            disp = _loop(_certify_cells, _CELLS_SIG)
+            for_row_chunks(len(i), lambda lo, hi: disp(
+                free[lo:hi], i[lo:hi], j[lo:hi], qa, qb, *arrays, float(clearance),
+                int(max_depth), int(max_evaluations), self._idx_q_ro, *self._args[:10],
+                other._idx_q_ro, *other._args[:10]), min_rows=16)
+        return free
 
     def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
                      b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
