@@ -171,6 +171,45 @@ def test_settled_channels_rule_is_what_keeps_the_decisions(
     assert not np.array_equal(motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005), ref)
 
 
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5"])
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_motions_between_rows_equal_gathered_motions(monkeypatch: pytest.MonkeyPatch, name: str,
+                                                     backend: str) -> None:
+    """check_motions over node rows (index0, index1) decides as on the gathered rows.
+
+    The Cspace build's edges: the kernels read the end points in place. The UR5's
+    mesh-refined self pairs take the NumPy hand-over for some motions, on their
+    own rows. Both kernels; rows used many times, in any order.
+    """
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    monkeypatch.setenv("SSVPLAN_KERNELS", backend)
+    monkeypatch.setenv("SSVPLAN_THREADS", "3")
+    rng = np.random.default_rng(31)
+    nodes = _configs(arm, 300, 30)
+    nodes[150:] = nodes[:150] + rng.normal(size=(150, arm.nq)) * 0.1  # near pairs too
+    i0 = rng.integers(0, 300, size=2000)
+    i1 = np.where(rng.random(2000) < 0.5, (i0 + 150) % 300, rng.integers(0, 300, size=2000))
+    m = node_margins(bodies, nodes, OBSTACLES, 0.005)
+    from planner.world.motion_bound import motion_bounds
+
+    rho = motion_bounds(arm).axis_distances(nodes)
+    got = check_motions(bodies, nodes, nodes, OBSTACLES, 0.005, margin0=m, margin1=m,
+                        rho0=rho, rho1=rho, index0=i0, index1=i1)
+    ref = check_motions(bodies, nodes[i0], nodes[i1], OBSTACLES, 0.005, margin0=m[i0],
+                        margin1=m[i1], rho0=rho[i0], rho1=rho[i1])
+    assert 0 < ref.sum() < len(ref)
+    assert np.array_equal(got, ref)
+    assert np.array_equal(margin_rates(bodies, nodes, nodes, rho, rho, index0=i0, index1=i1),
+                          margin_rates(bodies, nodes[i0], nodes[i1], rho[i0], rho[i1]))
+    with pytest.raises(GeometryError, match="index0 and index1"):
+        check_motions(bodies, nodes, nodes, OBSTACLES, 0.005, index0=i0)
+    if backend == "numba":
+        with pytest.raises(GeometryError, match="out of range"):
+            bodies.compiled(OBSTACLES).certify(nodes, nodes, m, m, np.zeros((1, m.shape[1])),
+                                               0.005, 10, index0=[0], index1=[300])
+
+
 def test_certificate_is_sound_dense_replay(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every motion the compiled certificate passes is clear at 257 samples along it.
 

@@ -291,16 +291,15 @@ def build_cspace(
     rejected = {"joint_step": int((~small).sum()), "motion": 0}
     src, dst = src[small], dst[small]
     rho = motion_bounds(robot).axis_distances(kept_q)
-    # a chunk of edges at a time: each motion is decided on its own, and the gathered
-    # end-point arrays (margins, axis distances: ~1 kB per edge) stay small and reused
+    # a chunk of edges at a time: each motion is decided on its own; the kernels read
+    # the end points' rows (configurations, margins, axis distances) in place, and the
+    # rates (~0.3 kB per edge) stay small and reused
     free = np.zeros(src.size, dtype=bool)
     for lo in range(0, src.size, EDGE_CHUNK):
-        a, b = src[lo:lo + EDGE_CHUNK], dst[lo:lo + EDGE_CHUNK]
-        q0, q1, m0, m1, r0, r1 = (np.take(x, i, axis=0) for x in (kept_q, kept_m, rho)
-                                  for i in (a, b))  # (take: twice as fast as x[i] here)
         free[lo:lo + EDGE_CHUNK] = check_motions(
-            bodies, q0, q1, obstacles, opts.clearance, margin0=m0, margin1=m1, rho0=r0,
-            rho1=r1, max_depth=opts.max_depth,
+            bodies, kept_q, kept_q, obstacles, opts.clearance, margin0=kept_m, margin1=kept_m,
+            rho0=rho, rho1=rho, max_depth=opts.max_depth, index0=src[lo:lo + EDGE_CHUNK],
+            index1=dst[lo:lo + EDGE_CHUNK],
         )
     rejected["motion"] = int((~free).sum())
     src, dst = src[free], dst[free]

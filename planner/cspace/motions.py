@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.errors import GeometryError
 from planner.world import (
     ArmBodies,
     CapsuleBodies,
@@ -47,6 +48,8 @@ def margin_rates(
     rho1: np.ndarray | None = None,
     *,
     chunk: int = 20000,
+    index0: np.ndarray | None = None,
+    index1: np.ndarray | None = None,
 ) -> np.ndarray:
     """Displacement bounds (E, B + P) [m] of the channels of :func:`node_margins`.
 
@@ -55,13 +58,21 @@ def margin_rates(
     the enclosing capsules from the joint axes at both ends). Self-collision
     pairs: only the joints between the two bodies count
     (:func:`planner.world.bodies.self_pair_masks` explains why).
+
+    With ``index0`` and ``index1`` (E,), motion e runs from row ``index0[e]`` of
+    ``q0`` (and ``rho0``) to row ``index1[e]`` of ``q1`` (and ``rho1``): the
+    motions between a set of nodes, without gathering their rows.
     """
     bodies = as_bodies(bodies)
     pairs = bodies.self_pairs  # (P, 2) body indices
     masks = self_pair_masks(bodies.robot, bodies.capsule_of[pairs])  # (2, nq, P)
     fast = bodies.compiled_rates() if isinstance(bodies, CapsuleBodies) else None
     if fast is not None:  # the same sums, compiled (bit for bit)
+        if index0 is not None or index1 is not None:
+            return fast(q0, q1, rho0, rho1, masks, chunk, index0=index0, index1=index1)
         return fast(q0, q1, rho0, rho1, masks, chunk)
+    if index0 is not None or index1 is not None:
+        q0, q1, rho0, rho1 = _gather(index0, index1, q0, q1, rho0, rho1)
     out = []
     for lo in range(0, q0.shape[0], chunk):
         sl = slice(lo, lo + chunk)
@@ -94,30 +105,74 @@ def check_motions(
     rho0: np.ndarray | None = None,
     rho1: np.ndarray | None = None,
     max_depth: int = 10,
+    index0: np.ndarray | None = None,
+    index1: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Which linear joint motions q0[e] -> q1[e] are free of obstacles and self-collision."""
+    """Which linear joint motions q0[e] -> q1[e] are free of obstacles and self-collision.
+
+    With ``index0`` and ``index1`` (E,), motion e runs from row ``index0[e]`` of
+    ``q0`` (``margin0``, ``rho0``) to row ``index1[e]`` of ``q1`` (``margin1``,
+    ``rho1``): the edges between a set of nodes, decided as if their rows had
+    been gathered, but the compiled kernels read them in place.
+    """
     bodies = as_bodies(bodies)
     q0 = np.atleast_2d(q0)
     q1 = np.atleast_2d(q1)
+    indexed = index0 is not None or index1 is not None
+    fused = bodies.compiled(obstacles) if isinstance(bodies, CapsuleBodies) else None
+    if indexed and fused is None:  # NumPy: gather the rows, then as always
+        q0, q1, margin0, margin1, rho0, rho1 = _gather(index0, index1, q0, q1, margin0,
+                                                       margin1, rho0, rho1)
+        return check_motions(bodies, q0, q1, obstacles, clearance, margin0=margin0,
+                             margin1=margin1, rho0=rho0, rho1=rho1, max_depth=max_depth)
     m0 = node_margins(bodies, q0, obstacles, clearance) if margin0 is None else margin0
     m1 = node_margins(bodies, q1, obstacles, clearance) if margin1 is None else margin1
-    dq = q1 - q0
-
-    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
-
-    rate = margin_rates(bodies, q0, q1, rho0, rho1)
-    fused = bodies.compiled(obstacles) if isinstance(bodies, CapsuleBodies) else None
+    rate = margin_rates(bodies, q0, q1, rho0, rho1, index0=index0, index1=index1)
     if fused is None:
-        return certify_motions(m0, m1, rate, margins, max_depth=max_depth).free
+        return certify_motions(m0, m1, rate, _midpoints(bodies, q0, q1, obstacles, clearance),
+                               max_depth=max_depth).free
     # the same bisection, compiled; motions that sample a self pair closer than where
     # the meshes refine it are decided here, on the refined margins
     below = -np.inf
     if bodies.refined:
         bodies.refine_below = below = max(bodies.refine_below, clearance)  # as node_margins
-    free, _, _, needs = fused.certify(q0, q1, m0, m1, rate, clearance, max_depth, below)
+    free, _, _, needs = fused.certify(q0, q1, m0, m1, rate, clearance, max_depth, below,
+                                      index0, index1)
     if needs.any():
         idx = np.flatnonzero(needs)
-        free[idx] = certify_motions(m0[idx], m1[idx], rate[idx],
-                                    lambda i, s: margins(idx[i], s), max_depth=max_depth).free
+        if indexed:  # those motions' own rows
+            q0, q1, m0, m1 = _gather(np.asarray(index0)[idx], np.asarray(index1)[idx], q0, q1,
+                                     m0, m1)
+        else:
+            q0, q1, m0, m1 = q0[idx], q1[idx], m0[idx], m1[idx]
+        free[idx] = certify_motions(m0, m1, rate[idx],
+                                    _midpoints(bodies, q0, q1, obstacles, clearance),
+                                    max_depth=max_depth).free
     return free
+
+
+def _midpoints(bodies: ArmBodies, q0: np.ndarray, q1: np.ndarray, obstacles: Obstacles,
+               clearance: float) -> object:
+    """The margins at parameters ``s`` of motions ``idx`` (the bisection's samples)."""
+    dq = q1 - q0
+
+    def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)
+
+    return margins
+
+
+def _gather(index0: np.ndarray | None, index1: np.ndarray | None, q0: np.ndarray,
+            q1: np.ndarray, *rows: np.ndarray | None) -> list:
+    """The per-motion rows of node arrays: ``q0``, ``q1``, then each pair (start, end) of ``rows``.
+
+    Raises:
+        GeometryError: Only one of the indices given.
+    """
+    if index0 is None or index1 is None:
+        raise GeometryError("give both index0 and index1, or neither")
+    i0, i1 = np.asarray(index0, dtype=np.int64), np.asarray(index1, dtype=np.int64)
+    out = [q0[i0], q1[i1]]
+    for k, x in enumerate(rows):
+        out.append(None if x is None else x[i0 if k % 2 == 0 else i1])
+    return out

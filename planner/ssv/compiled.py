@@ -909,9 +909,13 @@ def _chain_axis_distances(out: Any, cos: Any, sin: Any, parents: Any, aligned: A
                 out[n, iq, k] = best
 
 
-def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, after: Any,
-                  capsule_of: Any, extra: Any, pairs: Any, masks: Any) -> None:
-    """The loop of :meth:`ChainCapsules.margin_rates` (``out`` ``(E, B + P)``)."""
+def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1: Any,
+                  lever: Any, after: Any, capsule_of: Any, extra: Any, pairs: Any,
+                  masks: Any) -> None:
+    """The loop of :meth:`ChainCapsules.margin_rates` (``out`` ``(E, B + P)``).
+
+    Motion e runs from row ``i0[e]`` of ``q0`` / ``rho0`` to row ``i1[e]`` of ``q1`` / ``rho1``.
+    """
     nq = lever.shape[0]
     nk = lever.shape[1]
     nb = capsule_of.shape[0]
@@ -928,8 +932,10 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, 
                 later[j, n_after[j]] = jp
                 n_after[j] += 1
     for e in range(out.shape[0]):
+        e0 = i0[e]
+        e1 = i1[e]
         for j in range(nq):
-            adq[j] = abs(q1[e, j] - q0[e, j])
+            adq[j] = abs(q1[e1, j] - q0[e0, j])
         # MotionBounds.motion_levers (revolute joints)
         for j in range(nq):
             for k in range(nk):
@@ -937,7 +943,7 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, 
                 for t in range(n_after[j]):
                     jp = later[j, t]
                     x = x + adq[jp] * lever[jp, k]
-                c[j, k] = adq[j] * _min(0.5 * (rho0[e, j, k] + rho1[e, j, k]) + 0.5 * x,
+                c[j, k] = adq[j] * _min(0.5 * (rho0[e0, j, k] + rho1[e1, j, k]) + 0.5 * x,
                                         lever[j, k])
         # ArmBodies.joint_levers: each body its capsule's, plus the refined parts' |dq| r
         for j in range(nq):
@@ -984,10 +990,10 @@ def _grow(x: Any, n: int) -> Any:
 
 
 def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any, q0: Any,
-                   dq: Any, idx_q: Any, clearance: float, max_depth: int, parents: Any,
-                   aligned: Any, place_r: Any, place_p: Any, base_r: Any, base_p: Any,
-                   cap_joint: Any, cap_a: Any, cap_b: Any, radii: Any, spheres: Any,
-                   capsules: Any, rects: Any, pairs: Any, pair: bool, q0b: Any, dqb: Any,
+                   q1: Any, i0: Any, i1: Any, idx_q: Any, clearance: float, max_depth: int,
+                   parents: Any, aligned: Any, place_r: Any, place_p: Any, base_r: Any,
+                   base_p: Any, cap_joint: Any, cap_a: Any, cap_b: Any, radii: Any, spheres: Any,
+                   capsules: Any, rects: Any, pairs: Any, pair: bool, q0b: Any, q1b: Any,
                    idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
                    place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
                    cap_a_b: Any, cap_b_b: Any, radii_b: Any, refine_below: float,
@@ -1004,6 +1010,9 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     (an arm whose self pairs are refined on its meshes there) is given up and
     marked in ``needs``: its margins need the mesh refinement, in NumPy.
 
+    Motion e runs from row ``i0[e]`` (of ``q0``, ``m0`` and ``q0b``) to row
+    ``i1[e]`` (of ``q1``, ``m1`` and ``q1b``); its rates are row e of ``rate``.
+
     **Settled channels are not measured.** On an interval of width ``w`` whose
     end margins of channel c are both at least ``w rate_c`` (plus
     ``settle_tol``), c passes every check of every sub-interval whatever its
@@ -1018,7 +1027,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     midpoints the capsules'). ``settle_scale`` is 1; tests raise it to 0 to
     show the comparison catches a rule that skips too much.
     """
-    ne, nc = m0.shape
+    ne = free.shape[0]
+    nc = m0.shape[1]
     nj = idx_q.shape[0]
     nq = q0.shape[1]
     nk = cap_joint.shape[0]
@@ -1050,8 +1060,10 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     b2 = np.empty((64, nc))
     total = 0
     for e in range(ne):
-        bad0 = _row_min(m0[e]) < 0
-        bad1 = _row_min(m1[e]) < 0
+        e0 = i0[e]
+        e1 = i1[e]
+        bad0 = _row_min(m0[e0]) < 0
+        bad1 = _row_min(m1[e1]) < 0
         free[e] = not (bad0 or bad1)
         hit[e] = 0.0 if bad0 else (1.0 if bad1 else math.nan)
         if bad0 or bad1:
@@ -1059,8 +1071,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
         n = 1
         lo[0] = 0.0
         hi[0] = 1.0
-        a[0] = m0[e]
-        b[0] = m1[e]
+        a[0] = m0[e0]
+        b[0] = m1[e1]
         depth = 0
         while n:
             # drop the certified intervals
@@ -1106,13 +1118,13 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                     if sk:
                         low[c] = m - half * r
                 for t in range(nq):
-                    q[t] = q0[e, t] + mid * dq[e, t]
+                    q[t] = q0[e0, t] + mid * (q1[e1, t] - q0[e0, t])
                 for j in range(1, nj):
                     cs[j] = math.cos(q[idx_q[j]])
                     sn[j] = math.sin(q[idx_q[j]])
                 if pair:
                     for t in range(qb.shape[0]):
-                        qb[t] = q0b[e, t] + mid * dqb[e, t]
+                        qb[t] = q0b[e0, t] + mid * (q1b[e1, t] - q0b[e0, t])
                     for j in range(1, njb):
                         cs_b[j] = math.cos(qb[idx_qb[j]])
                         sn_b[j] = math.sin(qb[idx_qb[j]])
@@ -1345,14 +1357,14 @@ _AXIS_SIG = types.void(
     types.Array(types.float64, 3, "C"),
 )
 _RATES_SIG = types.void(
-    types.Array(types.float64, 2, "C"), _F2, _F2, _F3, _F3, _F2,
+    types.Array(types.float64, 2, "C"), _F2, _F2, _F3, _F3, _I1, _I1, _F2,
     types.Array(types.boolean, 2, "C", readonly=True), _I1, _F2, _I2, _F3,
 )
 _GEO_SIG = (_I1, _I1, _F3, _F2, _F2, _F1, _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2)
 _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
-    types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, types.float64, types.int64,
-    *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10], types.float64,
+    types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, _I1, _I1, types.float64,
+    types.int64, *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10], types.float64,
     types.Array(types.boolean, 1, "C"), types.float64, types.float64,
 )
 
@@ -1361,6 +1373,33 @@ _CELLS_SIG = types.void(
     types.Array(types.boolean, 1, "C"), _I1, _I1, _F2, _F2, _F3, _F2, _F2, types.float64,
     types.int64, types.int64, _I1, *_GEO_SIG[:10], _I1, *_GEO_SIG[:10],
 )
+
+
+def _motion_rows(where: str, q0: np.ndarray, q1: np.ndarray, index0: ArrayLike | None,
+                 index1: ArrayLike | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each motion's start and end rows: ``index0`` / ``index1``, or one motion per row.
+
+    Raises:
+        GeometryError: Indices out of range, of different lengths, or only one given;
+            or (no indices) ``q0`` and ``q1`` of different lengths.
+    """
+    from planner.errors import GeometryError
+
+    if index0 is None and index1 is None:
+        if len(q0) != len(q1):
+            raise GeometryError(f"ChainCapsules.{where}: q0 has {len(q0)} rows, q1 {len(q1)}")
+        rows = np.arange(len(q0), dtype=np.int64)
+        return rows, rows
+    if index0 is None or index1 is None:
+        raise GeometryError(f"ChainCapsules.{where}: give both index0 and index1, or neither")
+    i0 = np.ascontiguousarray(np.reshape(index0, -1), dtype=np.int64)
+    i1 = np.ascontiguousarray(np.reshape(index1, -1), dtype=np.int64)
+    if (len(i0) != len(i1)
+            or (len(i0) and (i0.min() < 0 or i0.max() >= len(q0) or i1.min() < 0
+                             or i1.max() >= len(q1)))):
+        raise GeometryError(f"ChainCapsules.{where}: motion rows out of range or of different "
+                            "lengths")
+    return i0, i1
 
 
 def _expect(where: str, what: str, arr: np.ndarray, shape: tuple[int, ...]) -> None:
@@ -1487,13 +1526,15 @@ class ChainCapsules:
     def margin_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray,
                      rho1: np.ndarray, lever: np.ndarray, after: np.ndarray,
                      capsule_of: np.ndarray, extra: np.ndarray, pairs: np.ndarray,
-                     masks: np.ndarray) -> np.ndarray:
+                     masks: np.ndarray, index0: np.ndarray | None = None,
+                     index1: np.ndarray | None = None) -> np.ndarray:
         """:func:`planner.cspace.motions.margin_rates` compiled (revolute joints), bit for bit.
 
         Args:
-            q0: Start configurations ``(E, nq)`` [rad].
-            q1: End configurations ``(E, nq)`` [rad].
-            rho0: Distances from the joint axes at ``q0`` ``(E, nq, K)`` [m].
+            q0: Start configurations ``(E, nq)`` [rad] (with ``index0``: ``(N0, nq)``,
+                the rows the motions start from).
+            q1: End configurations ``(E, nq)`` [rad] (with ``index1``: ``(N1, nq)``).
+            rho0: Distances from the joint axes at ``q0`` ``(E, nq, K)`` [m] (rows as ``q0``).
             rho1: The same at ``q1`` [m].
             lever: Configuration-free lever arms ``(nq, K)`` [m].
             after: ``after[j, j']``: joint j' lies between joint j and the tip ``(nq, nq)``.
@@ -1501,20 +1542,25 @@ class ChainCapsules:
             extra: Per joint and body, the refined parts' radius lever ``(nq, B)`` [m].
             pairs: Self pairs of bodies ``(P, 2)``.
             masks: Joints acting on each pair's first and second body ``(2, nq, P)``.
+            index0: Motion e starts at row ``index0[e]`` of ``q0`` and ``rho0``
+                (None: row e); no gathered copies.
+            index1: Motion e ends at row ``index1[e]`` of ``q1`` and ``rho1``.
 
         Returns:
             Displacement bounds ``(E, B + P)`` [m].
         """
         arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (q0, q1, rho0, rho1, lever)]
+        i0, i1 = _motion_rows("margin_rates", arrays[0], arrays[1], index0, index1)
         arrays += [np.ascontiguousarray(after, dtype=bool),
                    np.ascontiguousarray(capsule_of, dtype=np.int64),
                    np.ascontiguousarray(extra, dtype=np.float64),
                    np.ascontiguousarray(np.reshape(pairs, (-1, 2)), dtype=np.int64),
                    np.ascontiguousarray(masks, dtype=np.float64)]
-        e, nq, k = arrays[0].shape[0], self.nq, self.n_capsules
+        n0, n1, nq, k = arrays[0].shape[0], arrays[1].shape[0], self.nq, self.n_capsules
         nb, npairs = len(arrays[6]), len(arrays[8])
-        for what, arr, shape in (("q0", arrays[0], (e, nq)), ("q1", arrays[1], (e, nq)),
-                                 ("rho0", arrays[2], (e, nq, k)), ("rho1", arrays[3], (e, nq, k)),
+        for what, arr, shape in (("q0", arrays[0], (n0, nq)), ("q1", arrays[1], (n1, nq)),
+                                 ("rho0", arrays[2], (n0, nq, k)),
+                                 ("rho1", arrays[3], (n1, nq, k)),
                                  ("lever", arrays[4], (nq, k)), ("after", arrays[5], (nq, nq)),
                                  ("extra", arrays[7], (nq, nb)),
                                  ("masks", arrays[9], (2, nq, npairs))):
@@ -1525,11 +1571,11 @@ class ChainCapsules:
 
             raise GeometryError("ChainCapsules.margin_rates: capsule_of or pairs has an "
                                 "index out of range")
-        out = np.empty((arrays[0].shape[0], len(arrays[6]) + len(arrays[8])))
+        out = np.empty((len(i0), len(arrays[6]) + len(arrays[8])))
         if len(out):
             disp = _loop(_margin_rates, _RATES_SIG)
             for_row_chunks(len(out), lambda lo, hi: disp(
-                out[lo:hi], *(x[lo:hi] for x in arrays[:4]), *arrays[4:]))
+                out[lo:hi], *arrays[:4], i0[lo:hi], i1[lo:hi], *arrays[4:]))
         return out
 
     def axis_distances(self, q: np.ndarray, moves: np.ndarray) -> np.ndarray:
@@ -1571,7 +1617,8 @@ class ChainCapsules:
 
     def certify(self, q0: np.ndarray, q1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
                 rate: np.ndarray, clearance: float, max_depth: int,
-                refine_below: float = -math.inf) -> tuple:
+                refine_below: float = -math.inf, index0: np.ndarray | None = None,
+                index1: np.ndarray | None = None) -> tuple:
         """Certify motions ``q0 -> q1``: :func:`planner.world.motion.certify_motions` compiled.
 
         The same bisection and decisions; the margins at the midpoints are
@@ -1593,6 +1640,9 @@ class ChainCapsules:
             max_depth: Bisection depth limit.
 
             refine_below: See above [m]; -inf: nothing is refined.
+            index0: Motion e starts at row ``index0[e]`` of ``q0`` and ``margin0``
+                (None: row e); no gathered copies.
+            index1: Motion e ends at row ``index1[e]`` of ``q1`` and ``margin1``.
 
         Returns:
             ``free`` ``(E,)``, ``hit_s`` ``(E,)``, the number of midpoint samples
@@ -1600,15 +1650,17 @@ class ChainCapsules:
             ``free`` and ``hit_s`` mean nothing there).
         """
         q0 = np.ascontiguousarray(np.atleast_2d(q0), dtype=np.float64)
-        e = q0.shape[0]
-        q1 = np.asarray(q1, dtype=np.float64)
-        _expect("certify", "q0", q0, (e, self.nq))
-        _expect("certify", "q1", q1, (e, self.nq))
-        dq = np.ascontiguousarray(q1 - q0)
+        q1 = np.ascontiguousarray(np.atleast_2d(q1), dtype=np.float64)
+        _expect("certify", "q0", q0, (q0.shape[0], self.nq))
+        _expect("certify", "q1", q1, (q1.shape[0], self.nq))
+        i0, i1 = _motion_rows("certify", q0, q1, index0, index1)
+        e = len(i0)
         arrays = [np.ascontiguousarray(x, dtype=np.float64)
-                  for x in (margin0, margin1, rate, q0, dq)]
-        for what, arr in zip(("margin0", "margin1", "rate"), arrays[:3], strict=True):
-            _expect("certify", what, arr, (e, self.n_capsules + self.n_pairs))
+                  for x in (margin0, margin1, rate, q0, q1)]
+        nc = self.n_capsules + self.n_pairs
+        for what, arr, rows in (("margin0", arrays[0], len(q0)), ("margin1", arrays[1], len(q1)),
+                                ("rate", arrays[2], e)):
+            _expect("certify", what, arr, (rows, nc))
         free = np.ones(e, dtype=bool)
         hit = np.full(e, np.nan)
         needs = np.zeros(e, dtype=bool)
@@ -1617,10 +1669,10 @@ class ChainCapsules:
             disp = _loop(_certify_chain, _CERTIFY_SIG)
 
             def chunk(lo: int, hi: int) -> None:
-                part = [x[lo:hi] for x in arrays]
                 samples = np.zeros(1, dtype=np.int64)
-                disp(free[lo:hi], hit[lo:hi], samples, *part, self._idx_q_ro,
-                     float(clearance), int(max_depth), *self._args, False, part[3], part[4],
+                disp(free[lo:hi], hit[lo:hi], samples, arrays[0], arrays[1], arrays[2][lo:hi],
+                     arrays[3], arrays[4], i0[lo:hi], i1[lo:hi], self._idx_q_ro,
+                     float(clearance), int(max_depth), *self._args, False, arrays[3], arrays[4],
                      self._idx_q_ro, *self._args[:10], float(refine_below), needs[lo:hi],
                      *self._settle)
                 counts.append(int(samples[0]))
@@ -1711,19 +1763,21 @@ class ChainCapsules:
                                  ("b0", b0, (e, other.nq)), ("b1", b1, (e, other.nq))):
             _expect("certify_pair", what, arr, shape)
         arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (
-            margin0, margin1, rate, a0, a1 - a0, b0, b1 - b0)]
+            margin0, margin1, rate, a0, a1, b0, b1)]
         for what, arr in zip(("margin0", "margin1", "rate"), arrays[:3], strict=True):
             _expect("certify_pair", what, arr, (e, self.n_capsules * other.n_capsules))
         free = np.ones(e, dtype=bool)
         if e:
             disp = _loop(_certify_chain, _CERTIFY_SIG)
+            rows = np.arange(e, dtype=np.int64)
 
             def chunk(lo: int, hi: int) -> None:
                 part = [x[lo:hi] for x in arrays]
                 disp(free[lo:hi], np.full(hi - lo, np.nan), np.zeros(1, dtype=np.int64),
-                     *part[:5], self._idx_q_ro, float(clearance), int(max_depth), *self._args,
-                     True, part[5], part[6], other._idx_q_ro, *other._args[:10], -math.inf,
-                     np.zeros(hi - lo, dtype=bool), *self._settle)
+                     *part[:5], rows[:hi - lo], rows[:hi - lo], self._idx_q_ro, float(clearance),
+                     int(max_depth), *self._args, True, part[5], part[6], other._idx_q_ro,
+                     *other._args[:10], -math.inf, np.zeros(hi - lo, dtype=bool),
+                     *self._settle)
 
             for_row_chunks(e, chunk)
         return free

@@ -243,7 +243,9 @@ class CapsuleBodies(ArmBodies):
     def compiled_rates(self) -> object | None:
         """``margin_rates`` compiled for this arm (``(q0, q1, rho0, rho1, masks) -> rates``).
 
-        ``pairs=`` (keyword) takes other body pairs than the self pairs (with their masks).
+        ``pairs=`` (keyword) takes other body pairs than the self pairs (with their masks);
+        ``index0=`` and ``index1=`` make motion e run from row ``index0[e]`` of ``q0``
+        (and ``rho0``) to row ``index1[e]`` of ``q1`` (see ``ChainCapsules.margin_rates``).
 
         None where the kernels are NumPy or the chain is not all coordinate-axis
         revolute joints (see :func:`planner.cspace.motions.margin_rates`).
@@ -258,8 +260,15 @@ class CapsuleBodies(ArmBodies):
 
         def rates(q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None,
                   rho1: np.ndarray | None, masks: np.ndarray,
-                  chunk: int = 20000, pairs: np.ndarray | None = None) -> np.ndarray:
+                  chunk: int = 20000, pairs: np.ndarray | None = None,
+                  index0: np.ndarray | None = None,
+                  index1: np.ndarray | None = None) -> np.ndarray:
             pairs = self.self_pairs if pairs is None else pairs
+            if index0 is not None or index1 is not None:  # motions between rows: no chunks
+                r0 = bounds.axis_distances(q0) if rho0 is None else rho0
+                r1 = bounds.axis_distances(q1) if rho1 is None else rho1
+                return fast.margin_rates(q0, q1, r0, r1, bounds.lever_arms, bounds._after,
+                                         self.capsule_of, extra, pairs, masks, index0, index1)
             out = []
             for lo in range(0, len(q0), chunk):  # the axis distances a chunk at a time
                 sl = slice(lo, lo + chunk)
