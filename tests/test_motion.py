@@ -139,3 +139,88 @@ def test_manipulability_of_an_arm_with_fewer_than_six_joints():
     jac = robot.jacobian(q)
     assert robot.jacobian_det(q) == pytest.approx(np.sqrt(np.linalg.det(jac.T @ jac)), rel=1e-12)
     assert robot.jacobian_det(q) > 1e-3
+
+
+# -- leave-outs that keep every decision ------------------------------------------------------
+def _ur5_motions(n: int = 600, seed: int = 7):
+    arm = load_robot("ur5", base=pose_from_xyz_rpy([0.1, 0.2, 0.3], [math.pi, 0.2, 0.1]))
+    rng = np.random.default_rng(seed)
+    q0 = rng.uniform(arm.lower, arm.upper, size=(n, arm.nq))
+    step = rng.choice([0.01, 0.05, 0.2, 0.8], size=(n, 1))
+    return arm, q0, q0 + rng.normal(size=q0.shape) * step
+
+
+OBS = Obstacles([Sphere([0.3, 0.2, 0.4], 0.05), Capsule([0.0, 0.0, 0.5], [0.3, 0.2, 0.6], 0.05)])
+
+
+def test_floors_keep_every_decision_and_save_refinements(monkeypatch):
+    """certify_motions with floors: the same decisions, first hits and samples, fewer meshes.
+
+    The mesh-refined UR5 self pairs keep their capsule (or hull) margin where it
+    clears its floor. The negative control: stand-ins just under the floors (still
+    lower bounds of the margins) change the outcome, so the floor is what keeps
+    the decisions.
+    """
+    from planner.world import arm_bodies, certify_motions
+    from planner.world import self_pairs as sp
+
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    arm, q0, q1 = _ur5_motions()
+    bodies = arm_bodies(arm, "capsules")
+    c = 0.005
+    m0, m1 = node_margins(bodies, q0, OBS, c), node_margins(bodies, q1, OBS, c)
+    rate = margin_rates(bodies, q0, q1)
+    dq = q1 - q0
+    meshes = []
+    real = sp.LinkMeshes.mesh_distance
+    monkeypatch.setattr(sp.LinkMeshes, "mesh_distance",
+                        lambda self, *a: meshes.append(1) or real(self, *a))
+
+    def exact(i, s):
+        return node_margins(bodies, q0[i] + s[:, None] * dq[i], OBS, c)
+
+    def floored(i, s, floor):
+        return node_margins(bodies, q0[i] + s[:, None] * dq[i], OBS, c, floor=floor)
+
+    ref = certify_motions(m0, m1, rate, exact)
+    n_exact = len(meshes)
+    got = certify_motions(m0, m1, rate, floored, floors=True)
+    n_floored = len(meshes) - n_exact
+    assert 0 < ref.free.sum() < len(ref.free)
+    assert np.array_equal(got.free, ref.free)
+    assert np.array_equal(got.hit_s, ref.hit_s, equal_nan=True)
+    assert got.samples == ref.samples
+    assert 0 < n_floored < n_exact  # refinements left out, some still needed
+
+    def under(i, s, floor):  # a lower bound, but under the floor where the margin clears it
+        m = exact(i, s)
+        return np.where(m >= floor, 0.5 * floor, m)
+
+    bad = certify_motions(m0, m1, rate, under, floors=True)
+    assert not (np.array_equal(bad.free, ref.free) and bad.samples == ref.samples)
+
+
+def test_removal_only_margins_are_exact_where_kept(monkeypatch):
+    """node_margins(removal_only=True): kept rows exact, removed rows still removed, cheaper."""
+    from planner.world import arm_bodies
+    from planner.world import self_pairs as sp
+
+    arm, q, _ = _ur5_motions(800, 9)
+    bodies = arm_bodies(arm, "capsules")
+    meshes = []
+    real = sp.LinkMeshes.mesh_distance
+    monkeypatch.setattr(sp.LinkMeshes, "mesh_distance",
+                        lambda self, *a: meshes.append(1) or real(self, *a))
+    for backend in ("numba", "numpy"):
+        monkeypatch.setenv("SSVPLAN_KERNELS", backend)
+        meshes.clear()
+        ref = node_margins(bodies, q, OBS, 0.005)
+        n_ref = len(meshes)
+        got = node_margins(bodies, q, OBS, 0.005, removal_only=True)
+        n_got = len(meshes) - n_ref
+        removed = ref.min(axis=1) < 0
+        assert 0 < removed.sum() < len(q)
+        assert np.array_equal(got.min(axis=1) < 0, removed)
+        assert np.array_equal(got[~removed], ref[~removed])
+        assert np.all(got <= ref)  # removed rows: lower bounds
+        assert n_got < n_ref

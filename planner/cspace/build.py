@@ -254,7 +254,8 @@ def build_cspace(
     q_solved = qs[solved]
     # the start node's configuration is the start configuration itself when they coincide
     bodies = arm_bodies(robot, opts.collision)
-    margins = node_margins(bodies, q_solved, obstacles, opts.clearance)
+    # (the rows removed below need no exact margins: only the kept ones are used)
+    margins = node_margins(bodies, q_solved, obstacles, opts.clearance, removal_only=True)
     k = len(bodies)
     bad_obs = margins[:, :k].min(axis=1, initial=np.inf) < 0
     bad_self = ~bad_obs & (margins[:, k:].min(axis=1, initial=np.inf) < 0)

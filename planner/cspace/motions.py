@@ -25,18 +25,32 @@ __all__ = ["check_motions", "margin_rates", "node_margins"]
 
 
 def node_margins(
-    bodies: ArmBodies | Robot, q: np.ndarray, obstacles: Obstacles, clearance: float
+    bodies: ArmBodies | Robot, q: np.ndarray, obstacles: Obstacles, clearance: float, *,
+    removal_only: bool = False, floor: np.ndarray | None = None,
 ) -> np.ndarray:
     """Margins of N configurations: (N, B + P) [m].
 
     Columns: each body against all obstacles (B), then each self-collision
     pair (P), minus the clearance. A :class:`robots.Robot` means its capsules.
+
+    With ``removal_only``, a row with a negative margin (a configuration to
+    remove) is right only in having one: its other margins may be lower bounds
+    (the mesh refinement of its self pairs stops there). Every other row is
+    exact. A Cspace build keeps only the rows without one.
+
+    With ``floor`` (N, B + P) [m], a mesh-refined self pair whose margin on the
+    capsules (or hulls) is at least its floor keeps that lower bound: the
+    floors of :func:`planner.world.certify_motions`.
     """
     bodies = as_bodies(bodies)
     if getattr(bodies, "refine_below", clearance) < clearance:
         # mesh-refined self pairs must be exact up to the clearance, where the decision
         # is made; the threshold only grows (more exactness), so sharing it is safe
         bodies.refine_below = clearance
+    if removal_only:
+        return bodies.all_distances(q, obstacles, settle_below=clearance) - clearance
+    if floor is not None:
+        return bodies.all_distances(q, obstacles, exact_below=floor + clearance) - clearance
     return bodies.all_distances(q, obstacles) - clearance
 
 
@@ -145,16 +159,26 @@ def check_motions(
                                      m0, m1)
         else:
             q0, q1, m0, m1 = q0[idx], q1[idx], m0[idx], m1[idx]
+        # (floors: a self pair whose capsule margin clears its floor is not refined)
         free[idx] = certify_motions(m0, m1, rate[idx],
-                                    _midpoints(bodies, q0, q1, obstacles, clearance),
-                                    max_depth=max_depth).free
+                                    _midpoints(bodies, q0, q1, obstacles, clearance, True),
+                                    max_depth=max_depth, floors=True).free
     return free
 
 
 def _midpoints(bodies: ArmBodies, q0: np.ndarray, q1: np.ndarray, obstacles: Obstacles,
-               clearance: float) -> object:
-    """The margins at parameters ``s`` of motions ``idx`` (the bisection's samples)."""
+               clearance: float, floors: bool = False) -> object:
+    """The margins at parameters ``s`` of motions ``idx`` (the bisection's samples).
+
+    With ``floors``, ``margins(idx, s, floor)`` (see :func:`certify_motions`).
+    """
     dq = q1 - q0
+    if floors:
+        def at(idx: np.ndarray, s: np.ndarray, floor: np.ndarray) -> np.ndarray:
+            return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance,
+                                floor=floor)
+
+        return at
 
     def margins(idx: np.ndarray, s: np.ndarray) -> np.ndarray:
         return node_margins(bodies, q0[idx] + s[:, None] * dq[idx], obstacles, clearance)

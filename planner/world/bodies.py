@@ -128,8 +128,15 @@ class ArmBodies(ABC):
         """
         return self.joint_levers(q0, q1, rho0, rho1).sum(axis=1)
 
-    def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
-        """Obstacle distances (N, B) then self-pair distances (N, P) [m]."""
+    def all_distances(self, q: np.ndarray, obstacles: Obstacles, *,
+                      settle_below: float | None = None,
+                      exact_below: np.ndarray | None = None) -> np.ndarray:
+        """Obstacle distances (N, B) then self-pair distances (N, P) [m].
+
+        ``settle_below`` [m] and ``exact_below`` [m]: leave-outs the exact
+        values allow (see :meth:`CapsuleBodies.all_distances`); every value is
+        exact here.
+        """
         q = np.atleast_2d(q)
         return np.concatenate([self.obstacle_distances(q, obstacles), self.self_distances(q)],
                               axis=1)
@@ -211,24 +218,51 @@ class CapsuleBodies(ArmBodies):
             return fused.place(q), self.robot.capsule_radii
         return self.robot.capsules_in_world(np.atleast_2d(q))
 
-    def all_distances(self, q: np.ndarray, obstacles: Obstacles) -> np.ndarray:
+    def all_distances(self, q: np.ndarray, obstacles: Obstacles, *,
+                      settle_below: float | None = None,
+                      exact_below: np.ndarray | None = None) -> np.ndarray:
         """Obstacle then self-pair distances from one placement, (N, B + P) [m].
 
         With the compiled kernels (:func:`planner.ssv.kernel_backend`) and a chain
         of coordinate-axis revolute joints, the placement and the capsule
         distances run in one compiled loop (:class:`planner.ssv.compiled.ChainCapsules`),
         bit for bit the same values; the mesh refinement follows either way.
+
+        Args:
+            q: Configurations (N, nq) [rad].
+            obstacles: The obstacles.
+            settle_below: For rows with a distance below this [m] (a configuration
+                that will be thrown away), only that fact is kept: such a row's
+                self pairs are refined no further once one of them is below it,
+                and not at all when an obstacle distance is. Every other row is
+                exact, as without it.
+            exact_below: (N, B + P) [m]: a self pair at or above its entry may
+                keep a lower bound of its distance (the capsules', or the hulls')
+                that is at least that entry, in place of the refined distance
+                (:func:`planner.world.certify_motions`' floors).
         """
         q = np.atleast_2d(q)
         fused = self.compiled(obstacles)
+        k = len(self)
+        limit = None if exact_below is None else np.asarray(exact_below, dtype=float)[:, k:]
         if fused is not None:
             d = fused.distances(q)
             if self._meshes is not None:
-                self._refine(q, d[:, len(self):])
+                self._refine(q, d[:, k:], *self._settled(d[:, :k], settle_below), limit)
             return d
         seg, radii = self.place(q)
-        return np.concatenate([obstacles.distances(seg, radii),
-                               self._self_distances(q, seg, radii)], axis=1)
+        d_obs = obstacles.distances(seg, radii)
+        d_self = pair_distances(seg, radii, seg, radii, self.self_pairs)
+        if self._meshes is not None:
+            self._refine(q, d_self, *self._settled(d_obs, settle_below), limit)
+        return np.concatenate([d_obs, d_self], axis=1)
+
+    @staticmethod
+    def _settled(d_obs: np.ndarray, settle_below: float | None) -> tuple:
+        """``_refine``'s rows to leave (an obstacle below ``settle_below``) and its stop value."""
+        if settle_below is None:
+            return None, None
+        return d_obs.min(axis=1, initial=np.inf) < settle_below, float(settle_below)
 
     def body_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None = None,
                    rho1: np.ndarray | None = None) -> np.ndarray:
@@ -335,27 +369,48 @@ class CapsuleBodies(ArmBodies):
             self._refine(q, d)
         return d
 
-    def _refine(self, q: np.ndarray, d: np.ndarray) -> None:
-        """Refine the capsule self-pair distances ``d`` (N, P) on the meshes, in place."""
+    def _refine(self, q: np.ndarray, d: np.ndarray, skip: np.ndarray | None = None,
+                stop_below: float | None = None, limit: np.ndarray | None = None) -> None:
+        """Refine the capsule self-pair distances ``d`` (N, P) on the meshes, in place.
+
+        Rows marked in ``skip`` are left as they are; with ``stop_below`` [m], a
+        row's link pairs are refined closest first and no further once a refined
+        value is below it; with ``limit`` (N, P) [m], a pair is refined only
+        while below its entry (see :meth:`all_distances`).
+        """
         below = self.refine_below
-        rows = np.flatnonzero((d < below).any(axis=1))
+        upto = np.full(d.shape, below) if limit is None else np.minimum(below, limit)
+        need = (d < upto).any(axis=1)
+        if skip is not None:
+            need &= ~skip
+        rows = np.flatnonzero(need)
         if not rows.size:
             return
         meshes, pairs, links, hulls = self._meshes, self.self_pairs, self._links, self._hulls
         rot, pos = self.robot.chain.joint_poses(q[rows])
         for r, n in enumerate(rows):
             row = d[n]
-            cols = np.flatnonzero(row < below)
+            cols = np.flatnonzero(row < upto[n])
             for p in cols[hulls[cols]]:
                 i, k = pairs[p]
                 row[p] = max(row[p], meshes.hull_distance(rot[r], pos[r], i, k))
-            cols = cols[row[cols] < below]
+            cols = cols[row[cols] < upto[n, cols]]
+            if stop_below is not None:  # the likeliest contact first
+                cols = cols[np.argsort(row[cols], kind="stable")]
+            # a link pair is measured exactly up to the largest limit of its channels here
+            # (below: the refinement's threshold; with limits, a lower bound past them does)
+            reach: dict[tuple[int, int], float] = {}
+            for p in cols:
+                key = (int(links[p, 0]), int(links[p, 1]))
+                reach[key] = max(reach.get(key, -np.inf), float(upto[n, p]))
             done: dict[tuple[int, int], float] = {}
             for p in cols:
                 key = (int(links[p, 0]), int(links[p, 1]))
                 if key not in done:
-                    done[key] = meshes.mesh_distance(rot[r], pos[r], *key, below)
+                    done[key] = meshes.mesh_distance(rot[r], pos[r], *key, reach[key])
                 row[p] = max(row[p], done[key])
+                if stop_below is not None and row[p] < stop_below:
+                    break  # in contact: the row is thrown away, the rest does not matter
 
     def coal_objects(self, q: np.ndarray) -> list[list[Placed]]:
         """The capsules as coal objects, one row per configuration."""

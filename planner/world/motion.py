@@ -57,6 +57,11 @@ class MotionCheck:
     samples: int
 
 
+#: Slack [m] of :func:`certify_motions`' floors: 1 nm, far above the rounding of
+#: distances of metres and far below any clearance.
+FLOOR_TOL = 1e-9
+
+
 def certify_motions(
     margin0: np.ndarray,
     margin1: np.ndarray,
@@ -64,6 +69,7 @@ def certify_motions(
     margins: MarginFn,
     *,
     max_depth: int = 10,
+    floors: bool = False,
 ) -> MotionCheck:
     """Certify E motions at once.
 
@@ -74,6 +80,15 @@ def certify_motions(
             shape (E, C) [m].
         margins: Evaluates margins at intermediate parameters.
         max_depth: Bisection depth limit.
+        floors: Call ``margins(idx, s, floor)`` instead, with ``floor`` (n, C)
+            [m]: a channel may be given any lower bound of its margin that is
+            at least its floor, in place of the margin, and the decisions, first
+            hits and sample counts stay the same. (The floor is a quarter of the
+            sampled interval's width times the channel's rate, plus
+            :data:`FLOOR_TOL`: such a value passes every check below it, and so
+            does the margin, which is larger; both are positive.) An expensive
+            refinement of a channel can so be left out where its cheap lower
+            bound already clears the floor.
 
     Returns:
         Which motions are free, and where the others collide.
@@ -107,7 +122,10 @@ def certify_motions(
             break
         depth += 1
         mid = 0.5 * (s0 + s1)
-        mm = margins(idx, mid)
+        if floors:
+            mm = margins(idx, mid, (0.25 * (s1 - s0))[:, None] * rate[idx] + FLOOR_TOL)
+        else:
+            mm = margins(idx, mid)
         samples += idx.size
         bad = mm.min(axis=1, initial=np.inf) < 0
         if np.any(bad):
