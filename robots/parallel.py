@@ -53,6 +53,8 @@ _POSITIVE = re.compile(r"[0-9]+")
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
 _pool_key: tuple[int, int] = (0, 0)
+#: thread_count's answers per setting: (SSVPLAN_THREADS, OMP_NUM_THREADS) -> threads.
+_COUNTS: dict[tuple[str | None, str | None], int] = {}
 
 
 def _reset_after_fork() -> None:
@@ -60,6 +62,7 @@ def _reset_after_fork() -> None:
     global _lock, _pool, _pool_key
     _lock = threading.Lock()
     _pool, _pool_key = None, (0, 0)
+    _COUNTS.clear()  # (a child may be given other processors)
 
 
 if hasattr(os, "register_at_fork"):
@@ -72,22 +75,33 @@ def thread_count() -> int:
     Raises:
         RobotError: If ``SSVPLAN_THREADS`` is set but not a positive integer.
     """
-    raw = os.environ.get(THREADS_ENV, "").strip()
+    environ = os.environ
+    key = (environ.get(THREADS_ENV), environ.get("OMP_NUM_THREADS"))
+    hit = _COUNTS.get(key)  # (every compiled call asks: the setting's answer, kept)
+    if hit is not None:
+        return hit
+    raw = (key[0] or "").strip()
     if raw:
         if not _POSITIVE.fullmatch(raw) or int(raw) < 1:
             from robots.errors import RobotError
 
             raise RobotError(f"{THREADS_ENV} must be a positive integer (1: no threads), "
                              f"got {raw!r}")
-        return int(raw)
-    omp = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
-    if _POSITIVE.fullmatch(omp) and int(omp) > 0:  # anything else is OpenMP's business
-        return min(MAX_THREADS, int(omp))
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # not on Linux
-        usable = os.cpu_count() or 1
-    return max(1, min(MAX_THREADS, usable))
+        count = int(raw)
+    else:
+        omp = (key[1] or "").split(",")[0].strip()
+        if _POSITIVE.fullmatch(omp) and int(omp) > 0:  # anything else is OpenMP's business
+            count = min(MAX_THREADS, int(omp))
+        else:
+            try:  # (the processors when first asked: a later change of affinity is not seen)
+                usable = len(os.sched_getaffinity(0))
+            except (AttributeError, OSError):  # not on Linux
+                usable = os.cpu_count() or 1
+            count = max(1, min(MAX_THREADS, usable))
+    if len(_COUNTS) > 64:
+        _COUNTS.clear()
+    _COUNTS[key] = count
+    return count
 
 
 @contextlib.contextmanager

@@ -51,6 +51,8 @@ from planner.ssv.pairs import (
     sqdist_segment_segment,
 )
 from planner.ssv.validation import FloatArray
+from robots.errors import RobotError
+from robots.parallel import thread_count
 
 __all__ = [
     "KERNELS_ENV",
@@ -227,9 +229,6 @@ def kernel_backend() -> str:
     else:
         backend = "numba"
     if backend == "numba":
-        from robots.errors import RobotError
-        from robots.parallel import thread_count
-
         try:
             thread_count()
         except RobotError as exc:  # the planner's own error family, the same message
