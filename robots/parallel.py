@@ -14,7 +14,8 @@ has work.
 calling thread. Unset, the convention of OpenMP programs holds: a positive
 ``OMP_NUM_THREADS`` (Ray sets it to a task's CPUs, so the workers of a sweep,
 which already share the machine, take one thread each), else the processors
-this process may run on, at most :data:`MAX_THREADS`. An exported
+this process may run on, at most :data:`MAX_THREADS` (counted once per process
+and setting). An exported
 ``SSVPLAN_THREADS`` reaches Ray's workers too (they inherit the environment),
 so leave it unset, or set it to 1, for a sweep.
 
