@@ -365,7 +365,9 @@ def frame_jacobians(chain: Any, q: np.ndarray, joint: int,
     if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
         return None
     qs = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
-    if qs.ndim != 2 or qs.shape[1] != chain.nq or not 0 <= int(joint) < len(chain.parents):
+    if (qs.ndim != 2 or qs.shape[1] != chain.nq
+            or not isinstance(joint, (int, np.integer)) or isinstance(joint, bool)
+            or not 0 <= int(joint) < len(chain.parents)):
         return None  # the loop does not check indices: NumPy reports the bad input
     n = qs.shape[0]
     r_f = np.empty((n, 3, 3))

@@ -194,8 +194,17 @@ def test_motions_between_rows_equal_gathered_motions(monkeypatch: pytest.MonkeyP
     from planner.world.motion_bound import motion_bounds
 
     rho = motion_bounds(arm).axis_distances(nodes)
+    import planner.cspace.motions as motions_mod
+
+    handed = []
+    real = motions_mod.certify_motions
+    monkeypatch.setattr(motions_mod, "certify_motions",
+                        lambda m0, *a, **k: handed.append(len(m0)) or real(m0, *a, **k))
     got = check_motions(bodies, nodes, nodes, OBSTACLES, 0.005, margin0=m, margin1=m,
                         rho0=rho, rho1=rho, index0=i0, index1=i1)
+    if name == "ur5":  # the mesh-refined arm: some motions go to NumPy on their own rows
+        assert handed and 0 < handed[0] < len(i0) if backend == "numba" else handed
+    monkeypatch.setattr(motions_mod, "certify_motions", real)
     ref = check_motions(bodies, nodes[i0], nodes[i1], OBSTACLES, 0.005, margin0=m[i0],
                         margin1=m[i1], rho0=rho[i0], rho1=rho[i1])
     assert 0 < ref.sum() < len(ref)
@@ -204,6 +213,8 @@ def test_motions_between_rows_equal_gathered_motions(monkeypatch: pytest.MonkeyP
                           margin_rates(bodies, nodes[i0], nodes[i1], rho[i0], rho[i1]))
     with pytest.raises(GeometryError, match="index0 and index1"):
         check_motions(bodies, nodes, nodes, OBSTACLES, 0.005, index0=i0)
+    with pytest.raises(GeometryError, match="out of range"):
+        check_motions(bodies, nodes, nodes, OBSTACLES, 0.005, index0=[-1], index1=[0])
     if backend == "numba":
         with pytest.raises(GeometryError, match="out of range"):
             bodies.compiled(OBSTACLES).certify(nodes, nodes, m, m, np.zeros((1, m.shape[1])),

@@ -654,19 +654,27 @@ def test_connector_certificates_are_kept_per_arm_and_obstacle_set(
     # every kept decision is what a fresh certificate says
     arm = cell.arms[0]
     opts = arm.cspace.options
-    for (_, qa, qb), kept in arm.joins.items():
+    assert list(arm.joins) == [id(cell.obstacles)] and arm.joins[id(cell.obstacles)][0] is (
+        cell.obstacles)
+    table = arm.joins[id(cell.obstacles)][1]
+    for (qa, qb), kept in table.items():
         q0, q1 = (np.frombuffer(x, dtype=float) for x in (qa, qb))
         assert kept == bool(real(arm.bodies, q0, q1, cell.obstacles, opts.clearance,
                                  max_depth=opts.max_depth)[0])
     # another obstacle set: a sphere on the arm's start and goal end effectors
     nodes = tuple(n for n in first.arms[0].path.nodes if n is not None)
-    kept = dict(arm.joins)
+    kept = dict(table)
     blocker = Obstacles([Sphere(arm.robot.ee_position(q), 0.05)
                          for q in (arm.start_q, arm.goal_q)])
     paths_mod.arm_path(arm, blocker, nodes)
-    fresh = {k: v for k, v in arm.joins.items() if k[0] == id(blocker)}
+    fresh = arm.joins[id(blocker)][1]
     assert calls and fresh and not any(fresh.values())  # asked afresh, and blocked
-    assert all(arm.joins[k] == v for k, v in kept.items())  # the cell's decisions stand
+    assert arm.joins[id(cell.obstacles)][1] == kept  # the cell's decisions stand
+    # a set at the address of a freed one is not taken for it
+    arm.joins[id(blocker)] = (Obstacles([]), {k: True for k in fresh})
+    n_calls = len(calls)
+    paths_mod.arm_path(arm, blocker, nodes)
+    assert len(calls) > n_calls and arm.joins[id(blocker)][0] is blocker
 
 
 def test_plan_with_a_cell_honours_the_scenario_passed() -> None:

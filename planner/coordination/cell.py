@@ -56,8 +56,8 @@ class CellArm:
         start_node: The grid node joined to the start.
         goal_node: The grid node joined to the goal.
         joins: Certified single motions of this arm (against the obstacles and
-            itself) already decided, by the obstacle set's ``id`` and the two
-            configurations' bytes: the
+            itself) already decided: per obstacle set (by ``id``, the set kept
+            with its table), by the two configurations' bytes. They are the
             path connectors of :func:`planner.coordination.paths.arm_path`,
             which every replanning episode asks about again.
     """
@@ -70,8 +70,8 @@ class CellArm:
     goal_q: np.ndarray
     start_node: Node
     goal_node: Node
-    joins: dict[tuple[int, bytes, bytes], bool] = field(default_factory=dict, compare=False,
-                                                   repr=False)
+    joins: dict[int, tuple[Obstacles, dict[tuple[bytes, bytes], bool]]] = field(
+        default_factory=dict, compare=False, repr=False)
 
 
 def _per_arm(name: str, doc: str) -> property:

@@ -46,14 +46,18 @@ def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> Arm
     # certified too, and the connector stays when it is not.
     opts = cs.options
 
+    # the same motion gets the same certificate: episodes ask about the same connectors
+    kept = arm.joins.get(id(obstacles))
+    if kept is None or kept[0] is not obstacles:  # (an id reused by another set)
+        kept = arm.joins[id(obstacles)] = (obstacles, {})
+    table = kept[1]
+
     def joins(a: np.ndarray, b: np.ndarray) -> bool:
-        # the same motion gets the same certificate: episodes ask about the same connectors
-        key = (id(obstacles), a.tobytes(), b.tobytes())
-        hit = arm.joins.get(key)
+        key = (a.tobytes(), b.tobytes())
+        hit = table.get(key)
         if hit is None:
-            hit = arm.joins[key] = bool(check_motions(arm.bodies, a, b, obstacles,
-                                                      opts.clearance,
-                                                      max_depth=opts.max_depth)[0])
+            hit = table[key] = bool(check_motions(arm.bodies, a, b, obstacles, opts.clearance,
+                                                  max_depth=opts.max_depth)[0])
         return hit
 
     keep = np.ones(len(q), dtype=bool)

@@ -191,11 +191,15 @@ def _gather(index0: np.ndarray | None, index1: np.ndarray | None, q0: np.ndarray
     """The per-motion rows of node arrays: ``q0``, ``q1``, then each pair (start, end) of ``rows``.
 
     Raises:
-        GeometryError: Only one of the indices given.
+        GeometryError: Only one of the indices given, or rows out of range.
     """
     if index0 is None or index1 is None:
         raise GeometryError("give both index0 and index1, or neither")
     i0, i1 = np.asarray(index0, dtype=np.int64), np.asarray(index1, dtype=np.int64)
+    if (i0.shape != i1.shape
+            or (i0.size and (i0.min() < 0 or i0.max() >= len(q0) or i1.min() < 0
+                             or i1.max() >= len(q1)))):
+        raise GeometryError("motion rows out of range or of different lengths")
     out = [q0[i0], q1[i1]]
     for k, x in enumerate(rows):
         out.append(None if x is None else x[i0 if k % 2 == 0 else i1])

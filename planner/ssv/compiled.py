@@ -1110,8 +1110,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                 for c in range(nc):
                     r = rate[e, c]
                     m = _min(a[i, c], b[i, c])
-                    # (NaN and infinite rates are never settled: the comparisons fail)
-                    sk = r < math.inf and m >= settle_scale * width * r + settle_tol
+                    # (NaN, infinite and negative rates are never settled)
+                    sk = 0.0 <= r < math.inf and m >= settle_scale * width * r + settle_tol
                     if sk and measure_self and not pair and c >= nk:
                         sk = False
                     skip[c] = sk

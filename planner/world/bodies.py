@@ -61,6 +61,9 @@ Placed = tuple[object, object]
 #: a clearance up to it is tested exactly on the URDF geometry (a larger one
 #: against the hulls, conservatively).
 REFINE_BELOW = 0.01
+#: Margin [m] added to coal's contact test when a mesh distance is needed only up to a
+#: floor (``CapsuleBodies._mesh_distance``): a hundred times coal's GJK tolerance.
+COLLIDE_SLACK = 1e-4
 
 _NO_OBSTACLES = Obstacles([])  # the compiled placement alone
 _NO_PAIRS = np.zeros((0, 2), dtype=int)  # the bodies' rates alone
@@ -268,7 +271,7 @@ class CapsuleBodies(ArmBodies):
                    rho1: np.ndarray | None = None) -> np.ndarray:
         """:meth:`ArmBodies.body_rates`, compiled where :meth:`compiled_rates` is (bit for bit)."""
         fast = self.compiled_rates()
-        if fast is None:
+        if fast is None or self.robot.nq >= 8:  # (NumPy sums 8 or more terms pairwise)
             return super().body_rates(q0, q1, rho0, rho1)
         q0 = np.atleast_2d(np.asarray(q0, dtype=float))
         q1 = np.atleast_2d(np.asarray(q1, dtype=float))
@@ -407,10 +410,26 @@ class CapsuleBodies(ArmBodies):
             for p in cols:
                 key = (int(links[p, 0]), int(links[p, 1]))
                 if key not in done:
-                    done[key] = meshes.mesh_distance(rot[r], pos[r], *key, reach[key])
+                    done[key] = self._mesh_distance(rot[r], pos[r], key, below, reach[key])
                 row[p] = max(row[p], done[key])
                 if stop_below is not None and row[p] < stop_below:
                     break  # in contact: the row is thrown away, the rest does not matter
+
+    def _mesh_distance(self, rot: np.ndarray, pos: np.ndarray, key: tuple[int, int],
+                       below: float, reach: float) -> float:
+        """A link pair's mesh distance [m]: exact below ``below``, or a bound past ``reach``.
+
+        With ``reach`` under ``below`` (floors), coal's contact test runs with a margin
+        :data:`COLLIDE_SLACK` wider than ``reach``, so a pair it finds beyond that
+        margin is surely beyond ``reach`` (coal's test is good to its GJK tolerance,
+        1e-6 m): ``reach`` is then a lower bound; anything nearer is measured exactly,
+        as without a reach.
+        """
+        meshes = self._meshes
+        if reach >= below:
+            return meshes.mesh_distance(rot, pos, *key, below)
+        return min(meshes.mesh_distance(rot, pos, *key, min(below, reach + COLLIDE_SLACK)),
+                   reach)
 
     def coal_objects(self, q: np.ndarray) -> list[list[Placed]]:
         """The capsules as coal objects, one row per configuration."""

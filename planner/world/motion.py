@@ -122,8 +122,10 @@ def certify_motions(
             break
         depth += 1
         mid = 0.5 * (s0 + s1)
-        if floors:
-            mm = margins(idx, mid, (0.25 * (s1 - s0))[:, None] * rate[idx] + FLOOR_TOL)
+        if floors:  # (a NaN rate: no floor at all; a negative one: none under zero)
+            floor = (0.25 * (s1 - s0))[:, None] * rate[idx]
+            floor = np.where(np.isnan(floor), np.inf, np.maximum(floor, 0.0)) + FLOOR_TOL
+            mm = margins(idx, mid, floor)
         else:
             mm = margins(idx, mid)
         samples += idx.size
