@@ -661,6 +661,10 @@ _PAIRS_SIG = types.void(
 )
 
 
+#: Every capsule pair of two sets of ``(Ka, Kb)`` capsules, row-major (read-only).
+_ALL_PAIRS: dict[tuple[int, int], np.ndarray] = {}
+
+
 def capsule_pair_distances(
     seg_a: ArrayLike,
     radii_a: ArrayLike,
@@ -702,8 +706,13 @@ def capsule_pair_distances(
                             f"{sb.shape}, {rb.shape} do not fit (..., K, 2, 3) and (K,)")
     ka, kb = sa.shape[-3], sb.shape[-3]
     if pairs is None:
-        ii, jj = np.meshgrid(np.arange(ka), np.arange(kb), indexing="ij")
-        idx = np.stack([ii.ravel(), jj.ravel()], axis=1)
+        idx = _ALL_PAIRS.get((ka, kb))
+        if idx is None:  # (kept: arm-arm checks ask for the same few shapes all the time)
+            ii, jj = np.meshgrid(np.arange(ka), np.arange(kb), indexing="ij")
+            idx = _ro(np.stack([ii.ravel(), jj.ravel()], axis=1), np.int64)
+            if len(_ALL_PAIRS) > 64:
+                _ALL_PAIRS.clear()
+            _ALL_PAIRS[(ka, kb)] = idx
     else:
         idx = np.asarray(pairs).reshape(-1, 2).astype(np.int64)
         if idx.size and ((idx < -np.array([ka, kb])) | (idx >= np.array([ka, kb]))).any():
