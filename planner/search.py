@@ -526,6 +526,21 @@ class LPAStar:
         self.episodes = 0
         self._update_vertex(start)
 
+    def copy(self) -> LPAStar:
+        """An independent copy of the search state (the graph is shared, not copied).
+
+        The copy and the original go on separately: the same blocks and plans
+        give both the same paths and counters as a search that had been run
+        with them from the start.
+        """
+        twin = object.__new__(LPAStar)
+        twin.__dict__.update(self.__dict__)
+        for name in ("_g", "_rhs", "_h", "_cache", "_open"):
+            setattr(twin, name, dict(getattr(self, name)))
+        twin._heap = list(self._heap)
+        twin._blocked = set(self._blocked)
+        return twin
+
     # ------------------------------------------------------------ properties
     @property
     def graph(self) -> Graph:

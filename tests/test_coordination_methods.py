@@ -279,3 +279,36 @@ def test_cli_accepts_prioritised(tmp_path: Path) -> None:
                "--out", str(out), "--no-figures", "--no-cache", "--quiet"])
     assert rc == 0
     assert json.loads((out / "result-lpa.json").read_text())["coordination"] == "prioritised"
+
+
+@pytest.mark.parametrize("algorithm", ["lpa", "astar"])
+def test_auto_starts_each_method_from_a_copy_of_phase_1(monkeypatch: pytest.MonkeyPatch,
+                                                        algorithm: str) -> None:
+    """auto runs phase 1 once; each later method starts from a copy of its searches.
+
+    ur5_panda goes through all three methods. The oracle is the same plan with
+    every copy replaced by a new search from scratch (what auto did before): the
+    same method, paths, episodes and Table II counters.
+    """
+    from planner.coordination import phases
+
+    scn = load_scenario(SCENARIOS / "ur5_panda.toml")
+    cell = prepare_cell(scn)
+    calls = []
+    real_phase1 = phases._phase1
+    monkeypatch.setattr(phases, "_phase1", lambda *a: calls.append(1) or real_phase1(*a))
+    got = plan(scn, algorithm, cell=cell, coordination="auto")
+    assert len(calls) == 1 and got.coordination == "prioritised"
+
+    def searched_again(self):
+        rp = phases._Replanner(self.cs, self.start, self.goal, self.algorithm)
+        res = rp.search()
+        rp.phase1_expanded, rp.expanded_total = res.expanded, 0
+        return rp
+
+    monkeypatch.setattr(phases._Replanner, "clone", searched_again)
+    want = plan(scn, algorithm, cell=prepare_cell(scn), coordination="auto")
+    assert (got.coordination, got.episodes, got.makespan_ticks, got.dependencies) == (
+        want.coordination, want.episodes, want.makespan_ticks, want.dependencies)
+    for a, b in zip(got.arms, want.arms, strict=True):
+        assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics

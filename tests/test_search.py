@@ -900,3 +900,43 @@ def test_quantised_neighbors_hook_gives_the_same_result(seed: int) -> None:
     assert hooked.calls == 1
     assert (a.path, a.cost, a.quantised_cost, a.expanded, a.generated) == (
         b.path, b.cost, b.quantised_cost, b.expanded, b.generated)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lpa_copy_goes_on_as_a_search_run_from_the_start(seed):
+    """LPAStar.copy: after a plan, the copy and the original go their own ways.
+
+    The oracle: a fresh LPA* given the same history (the first plan, then the
+    episodes). Every later plan of the copy and of the original gives the same
+    path, integer cost and counters as its fresh twin; the two histories differ,
+    so state shared by mistake would show.
+    """
+    grid, start, goal, free = make_grid(seed)
+    original = LPAStar(grid, start, goal)
+    first = original.plan()
+    twin = original.copy()
+    rng = random.Random(seed)
+    for planner, picks in ((original, rng.sample(free, 40)), (twin, rng.sample(free, 40))):
+        fresh = LPAStar(grid, start, goal)
+        ref = fresh.plan()
+        assert (ref.path, ref.expanded, ref.generated) == (first.path, first.expanded,
+                                                          first.generated)
+        for k in range(0, 40, 8):
+            nodes = picks[k:k + 8]
+            for p in (planner, fresh):
+                if k % 16:
+                    p.unblock(nodes[:4])
+                p.block(nodes)
+            try:
+                want = fresh.plan()
+            except NoPathFound:
+                with pytest.raises(NoPathFound):
+                    planner.plan()
+                continue
+            got = planner.plan()
+            assert (got.path, got.quantised_cost, got.expanded, got.generated) == (
+                want.path, want.quantised_cost, want.expanded, want.generated)
+        assert planner.blocked == fresh.blocked
+        assert (planner.total_expanded, planner.total_generated, planner.episodes) == (
+            fresh.total_expanded, fresh.total_generated, fresh.episodes)
+    assert original.blocked != twin.blocked  # the histories differed

@@ -80,6 +80,14 @@ class _Replanner:
         if self.lpa is not None:
             self.lpa.block([node])
 
+    def clone(self) -> _Replanner:
+        """An independent copy (the Cspace shared): it goes on as this one would."""
+        twin = object.__new__(_Replanner)
+        twin.__dict__.update(self.__dict__)
+        twin.blocked = set(self.blocked)
+        twin.lpa = None if self.lpa is None else self.lpa.copy()
+        return twin
+
 
 def plan(
     scenario: Scenario,
@@ -187,7 +195,9 @@ def _auto(scn: Scenario, cell: Cell, algorithm: str, planners: list, phase1: lis
 
     The paper's method runs with at most :data:`AUTO_PAPER_EPISODES` episodes (a
     lockstep that cuts a section's box is retimed to its dependencies' schedule);
-    each later method starts again from the phase-1 paths. A plan that is safe
+    each later method starts again from the phase-1 paths (from copies of the
+    phase-1 searches, which go on exactly as new ones would; new searches for
+    lazy Cspaces, whose edges the methods certify meanwhile). A plan that is safe
     only on its nominal timing (no deadlock-free dependencies) is kept as the
     fallback, the first such one, when no later method gives a delay-robust plan.
 
@@ -196,6 +206,10 @@ def _auto(scn: Scenario, cell: Cell, algorithm: str, planners: list, phase1: lis
     """
     fallback = None
     cap = min(scn.planner.max_episodes, AUTO_PAPER_EPISODES)
+    # each later method starts from phase 1 again: from a copy of its searches, the same
+    # as searching again (not for lazy Cspaces, whose edges the methods certify meanwhile)
+    fresh = None if any(getattr(a.cspace, "lazy", False) for a in cell.arms) else (
+        [rp.clone() for rp in planners], phase1)
     paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap)
     if failure is None:
         timed = lockstep_dependencies(scn, cell, paths, retime=True)
@@ -208,7 +222,10 @@ def _auto(scn: Scenario, cell: Cell, algorithm: str, planners: list, phase1: lis
     for name, method in (("schedule", schedule_method), ("prioritised", prioritised_method)):
         if log is not None:
             log(f"auto: {why}; {name} instead")
-        planners, phase1 = _phase1(scn, cell, algorithm)  # from the phase-1 paths again
+        if fresh is None:  # from the phase-1 paths again
+            planners, phase1 = _phase1(scn, cell, algorithm)
+        else:
+            planners, phase1 = [rp.clone() for rp in fresh[0]], fresh[1]
         timed, paths, episodes, failure = method(scn, cell, planners, phase1, progress, log)
         if failure is None and timed.delay_robust:
             return name, timed, paths, episodes, planners, None, phase1
