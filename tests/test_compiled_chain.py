@@ -411,6 +411,15 @@ def test_coordination_cells_equal_numpy(monkeypatch: pytest.MonkeyPatch, name_a:
         assert not got[~(rest[ii, jj] & rest[ii + 1, jj] & rest[ii, jj + 1]
                          & rest[ii + 1, jj + 1])].any()  # a colliding corner is never free
     assert len(outcomes) == 3  # the budget and the depth each decide some cells
+    # negative control of the settled channels: a rule that settles every positive
+    # channel (scale 0, no tolerance) changes decisions the comparison above keeps
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = PairGeometry(ba, qa, bb, qb, 0.005).cells(ii, jj)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    monkeypatch.setattr(ba.kernels(), "_settle", (0.0, 0.0))
+    assert not np.array_equal(PairGeometry(ba, qa, bb, qb, 0.005).cells(ii, jj), ref)
+    monkeypatch.undo()
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
     with pytest.raises(GeometryError, match="out of range"):
         ba.kernels().certify_cells(bb.kernels(), qa, qb, [29], [0], geo.margins, geo.levers_a,
                                    geo.levers_b, 0.005, 10, 512)

@@ -1185,7 +1185,8 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
                    base_p: Any, cap_joint: Any, cap_a: Any, cap_b: Any, radii: Any,
                    idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
                    place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
-                   cap_a_b: Any, cap_b_b: Any, radii_b: Any) -> None:
+                   cap_a_b: Any, cap_b_b: Any, radii_b: Any, settle_scale: float,
+                   settle_tol: float) -> None:
     """The loop of :meth:`ChainCapsules.certify_cells`: each cell's rectangles, level by level.
 
     :meth:`planner.coordination.schedule.PairGeometry.cells` for one cell at a
@@ -1193,6 +1194,18 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
     halvings and budget, so the same decisions. A cell stops at its first
     colliding centre or when its budget is spent (then it is not free whatever
     else its level holds, as there).
+
+    **Settled channels are not measured**, as in ``_certify_chain``. A
+    channel's margin moves by at most ``need = rate_a ds / 2 + rate_b du / 2``
+    from a rectangle's centre to any point of it, and the centres of all the
+    rectangles halved out of it are within ``need`` of its centre together. So
+    a channel whose margin at a centre is at least twice that rectangle's need
+    (plus ``settle_tol``) keeps a lower bound at every later centre inside it
+    (the margin there less the moves) that passes every check there and is
+    positive; the exact margin, larger, does too. The corners bound the first
+    centre the same way (a channel at least three needs clear at its nearest
+    corner). ``settle_scale`` is 1; tests set it to 0 to show the comparison
+    with NumPy catches a rule that skips too much.
     """
     ne = ci.shape[0]
     na = la.shape[1]
@@ -1215,18 +1228,22 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
     x = np.empty(nqa)
     y = np.empty(nqb)
     mc = np.empty(nc)
-    skip = np.zeros(nc, dtype=np.bool_)
     ra = np.empty(nc)
     rb = np.empty(nc)
-    # pending rectangles of the cell: lower corner (s0, u0), extent (ds, du)
+    # pending rectangles of the cell: lower corner (s0, u0), extent (ds, du), and per
+    # channel whether it is settled and, if so, the lower bound it holds at the centre
     s0 = np.empty(64)
     u0 = np.empty(64)
     ds = np.empty(64)
     du = np.empty(64)
+    sk = np.zeros((64, nc), dtype=np.bool_)
+    low = np.empty((64, nc))
     s0n = np.empty(64)
     u0n = np.empty(64)
     dsn = np.empty(64)
     dun = np.empty(64)
+    skn = np.zeros((64, nc), dtype=np.bool_)
+    lown = np.empty((64, nc))
     for e in range(ne):
         i = ci[e]
         j = cj[e]
@@ -1237,11 +1254,17 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
                 c = ka * nb + kb
                 ra[c] = la[i, ka] + 0.0  # PairGeometry._rate: a's bound, b's zero
                 rb[c] = 0.0 + lb[j, kb]
-                low = _min(_min(_min(m[i, j, c], m[i + 1, j, c]), m[i, j + 1, c]),
-                           m[i + 1, j + 1, c])
-                low_min = _min(low_min, low)
-                if not (low >= 0.5 * (ra[c] + rb[c])):
+                corner = _min(_min(_min(m[i, j, c], m[i + 1, j, c]), m[i, j + 1, c]),
+                              m[i + 1, j + 1, c])
+                low_min = _min(low_min, corner)
+                need = 0.5 * (ra[c] + rb[c])
+                if not (corner >= need):
                     ok = False
+                # the first centre: within `need` of every corner
+                settled = (0.0 <= ra[c] < math.inf and 0.0 <= rb[c] < math.inf
+                           and corner >= settle_scale * 3.0 * need + settle_tol)
+                sk[0, c] = settled
+                low[0, c] = corner - need
         if low_min < 0:
             free[e] = False
             continue
@@ -1263,6 +1286,8 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
             u0n = _grow(u0n, 2 * n)
             dsn = _grow(dsn, 2 * n)
             dun = _grow(dun, 2 * n)
+            skn = _grow(skn, 2 * n)
+            lown = _grow(lown, 2 * n)
             k = 0
             evaluations += n
             for r in range(n):
@@ -1282,7 +1307,7 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
                              cap_joint, cap_a, cap_b, rot, pos, seg)
                 _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b, base_r_b,
                              base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b, pos_b, seg_b)
-                _cross_distances(mc, skip, seg, radii, seg_b, radii_b)
+                _cross_distances(mc, sk[r], seg, radii, seg_b, radii_b)
                 row = math.inf
                 proved = True
                 half_s = 0.5 * ds[r]
@@ -1291,7 +1316,8 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
                 worst_b = -math.inf
                 first = True
                 for c in range(nc):
-                    v = mc[c] - clearance
+                    v = low[r, c] if sk[r, c] else mc[c] - clearance
+                    mc[c] = v
                     row = _min(row, v)
                     need_a = ra[c] * half_s
                     need_b = rb[c] * half_u
@@ -1312,7 +1338,8 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
                 if depth == 2 * max_depth:
                     unproved = True
                     continue
-                if worst_a >= worst_b:  # halve along s
+                along_s = worst_a >= worst_b
+                if along_s:  # halve along s
                     hs = 0.5 * ds[r]
                     s0n[k] = s0[r]
                     u0n[k] = u0[r]
@@ -1332,6 +1359,16 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
                     dsn[k + 1] = ds[r]
                     dun[k] = hu
                     dun[k + 1] = hu
+                for c in range(nc):  # the children's centres: a quarter extent away
+                    need = ra[c] * half_s + rb[c] * half_u
+                    settled = sk[r, c] or (
+                        0.0 <= ra[c] < math.inf and 0.0 <= rb[c] < math.inf
+                        and mc[c] >= settle_scale * 2.0 * need + settle_tol)
+                    moved = mc[c] - (ra[c] * 0.5 * half_s if along_s else rb[c] * 0.5 * half_u)
+                    skn[k, c] = settled
+                    skn[k + 1, c] = settled
+                    lown[k, c] = moved
+                    lown[k + 1, c] = moved
                 k += 2
             if dead or evaluations > max_evaluations or unproved:
                 dead = True
@@ -1340,6 +1377,8 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
             u0, u0n = u0n, u0
             ds, dsn = dsn, ds
             du, dun = dun, du
+            sk, skn = skn, sk
+            low, lown = lown, low
             n = k
         free[e] = not dead
 
@@ -1380,7 +1419,8 @@ _CERTIFY_SIG = types.void(
 
 _CELLS_SIG = types.void(
     types.Array(types.boolean, 1, "C"), _I1, _I1, _F2, _F2, _F3, _F2, _F2, types.float64,
-    types.int64, types.int64, _I1, *_GEO_SIG[:10], _I1, *_GEO_SIG[:10],
+    types.int64, types.int64, _I1, *_GEO_SIG[:10], _I1, *_GEO_SIG[:10], types.float64,
+    types.float64,
 )
 
 
@@ -1736,7 +1776,7 @@ class ChainCapsules:
             for_row_chunks(len(i), lambda lo, hi: disp(
                 free[lo:hi], i[lo:hi], j[lo:hi], qa, qb, *arrays, float(clearance),
                 int(max_depth), int(max_evaluations), self._idx_q_ro, *self._args[:10],
-                other._idx_q_ro, *other._args[:10]), min_rows=16)
+                other._idx_q_ro, *other._args[:10], *self._settle), min_rows=16)
         return free
 
     def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
