@@ -30,6 +30,7 @@ from planner.coordination.prioritised import prioritised_method
 from planner.coordination.timing import lockstep_dependencies, schedule_method
 from planner.cspace import ArmCspace
 from planner.cspace.lazy import lazy_search
+from planner.cspace.search import compiled_lpa
 from planner.errors import NoPathFound, PlannerError, ScenarioError
 from planner.results import ArmPath, ArmPlan, CoordinationFailure, PlanResult, lockstep_step
 from planner.search import LPAStar, SearchResult, astar
@@ -54,7 +55,9 @@ class _Replanner:
     def __init__(self, cs: ArmCspace, start: Node, goal: Node, algorithm: str) -> None:
         self.cs, self.start, self.goal, self.algorithm = cs, start, goal, algorithm
         self.blocked: set[Node] = set()
-        self.lpa = LPAStar(cs, start, goal) if algorithm == "lpa" else None
+        # (the compiled LPA* on a full Cspace: the same search, see planner.cspace.search)
+        self.lpa = ((compiled_lpa(cs, start, goal) or LPAStar(cs, start, goal))
+                    if algorithm == "lpa" else None)
         self.expanded_total = 0
         self.expanded_last = 0
         self.episodes = 0  # replanning episodes (phase-2 searches)

@@ -1,0 +1,203 @@
+"""LPA* on a full Cspace, compiled: :class:`planner.search.LPAStar`'s search, machine code.
+
+:class:`CompiledLPAStar` runs the same Lifelong Planning A* as
+:class:`planner.search.LPAStar` on an :class:`~planner.cspace.graph.ArmCspace`:
+the same integer costs (``floor(c / q) + 2`` per edge, ``floor(h / q)`` for the
+heuristic, the same quantum), the same queue order (smallest key, then smallest
+g, then first in), the same neighbour order (the Cspace's compressed rows, the
+order of ``neighbors``), so the same paths, costs and counters (expanded,
+generated, in total), episode by episode. It reads the graph's arrays
+instead of asking ``neighbors`` node by node, and keeps g, rhs and the queue
+in arrays. ``tests/test_cspace_search.py`` checks it against ``LPAStar`` on
+random block sequences, and the planner's results (Table II's counters among
+them) are unchanged.
+
+It offers what the planner's phases use: :meth:`plan`, :meth:`block`,
+:meth:`copy`, and the counters. :func:`compiled_lpa` gives one where it
+applies (a full Cspace, the compiled kernels on, integer costs that fit
+64 bits), else None, and the caller keeps ``LPAStar``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from planner.errors import NoPathFound, SearchError
+from planner.search import SearchResult, _resolve_quantum
+
+__all__ = ["CompiledLPAStar", "compiled_lpa"]
+
+Node = tuple[int, int, int]
+
+#: g / rhs of a node without one (:mod:`planner.cspace.search_kernels`' ``ABSENT``).
+ABSENT = 1 << 62
+#: Largest integer cost or heuristic the compiled search takes [quanta].
+LIMIT = 1 << 52
+
+
+def _kernels() -> Any:
+    """The compiled loops (:mod:`planner.cspace.search_kernels`), loaded on first use."""
+    from planner.cspace import search_kernels
+
+    return search_kernels
+
+
+def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
+    """A :class:`CompiledLPAStar` for this search, or None where ``LPAStar`` must do it.
+
+    None for a graph without compressed rows (a lazy Cspace), with the NumPy
+    kernels (``SSVPLAN_KERNELS=numpy``), or for integer costs beyond :data:`LIMIT`.
+    """
+    if getattr(cs, "lazy", False) or not hasattr(cs, "_adj_start"):
+        return None
+    from planner.ssv.batch import kernel_backend
+
+    if kernel_backend() != "numba":
+        return None
+    lpa = CompiledLPAStar(cs, start, goal)
+    return lpa if lpa.fits else None
+
+
+class CompiledLPAStar:
+    """:class:`planner.search.LPAStar` on a full Cspace, compiled (see the module docstring).
+
+    Args:
+        cs: The arm's full Cspace.
+        start: Start node (never blockable).
+        goal: Goal node (never blockable).
+        quantum: Integer-cost quantum [cost]; default as ``LPAStar``'s.
+
+    Attributes:
+        total_expanded: Expansions over all :meth:`plan` calls.
+        total_generated: Queue insertions over all calls (with those of :meth:`block`).
+        episodes: Number of :meth:`plan` calls.
+    """
+
+    def __init__(self, cs: Any, start: Node, goal: Node, *, quantum: float | None = None) -> None:
+        """Index the graph's integer costs and heuristic; put the start in the queue."""
+        self._graph = cs
+        self._start, self._goal = start, goal
+        self._quantum = _resolve_quantum(cs, start, goal, quantum)
+        inv_q = 1.0 / self._quantum
+        self._adj = (np.ascontiguousarray(cs._adj_start, dtype=np.int64),
+                     np.ascontiguousarray(cs._adj_rows, dtype=np.int64),
+                     np.floor(np.asarray(cs._adj_cost, dtype=float) * inv_q).astype(np.int64)
+                     + 2)
+        nodes = np.asarray(cs.nodes, dtype=np.int64)
+        gi = np.asarray(goal, dtype=np.int64)
+        d2 = ((nodes - gi) ** 2).sum(axis=1).astype(float)
+        hf = np.floor(cs.grid.resolution * np.sqrt(d2) / self._quantum)
+        costs = self._adj[2]
+        self.fits = bool(np.isfinite(hf).all() and (not costs.size or costs.max() < LIMIT)
+                         and (not hf.size or hf.max() < LIMIT))
+        n = len(nodes)
+        self._h = hf.astype(np.int64) if self.fits else np.zeros(n, dtype=np.int64)
+        self._si, self._gi = cs._index[start], cs._index[goal]
+        self._g = np.full(n, ABSENT, dtype=np.int64)
+        self._rhs = np.full(n, ABSENT, dtype=np.int64)
+        self._rhs[self._si] = 0
+        self._open_m = np.zeros(n, dtype=np.int64)
+        self._open_c = np.full(n, -1, dtype=np.int64)
+        self._heap = np.empty((max(1024, 4 * n), 4), dtype=np.int64)
+        self._size = np.zeros(1, dtype=np.int64)
+        self._st = np.zeros(3, dtype=np.int64)  # count, pending generated, open nodes
+        self._blocked: set[Node] = set()
+        self.total_expanded = 0
+        self.total_generated = 0
+        self.episodes = 0
+        if self.fits:
+            k = _kernels()
+            self._heap = k.update_vertex(self._si, self._g, self._rhs, self._h,
+                                            self._open_m, self._open_c, self._heap,
+                                            self._size, self._st)
+
+    @property
+    def graph(self) -> Any:
+        """The searched graph."""
+        return self._graph
+
+    @property
+    def quantum(self) -> float:
+        """Quantum [cost] of the internal integer costs (a power of two)."""
+        return self._quantum
+
+    @property
+    def blocked(self) -> frozenset[Node]:
+        """Currently blocked nodes (a snapshot)."""
+        return frozenset(self._blocked)
+
+    def copy(self) -> CompiledLPAStar:
+        """An independent copy of the search state (the graph shared)."""
+        twin = object.__new__(CompiledLPAStar)
+        twin.__dict__.update(self.__dict__)
+        for name in ("_g", "_rhs", "_open_m", "_open_c", "_heap", "_size", "_st"):
+            setattr(twin, name, getattr(self, name).copy())
+        twin._blocked = set(self._blocked)
+        return twin
+
+    def block(self, nodes: Iterable[Node]) -> None:
+        """Remove nodes from the graph, as :meth:`planner.search.LPAStar.block`.
+
+        Raises:
+            SearchError: If ``nodes`` contains the start or the goal (nothing is
+                blocked then).
+        """
+        new = [n for n in dict.fromkeys(nodes) if n not in self._blocked]
+        for n in new:
+            if n == self._start:
+                raise SearchError(f"cannot block the start node {n!r}")
+            if n == self._goal:
+                raise SearchError(f"cannot block the goal node {n!r}")
+        self._blocked.update(new)
+        index = self._graph._index
+        rows = np.array([index[n] for n in new if n in index], dtype=np.int64)
+        if rows.size:
+            self._heap = _kernels().block(rows, self._g, self._rhs, self._h, self._open_m,
+                                             self._open_c, self._heap, self._size, self._st,
+                                             *self._adj)
+
+    def plan(self) -> SearchResult:
+        """Compute a least-cost path for the current graph, reusing work.
+
+        Returns:
+            As :meth:`planner.search.LPAStar.plan`.
+
+        Raises:
+            NoPathFound: If the goal is currently unreachable.
+        """
+        k = _kernels()
+        self.episodes += 1
+        if self._size[0] > 4 * self._st[2] + 1024:  # drop stale entries (the order stays)
+            live = self._heap[:self._size[0]]
+            live = live[self._open_c[live[:, 3]] == live[:, 2]]
+            self._size[0] = 0
+            for row in live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]:
+                self._heap = k.push(self._heap, self._size, *(int(x) for x in row))
+        self._heap, expanded, generated = k.compute(
+            self._gi, self._g, self._rhs, self._h, self._open_m, self._open_c, self._heap,
+            self._size, self._st, *self._adj)
+        generated += int(self._st[1])
+        self._st[1] = 0
+        self.total_expanded += expanded
+        self.total_generated += generated
+        gg = int(self._g[self._gi])
+        if gg == ABSENT:
+            raise NoPathFound(self._start, self._goal, expanded, generated)
+        path, edges = k.trace(self._si, self._gi, self._g, *self._adj)
+        if not len(path):
+            raise SearchError("internal error: inconsistent g-values while tracing the path "
+                              "back")
+        names = self._graph._node_t
+        costs = np.asarray(self._graph._adj_cost)[edges[::-1]].tolist()
+        return SearchResult(
+            path=tuple(names[i] for i in path[::-1].tolist()),
+            cost=math.fsum(costs),
+            expanded=int(expanded),
+            generated=int(generated),
+            quantised_cost=gg,
+            quantum=self._quantum,
+        )
