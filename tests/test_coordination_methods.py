@@ -312,3 +312,8 @@ def test_auto_starts_each_method_from_a_copy_of_phase_1(monkeypatch: pytest.Monk
         want.coordination, want.episodes, want.makespan_ticks, want.dependencies)
     for a, b in zip(got.arms, want.arms, strict=True):
         assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
+    # negative control: a "copy" that is the searches themselves (the paper's removed
+    # nodes kept) does not give the same plan
+    monkeypatch.setattr(phases._Replanner, "clone", lambda self: self)
+    shared = plan(scn, algorithm, cell=prepare_cell(scn), coordination="auto")
+    assert [a.metrics for a in shared.arms] != [a.metrics for a in want.arms]

@@ -112,3 +112,54 @@ def test_only_where_it_applies(monkeypatch: pytest.MonkeyPatch, cell) -> None:
         lazy = True
 
     assert compiled_lpa(Lazy(), arm.start_node, arm.goal_node) is None
+
+
+class _Reversed:
+    """A Cspace whose neighbours come in reverse order (another tie-break of equal paths)."""
+
+    def __init__(self, cs) -> None:
+        self._cs = cs
+
+    def neighbors(self, node):
+        return tuple(reversed(self._cs.neighbors(node)))
+
+    def heuristic(self, node, goal):
+        return self._cs.heuristic(node, goal)
+
+
+def test_the_comparison_sees_the_neighbour_order(cell) -> None:
+    """Negative control: the Python LPA* with the neighbours reversed (the same costs, another
+    order of equal choices) differs from the compiled one somewhere in the histories, so the
+    equality above really checks the order (and the tie-breaking that depends on it)."""
+    differs = False
+    for arm in cell.arms:
+        cs, start, goal = arm.cspace, arm.start_node, arm.goal_node
+        ref, got = LPAStar(_Reversed(cs), start, goal), compiled_lpa(cs, start, goal)
+        try:
+            _run_both(ref, got, cs, start, goal, 0, 15)
+        except AssertionError:
+            differs = True
+    assert differs
+
+
+def test_queue_growth_and_compaction(monkeypatch: pytest.MonkeyPatch, cell) -> None:
+    """A queue that must grow from one row, and one rebuilt at every plan: the same search."""
+    from planner.cspace import search as search_mod
+
+    monkeypatch.setattr(search_mod, "COMPACT_SLACK", 0)
+    arm = cell.arms[-1]
+    cs, start, goal = arm.cspace, arm.start_node, arm.goal_node
+    got = compiled_lpa(cs, start, goal)
+    got._heap = got._heap[:1].copy()  # full: the next entry doubles it
+    _run_both(LPAStar(cs, start, goal), got, cs, start, goal, 3, 20)
+    assert len(got._heap) > 1
+
+
+def test_costs_that_do_not_fit_are_refused(cell) -> None:
+    arm = cell.arms[0]
+    cs, start, goal = arm.cspace, arm.start_node, arm.goal_node
+    tiny = CompiledLPAStar(cs, start, goal, quantum=1e-300)
+    assert not tiny.fits
+    with pytest.raises(SearchError, match="2\\*\\*52"):
+        tiny.plan()
+    assert compiled_lpa(cs, start, (-1, -1, -1)) is None  # a goal off the graph: LPAStar's

@@ -902,31 +902,38 @@ def test_quantised_neighbors_hook_gives_the_same_result(seed: int) -> None:
         b.path, b.cost, b.quantised_cost, b.expanded, b.generated)
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(6))
 def test_lpa_copy_goes_on_as_a_search_run_from_the_start(seed):
     """LPAStar.copy: after a plan, the copy and the original go their own ways.
 
     The oracle: a fresh LPA* given the same history (the first plan, then the
-    episodes). Every later plan of the copy and of the original gives the same
-    path, integer cost and counters as its fresh twin; the two histories differ,
-    so state shared by mistake would show.
+    episodes). Every later plan of the original, then of the copy, gives the
+    same path, integer cost and counters as its fresh twin. The histories block
+    nodes of the current path (so each plan takes entries off the queue) and
+    unblock earlier ones, and they differ, so state shared by mistake (the
+    queue above all: the original's plans would take the copy's entries) shows.
     """
     grid, start, goal, free = make_grid(seed)
     original = LPAStar(grid, start, goal)
     first = original.plan()
     twin = original.copy()
-    rng = random.Random(seed)
-    for planner, picks in ((original, rng.sample(free, 40)), (twin, rng.sample(free, 40))):
+    for planner, offset in ((original, 0), (twin, 1)):
+        rng = random.Random(100 * seed + offset)
         fresh = LPAStar(grid, start, goal)
         ref = fresh.plan()
         assert (ref.path, ref.expanded, ref.generated) == (first.path, first.expanded,
                                                           first.generated)
-        for k in range(0, 40, 8):
-            nodes = picks[k:k + 8]
+        path, blocked = ref.path, []
+        for k in range(12):
+            inner = [c for c in path if c not in (start, goal)]
+            nodes = rng.sample(inner, min(2, len(inner))) + rng.sample(free, 2)
             for p in (planner, fresh):
-                if k % 16:
-                    p.unblock(nodes[:4])
+                if k % 3 == 2 and blocked:
+                    p.unblock(blocked[:2])
                 p.block(nodes)
+            if k % 3 == 2:
+                blocked = blocked[2:]
+            blocked += nodes
             try:
                 want = fresh.plan()
             except NoPathFound:
@@ -936,6 +943,7 @@ def test_lpa_copy_goes_on_as_a_search_run_from_the_start(seed):
             got = planner.plan()
             assert (got.path, got.quantised_cost, got.expanded, got.generated) == (
                 want.path, want.quantised_cost, want.expanded, want.generated)
+            path = want.path
         assert planner.blocked == fresh.blocked
         assert (planner.total_expanded, planner.total_generated, planner.episodes) == (
             fresh.total_expanded, fresh.total_generated, fresh.episodes)

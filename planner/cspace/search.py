@@ -37,6 +37,9 @@ Node = tuple[int, int, int]
 ABSENT = 1 << 62
 #: Largest integer cost or heuristic the compiled search takes [quanta].
 LIMIT = 1 << 52
+#: The queue is rebuilt from its live entries when it holds more than four per queued
+#: node plus this many (as ``LPAStar``'s; the order of the entries stays).
+COMPACT_SLACK = 1024
 
 
 def _kernels() -> Any:
@@ -52,7 +55,8 @@ def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
     None for a graph without compressed rows (a lazy Cspace), with the NumPy
     kernels (``SSVPLAN_KERNELS=numpy``), or for integer costs beyond :data:`LIMIT`.
     """
-    if getattr(cs, "lazy", False) or not hasattr(cs, "_adj_start"):
+    if (getattr(cs, "lazy", False) or not hasattr(cs, "_adj_start")
+            or start not in cs._index or goal not in cs._index):
         return None
     from planner.ssv.batch import kernel_backend
 
@@ -75,6 +79,8 @@ class CompiledLPAStar:
         total_expanded: Expansions over all :meth:`plan` calls.
         total_generated: Queue insertions over all calls (with those of :meth:`block`).
         episodes: Number of :meth:`plan` calls.
+        fits: Whether the integer costs and heuristic fit (below :data:`LIMIT`);
+            :meth:`plan` refuses otherwise.
     """
 
     def __init__(self, cs: Any, start: Node, goal: Node, *, quantum: float | None = None) -> None:
@@ -83,18 +89,19 @@ class CompiledLPAStar:
         self._start, self._goal = start, goal
         self._quantum = _resolve_quantum(cs, start, goal, quantum)
         inv_q = 1.0 / self._quantum
-        self._adj = (np.ascontiguousarray(cs._adj_start, dtype=np.int64),
-                     np.ascontiguousarray(cs._adj_rows, dtype=np.int64),
-                     np.floor(np.asarray(cs._adj_cost, dtype=float) * inv_q).astype(np.int64)
-                     + 2)
+        # quantise_cost and quantise_heuristic, in floats until they are known to fit
+        cf = np.floor(np.asarray(cs._adj_cost, dtype=float) * inv_q) + 2
         nodes = np.asarray(cs.nodes, dtype=np.int64)
         gi = np.asarray(goal, dtype=np.int64)
         d2 = ((nodes - gi) ** 2).sum(axis=1).astype(float)
         hf = np.floor(cs.grid.resolution * np.sqrt(d2) / self._quantum)
-        costs = self._adj[2]
-        self.fits = bool(np.isfinite(hf).all() and (not costs.size or costs.max() < LIMIT)
+        self.fits = bool(np.isfinite(cf).all() and np.isfinite(hf).all()
+                         and (not cf.size or cf.max() < LIMIT)
                          and (not hf.size or hf.max() < LIMIT))
         n = len(nodes)
+        self._adj = (np.ascontiguousarray(cs._adj_start, dtype=np.int64),
+                     np.ascontiguousarray(cs._adj_rows, dtype=np.int64),
+                     cf.astype(np.int64) if self.fits else np.zeros(len(cf), dtype=np.int64))
         self._h = hf.astype(np.int64) if self.fits else np.zeros(n, dtype=np.int64)
         self._si, self._gi = cs._index[start], cs._index[goal]
         self._g = np.full(n, ABSENT, dtype=np.int64)
@@ -168,10 +175,14 @@ class CompiledLPAStar:
 
         Raises:
             NoPathFound: If the goal is currently unreachable.
+            SearchError: If the costs do not fit 64-bit integers (``fits`` is False).
         """
+        if not self.fits:
+            raise SearchError("CompiledLPAStar: integer costs beyond 2**52 quanta; use "
+                              "planner.search.LPAStar (compiled_lpa does)")
         k = _kernels()
         self.episodes += 1
-        if self._size[0] > 4 * self._st[2] + 1024:  # drop stale entries (the order stays)
+        if self._size[0] > 4 * self._st[2] + COMPACT_SLACK:  # drop stale entries
             live = self._heap[:self._size[0]]
             live = live[self._open_c[live[:, 3]] == live[:, 2]]
             self._size[0] = 0
