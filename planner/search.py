@@ -216,6 +216,23 @@ def _power_of_two_below(quantum: float) -> float:
     return math.ldexp(1.0, math.frexp(quantum)[1] - 1)
 
 
+def _new_blocks(nodes: Iterable[Hashable], blocked: set[Hashable], start: Hashable,
+                goal: Hashable) -> list[Hashable]:
+    """The nodes not blocked yet, once each, added to ``blocked``.
+
+    Raises:
+        SearchError: If they contain the start or the goal (nothing is blocked then).
+    """
+    new = [n for n in dict.fromkeys(nodes) if n not in blocked]
+    for n in new:
+        if n == start:
+            raise SearchError(f"cannot block the start node {n!r}")
+        if n == goal:
+            raise SearchError(f"cannot block the goal node {n!r}")
+    blocked.update(new)
+    return new
+
+
 def _resolve_quantum(
     graph: Graph, start: Hashable, goal: Hashable, quantum: float | None
 ) -> float:
@@ -641,13 +658,7 @@ class LPAStar:
             SearchError: If ``nodes`` contains the start or the goal (nothing
                 is blocked then).
         """
-        new = [n for n in dict.fromkeys(nodes) if n not in self._blocked]
-        for n in new:
-            if n == self._start:
-                raise SearchError(f"cannot block the start node {n!r}")
-            if n == self._goal:
-                raise SearchError(f"cannot block the goal node {n!r}")
-        self._blocked.update(new)
+        new = _new_blocks(nodes, self._blocked, self._start, self._goal)
         g, rhs, open_ = self._g, self._rhs, self._open
         supports = []
         for b in new:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from planner.errors import NoPathFound, SearchError
-from planner.search import SearchResult, _resolve_quantum
+from planner.search import SearchResult, _new_blocks, _resolve_quantum
 
 __all__ = ["CompiledLPAStar", "compiled_lpa"]
 
@@ -153,13 +153,7 @@ class CompiledLPAStar:
             SearchError: If ``nodes`` contains the start or the goal (nothing is
                 blocked then).
         """
-        new = [n for n in dict.fromkeys(nodes) if n not in self._blocked]
-        for n in new:
-            if n == self._start:
-                raise SearchError(f"cannot block the start node {n!r}")
-            if n == self._goal:
-                raise SearchError(f"cannot block the goal node {n!r}")
-        self._blocked.update(new)
+        new = _new_blocks(nodes, self._blocked, self._start, self._goal)
         index = self._graph._index
         rows = np.array([index[n] for n in new if n in index], dtype=np.int64)
         if rows.size:

@@ -15,7 +15,8 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["ABSENT", "BLOCKED", "block", "compute", "push", "trace", "update_vertex"]
+__all__ = ["ABSENT", "BLOCKED", "block", "compute", "push", "requeue", "trace",
+           "update_vertex"]
 
 #: g / rhs of a node without one (larger than any cost, far from overflowing).
 ABSENT = 1 << 62
@@ -74,27 +75,40 @@ def pop(heap: Any, size: Any) -> None:
     heap[i] = last
 
 @_jit
-def update_vertex(node: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, heap: Any,
-                  size: Any, st: Any) -> Any:
-    """``LPAStar._update_vertex``: queue ``node`` iff it is inconsistent; the heap."""
+def requeue(node: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, heap: Any,
+            size: Any, st: Any) -> tuple:
+    """Queue ``node`` iff it is inconsistent, keeping an entry of the same key.
+
+    Returns:
+        The heap and whether an entry was pushed.
+    """
     gv = g[node]
     rv = rhs[node]
     if gv == rv:
         if open_c[node] >= 0:
             open_c[node] = -1
             st[2] -= 1
-        return heap
+        return heap, False
     m = gv if gv < rv else rv
     if open_c[node] >= 0 and open_m[node] == m:
-        return heap
+        return heap, False
     st[0] += 1
     if open_c[node] < 0:
         st[2] += 1
     open_m[node] = m
     open_c[node] = st[0]
-    heap = push(heap, size, m + h[node], m, st[0], node)
-    st[1] += 1
+    return push(heap, size, m + h[node], m, st[0], node), True
+
+
+@_jit
+def update_vertex(node: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, heap: Any,
+                  size: Any, st: Any) -> Any:
+    """``LPAStar._update_vertex``: queue ``node`` iff it is inconsistent; the heap."""
+    heap, pushed = requeue(node, g, rhs, h, open_m, open_c, heap, size, st)
+    if pushed:
+        st[1] += 1
     return heap
+
 
 @_jit
 def best_rhs(node: int, bound: int, g: Any, start: Any, rows: Any, cost: Any) -> int:
@@ -180,22 +194,8 @@ def compute(goal: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, heap:
                 if nr >= rv:
                     continue
                 rhs[v] = nr
-                gv = g[v]
-                if gv == nr:
-                    if open_c[v] >= 0:
-                        open_c[v] = -1
-                        st[2] -= 1
-                    continue
-                m = gv if gv < nr else nr
-                if open_c[v] >= 0 and open_m[v] == m:
-                    continue
-                st[0] += 1
-                if open_c[v] < 0:
-                    st[2] += 1
-                open_m[v] = m
-                open_c[v] = st[0]
-                heap = push(heap, size, m + h[v], m, st[0], v)
-                generated += 1
+                heap, pushed = requeue(v, g, rhs, h, open_m, open_c, heap, size, st)
+                generated += pushed
         else:  # under-consistent: forget g(u), fix rhs it supported
             g[u] = ABSENT
             for e in range(start[u], start[u + 1]):
@@ -219,22 +219,8 @@ def compute(goal: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, heap:
                 if best == rv:
                     continue
                 rhs[v] = best
-                gv = g[v]
-                if gv == best:
-                    if open_c[v] >= 0:
-                        open_c[v] = -1
-                        st[2] -= 1
-                    continue
-                m = gv if gv < best else best
-                if open_c[v] >= 0 and open_m[v] == m:
-                    continue
-                st[0] += 1
-                if open_c[v] < 0:
-                    st[2] += 1
-                open_m[v] = m
-                open_c[v] = st[0]
-                heap = push(heap, size, m + h[v], m, st[0], v)
-                generated += 1
+                heap, pushed = requeue(v, g, rhs, h, open_m, open_c, heap, size, st)
+                generated += pushed
             if ru != ABSENT:  # u itself: g = inf now, rhs unchanged
                 st[0] += 1
                 st[2] += 1
