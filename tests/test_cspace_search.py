@@ -156,6 +156,10 @@ def test_queue_growth_and_compaction(monkeypatch: pytest.MonkeyPatch, cell) -> N
 
 
 def test_costs_that_do_not_fit_are_refused(cell) -> None:
+    from planner.cspace import search as search_mod
+    from planner.cspace import search_kernels
+
+    assert search_mod.ABSENT == search_kernels.ABSENT  # one sentinel on both sides
     arm = cell.arms[0]
     cs, start, goal = arm.cspace, arm.start_node, arm.goal_node
     tiny = CompiledLPAStar(cs, start, goal, quantum=1e-300)

@@ -52,8 +52,9 @@ def _kernels() -> Any:
 def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
     """A :class:`CompiledLPAStar` for this search, or None where ``LPAStar`` must do it.
 
-    None for a graph without compressed rows (a lazy Cspace), with the NumPy
-    kernels (``SSVPLAN_KERNELS=numpy``), or for integer costs beyond :data:`LIMIT`.
+    None for a graph without compressed rows (a lazy Cspace), a start or goal
+    that is not one of its nodes, the NumPy kernels (``SSVPLAN_KERNELS=numpy``),
+    or integer costs beyond :data:`LIMIT`.
     """
     if (getattr(cs, "lazy", False) or not hasattr(cs, "_adj_start")
             or start not in cs._index or goal not in cs._index):
@@ -118,9 +119,8 @@ class CompiledLPAStar:
         self.episodes = 0
         if self.fits:
             k = _kernels()
-            self._heap = k.update_vertex(self._si, self._g, self._rhs, self._h,
-                                            self._open_m, self._open_c, self._heap,
-                                            self._size, self._st)
+            self._heap = k.update_vertex(self._si, self._g, self._rhs, self._h, self._open_m,
+                                         self._open_c, self._heap, self._size, self._st)
 
     @property
     def graph(self) -> Any:
@@ -158,8 +158,8 @@ class CompiledLPAStar:
         rows = np.array([index[n] for n in new if n in index], dtype=np.int64)
         if rows.size:
             self._heap = _kernels().block(rows, self._g, self._rhs, self._h, self._open_m,
-                                             self._open_c, self._heap, self._size, self._st,
-                                             *self._adj)
+                                          self._open_c, self._heap, self._size, self._st,
+                                          *self._adj)
 
     def plan(self) -> SearchResult:
         """Compute a least-cost path for the current graph, reusing work.
