@@ -179,9 +179,9 @@ class CompiledLPAStar:
         if self._size[0] > 4 * self._st[2] + COMPACT_SLACK:  # drop stale entries
             live = self._heap[:self._size[0]]
             live = live[self._open_c[live[:, 3]] == live[:, 2]]
-            self._size[0] = 0
-            for row in live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]:
-                self._heap = k.push(self._heap, self._size, *(int(x) for x in row))
+            # in key order: a sorted array is a heap (keys are unique, the order stays)
+            self._heap[:len(live)] = live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]
+            self._size[0] = len(live)
         self._heap, expanded, generated = k.compute(
             self._gi, self._g, self._rhs, self._h, self._open_m, self._open_c, self._heap,
             self._size, self._st, *self._adj)

@@ -1033,7 +1033,7 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     tolerance (1 nm, far above the rounding of distances of metres) keeps the
     bound clear of zero and of the checks' thresholds. Self pairs refined on
     the meshes are always measured (their end margins are the meshes', the
-    midpoints the capsules'). ``settle_scale`` is 1; tests raise it to 0 to
+    midpoints the capsules'). ``settle_scale`` is 1; tests lower it to 0 to
     show the comparison catches a rule that skips too much.
     """
     ne = free.shape[0]

@@ -382,7 +382,7 @@ class CapsuleBodies(ArmBodies):
         while below its entry (see :meth:`all_distances`).
         """
         below = self.refine_below
-        upto = np.full(d.shape, below) if limit is None else np.minimum(below, limit)
+        upto = np.broadcast_to(below, d.shape) if limit is None else np.minimum(below, limit)
         need = (d < upto).any(axis=1)
         if skip is not None:
             need &= ~skip
