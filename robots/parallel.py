@@ -33,8 +33,8 @@ import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
-__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "for_row_chunks", "thread_count",
-           "threads"]
+__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "for_each", "for_row_chunks",
+           "thread_count", "threads"]
 
 #: The environment variable that sets the number of threads.
 THREADS_ENV = "SSVPLAN_THREADS"
@@ -52,6 +52,8 @@ CHUNKS_PER_THREAD = 16
 _PREFIX = "ssvplan-rows"
 _POSITIVE = re.compile(r"[0-9]+")
 _lock = threading.Lock()
+#: Per thread: ``chunk`` is True while the thread runs a chunk of a cut batch.
+_inside = threading.local()
 _pool: ThreadPoolExecutor | None = None
 _pool_key: tuple[int, int] = (0, 0)
 #: thread_count's answers per setting: (SSVPLAN_THREADS, OMP_NUM_THREADS) -> threads.
@@ -139,8 +141,9 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
     ``run`` must write only rows ``lo:hi`` of its outputs and release the GIL
     for the work to overlap. The calling thread takes chunks too. With one
     thread, or fewer than ``2 * min_rows`` rows, it is one call ``run(0, n)``
-    in the calling thread; so is a call from inside a chunk (a nested batch
-    runs in the thread that asks for it). If a chunk raises, or the caller is
+    in the calling thread; so is a call from inside a chunk, in any thread (a
+    nested batch runs in the thread that asks for it: the others are busy with
+    the outer batch). If a chunk raises, or the caller is
     interrupted, no new chunk starts, and the first exception is raised here
     once the running chunks have finished.
 
@@ -154,7 +157,8 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
             on every call, whatever the batch size).
     """
     threads = thread_count()
-    if threads == 1 or n < 2 * min_rows or threading.current_thread().name.startswith(_PREFIX):
+    if (threads == 1 or n < 2 * min_rows or getattr(_inside, "chunk", False)
+            or threading.current_thread().name.startswith(_PREFIX)):
         run(0, n)
         return
     size = max(min_rows, -(-n // (threads * CHUNKS_PER_THREAD)))
@@ -170,11 +174,15 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
                 lo = None if (stop or errors) else next(turn, None)
             if lo is None:
                 return
+            before = getattr(_inside, "chunk", False)
+            _inside.chunk = True
             try:
                 run(lo, min(lo + size, n))
             except BaseException as err:  # re-raised by the caller below
                 with lock:
                     errors.append(err)
+            finally:
+                _inside.chunk = before
 
     helpers: list[Future] = []
     try:
@@ -191,3 +199,24 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
             h.exception()  # wait; work() records its own exceptions
     if errors:
         raise errors[0]
+
+
+def for_each(n: int, task: Callable[[int], object]) -> None:
+    """Call ``task(i)`` once for each ``i`` in ``range(n)``, the tasks shared among the threads.
+
+    For a few independent tasks that each release the GIL for much of their
+    work, such as one Cspace build per arm: each task's own batches then run
+    in its thread (they are nested, see :func:`for_row_chunks`), and the
+    threads work on different tasks at once. The tasks start in order; with
+    one thread or one task they run one after another in the calling thread.
+    Errors and interrupts as in :func:`for_row_chunks` (no task starts after
+    one has failed).
+
+    Args:
+        n: Number of tasks.
+        task: The work of task ``i``; it must not touch another task's data.
+
+    Raises:
+        RobotError: If ``SSVPLAN_THREADS`` is not a positive integer.
+    """
+    for_row_chunks(n, lambda lo, hi: [task(i) for i in range(lo, hi)], min_rows=1)

@@ -21,7 +21,7 @@ from planner.cspace.motions import check_motions, margin_rates, node_margins
 from planner.ssv import Rectangle, Sphere
 from planner.world import Obstacles, arm_bodies
 from robots import RobotError, load_robot, pose_from_xyz_rpy
-from robots.parallel import THREADS_ENV, for_row_chunks, thread_count, threads
+from robots.parallel import THREADS_ENV, for_each, for_row_chunks, thread_count, threads
 
 OBSTACLES = Obstacles([
     Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025),
@@ -315,3 +315,73 @@ def test_threads_sets_the_count_for_a_block_only(monkeypatch: pytest.MonkeyPatch
         assert thread_count() == 1
         raise ValueError("inside")
     assert os.environ[THREADS_ENV] == "3"
+
+
+def test_for_each_runs_every_task_once_and_side_by_side(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two tasks that wait for each other: only two threads at once get both through."""
+    monkeypatch.setenv(THREADS_ENV, "2")
+    meet = threading.Barrier(2, timeout=20)
+    ran = []
+
+    def task(i: int) -> None:
+        ran.append((i, threading.current_thread().name))
+        if i < 2:
+            meet.wait()
+
+    for_each(5, task)
+    assert sorted(i for i, _ in ran) == [0, 1, 2, 3, 4]
+    assert len({name for _, name in ran}) == 2
+    monkeypatch.setenv(THREADS_ENV, "1")  # one thread: in order, in the caller
+    ran.clear()
+    for_each(3, lambda i: ran.append((i, threading.current_thread().name)))
+    assert ran == [(i, threading.current_thread().name) for i in range(3)]
+
+
+def test_a_task_batch_runs_in_its_own_thread_on_either_side(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each of two tasks cuts a batch, then waits for the other task.
+
+    The pool's one thread is busy with the other task, so a batch of the task in
+    the calling thread must run there, as one in a pool thread does: handing a
+    chunk to the pool would wait for the other task, which waits at the barrier
+    for this one (the barrier's timeout then breaks it, and the test fails).
+    """
+    monkeypatch.setenv(THREADS_ENV, "2")
+    meet = threading.Barrier(2, timeout=10)
+    seen: dict[int, set[str]] = {0: set(), 1: set()}
+    owner: dict[int, str] = {}
+
+    def task(i: int) -> None:
+        owner[i] = threading.current_thread().name
+
+        def inner(lo: int, hi: int) -> None:
+            seen[i].add(threading.current_thread().name)
+
+        for_row_chunks(4000, inner, min_rows=10)
+        meet.wait()
+
+    for_each(2, task)
+    assert owner[0] != owner[1]
+    assert seen == {0: {owner[0]}, 1: {owner[1]}}
+    again = threading.Barrier(2, timeout=20)  # outside the tasks, batches are cut again
+
+    def run(lo: int, hi: int) -> None:
+        if lo < 2 * 100:  # the first two chunks wait for each other
+            again.wait()
+
+    for_row_chunks(3000, run, min_rows=100)
+
+
+def test_for_each_raises_a_failing_task_and_starts_no_more(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "1")
+    ran = []
+
+    def task(i: int) -> None:
+        ran.append(i)
+        if i == 1:
+            raise ValueError("task 1 failed")
+
+    with pytest.raises(ValueError, match="task 1 failed"):
+        for_each(4, task)
+    assert ran == [0, 1]

@@ -555,3 +555,33 @@ def test_the_ray_engine_keeps_a_bounded_window_in_flight() -> None:
     engine.run(tasks, lambda task, outcome: seen.append((task, outcome)))
     assert sorted(t for t, _ in seen) == tasks and all(t == o for t, o in seen)
     assert engine._ray.most == max(_WINDOW_PER_CPU * 1, 8)
+
+
+def test_cspace_built_when_planning_stops_after_the_builds(tmp_path, monkeypatch) -> None:
+    """prepare_cell builds both arms side by side, then fails (their ends): the row names the
+    arms it built, in the scenario's order, from the names the cell gave the cache."""
+    import planner.coordination.cell as cellmod
+    from planner.sweeps import LockedCspaceCache
+    from planner.sweeps.worker import VariantTask, run_variant
+
+    monkeypatch.setenv("SSVPLAN_THREADS", "2")
+    base = load_base(SMALL)
+    data = json.loads(json.dumps(base.data))
+    for r in data["robot"]:  # (full builds for both arms, through the cache)
+        r["orientation"] = "free"
+        r.pop("orientation_rpy", None)
+
+    def fail(scn, *args, **kwargs):
+        raise ScenarioError(scn.source, "robot[0].goal", "stand-in failure after the builds")
+
+    monkeypatch.setattr(cellmod, "_connect_ends", fail)
+    out = run_variant(VariantTask("z", data, base.source, str(base.base_dir), SweepOptions(
+        refine_iterations=0), str(tmp_path / "cache")))
+    assert out.row["status"] == "error" and "stand-in failure" in out.row["error"]
+    names = [r["name"] for r in data["robot"]]
+    assert out.row["cspace_built"] == names and out.row["cache_misses"] == 2
+    cache = LockedCspaceCache(tmp_path / "cache")  # the same cache again: every arm a hit
+    with pytest.raises(ScenarioError, match="stand-in"):
+        prepare_cell(planner.world.scenario.Scenario.from_dict(data, base.source,
+                                                               Path(base.base_dir)), cache=cache)
+    assert cache.events == ["hit", "hit"] and sorted(cache.arms) == sorted(names)

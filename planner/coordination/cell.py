@@ -22,6 +22,7 @@ scenario file and field.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ from planner.errors import ScenarioError
 from planner.world import ArmBodies, Obstacles, arm_bodies, bodies_distances
 from planner.world.scenario import RobotSpec, Scenario
 from robots import Robot, RobotError, load_robot, pose_from_xyz_rpy
+from robots.parallel import for_each
 
 __all__ = ["Cell", "CellArm", "ProgressFn", "prepare_cell"]
 
@@ -369,31 +371,62 @@ def cspace_options(scn: Scenario, spec: RobotSpec) -> CspaceOptions:
 def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
                    start_q: list[np.ndarray], rotations: list[np.ndarray | None],
                    progress: ProgressFn | None, cache: object | None) -> list[ArmCspace]:
-    cspaces: list[ArmCspace] = []
+    """Every arm's Cspace; the full builds of several arms side by side.
+
+    The builds are independent (each arm's own robot, bodies and arrays), and
+    most of a build runs in compiled loops that release the GIL, so they share
+    the threads of :mod:`robots.parallel` (``SSVPLAN_THREADS``) an arm each,
+    each build's own batches in its thread; every Cspace is the one a build on
+    its own gives. An error is the first arm's in the scenario's order, as
+    one build after the other would raise it. Progress goes to one bar for the
+    arms being built together (their nodes summed).
+    """
+    cspaces: list[ArmCspace | None] = [None] * len(robots)
+    full: list[int] = []
     for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
         opts = cspace_options(scn, spec)
         if scn.planner.cspace == "lazy" and lazy_available(robot, opts):
             # nothing is evaluated yet: the searches evaluate what they touch (or take it
             # from the cache, where an earlier run of the same inputs evaluated it)
             if cache is not None:
-                cspaces.append(cache.lazy(robot, scn.grid, obstacles, start_q[i], opts,
-                                          rotations[i]))
+                cspaces[i] = cache.lazy(robot, scn.grid, obstacles, start_q[i], opts,
+                                        rotations[i])
             else:
-                cspaces.append(LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
-                                          rotation=rotations[i]))
-            continue
-
-        def layer_progress(done: int, total: int, _name: str = spec.name) -> None:
-            if progress is not None:
-                progress(f"Cspace {_name}", done, total)
-
-        if cache is not None:
-            cs = cache.get_or_build(robot, scn.grid, obstacles, start_q[i], opts,
-                                    rotations[i], layer_progress)
+                cspaces[i] = LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
+                                        rotation=rotations[i])
         else:
-            cs = build_cspace(robot, scn.grid, obstacles, start_q[i], options=opts,
-                              rotation=rotations[i], progress=layer_progress)
-        cspaces.append(cs)
+            full.append(i)
+    label = "Cspace " + ", ".join(scn.robots[i].name for i in full)
+    lock = threading.Lock()
+    counts = {i: (0, 0) for i in full}
+    failed: dict[int, Exception] = {}
+
+    def build(k: int) -> None:
+        i = full[k]
+        opts = cspace_options(scn, scn.robots[i])
+
+        def layer_progress(done: int, total: int) -> None:
+            if progress is not None:
+                with lock:  # (the builds report from their threads)
+                    counts[i] = (done, total)
+                    progress(label, sum(d for d, _ in counts.values()),
+                             sum(t for _, t in counts.values()))
+
+        try:
+            if cache is not None:
+                cspaces[i] = cache.get_or_build(robots[i], scn.grid, obstacles, start_q[i], opts,
+                                                rotations[i], layer_progress,
+                                                arm=scn.robots[i].name)
+            else:
+                cspaces[i] = build_cspace(robots[i], scn.grid, obstacles, start_q[i],
+                                          options=opts, rotation=rotations[i],
+                                          progress=layer_progress)
+        except Exception as exc:  # noqa: BLE001 - raised below, the first arm's first
+            failed[i] = exc
+
+    for_each(len(full), build)
+    if failed:
+        raise failed[min(failed)]
     return cspaces
 
 

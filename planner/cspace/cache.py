@@ -40,6 +40,7 @@ import importlib.metadata
 import json
 import os
 import sys
+import threading
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -216,6 +217,8 @@ class CspaceCache:
         self.folder = Path(folder) if folder is not None else default_cache_dir()
         self.hits = 0
         self.misses = 0
+        self._counting = threading.Lock()  # (the arms of a cell are built side by side)
+        self._outcome = threading.local()  # per thread: whether its last look-up was a hit
 
     def path(self, key: str) -> Path:
         """File of an entry."""
@@ -230,11 +233,15 @@ class CspaceCache:
         options: CspaceOptions,
         rotation: np.ndarray | None,
         progress: ProgressFn | None = None,
+        *,
+        arm: str | None = None,
     ) -> ArmCspace:
         """The cached Cspace, or a new one (then stored).
 
         A corrupt entry is rebuilt; a folder that cannot be written only costs
-        the caching (a warning on stderr), never the plan.
+        the caching (a warning on stderr), never the plan. ``arm`` names the
+        arm in its scenario, for subclasses that record the calls (the arms of a
+        cell may be looked up from several threads at once).
         """
         if options.orientation == "fixed" and rotation is None:
             rotation = robot.ee_pose(start_q)[:3, :3]  # what build_cspace would use
@@ -246,14 +253,14 @@ class CspaceCache:
                     with np.load(path, allow_pickle=False) as z:
                         arrays = {k: z[k] for k in z.files}
                     cs = cspace_from_arrays(robot, grid, options, start_q, rotation, arrays)
-                    self.hits += 1
+                    self._count(hit=True)
                     return cs
                 except Exception:  # noqa: BLE001 - any unreadable entry is rebuilt
                     with contextlib.suppress(OSError):  # a read-only folder keeps it
                         path.unlink(missing_ok=True)
             cs = build_cspace(robot, grid, obstacles, start_q, options=options,
                               rotation=rotation, progress=progress)
-            self.misses += 1
+            self._count(hit=False)
             try:
                 self._store(path, cs)
             except OSError as exc:
@@ -279,10 +286,7 @@ class CspaceCache:
         path = self.path(key)
         with self.entry_lock(key):
             restored = cs.restore(self._read_lazy(path))
-        if restored:
-            self.hits += 1
-        else:
-            self.misses += 1
+        self._count(hit=bool(restored))
 
         def persist(c: LazyCspace) -> None:
             try:
@@ -298,6 +302,14 @@ class CspaceCache:
 
         cs.persist_to = persist
         return cs
+
+    def _count(self, *, hit: bool) -> None:
+        self._outcome.hit = hit
+        with self._counting:
+            if hit:
+                self.hits += 1
+            else:
+                self.misses += 1
 
     @staticmethod
     def _read_lazy(path: Path) -> dict[str, np.ndarray]:

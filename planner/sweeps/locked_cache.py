@@ -34,12 +34,16 @@ class LockedCspaceCache(CspaceCache):
         folder: The cache folder (created if missing).
 
     Attributes:
-        events: One entry per :meth:`get_or_build` call, in call order:
+        events: One entry per :meth:`get_or_build` call, in the order they return:
             ``"hit"`` (read from the folder) or ``"miss"`` (built and stored).
         robot_ids: ``id()`` of the robot of each call (arms with a lazy Cspace
             make no such call: they go through :meth:`CspaceCache.lazy`, which
             counts in ``hits`` / ``misses`` only, so call order alone does not
             name the arm).
+        arms: The ``arm`` name given to each call (None where none was), parallel
+            to ``events``: :func:`planner.coordination.prepare_cell` gives the
+            scenario's, and builds the arms side by side, so the order of the
+            calls is not the scenario's.
     """
 
     def __init__(self, folder: Path) -> None:
@@ -47,6 +51,7 @@ class LockedCspaceCache(CspaceCache):
         super().__init__(Path(folder))
         self.events: list[str] = []
         self.robot_ids: list[int] = []
+        self.arms: list[str | None] = []
 
     def lock_path(self, key: str) -> Path:
         """The lock file of an entry."""
@@ -79,10 +84,12 @@ class LockedCspaceCache(CspaceCache):
     def get_or_build(self, robot: Any, *args: Any, **kwargs: Any) -> ArmCspace:
         """:meth:`CspaceCache.get_or_build`, recording whether it read or built.
 
-        The robot object of each call goes to ``robot_ids``, parallel to ``events``.
+        The robot object of each call goes to ``robot_ids`` and its ``arm`` name to
+        ``arms``, parallel to ``events``.
         """
-        hits = self.hits
         cs = super().get_or_build(robot, *args, **kwargs)
-        self.events.append("hit" if self.hits > hits else "miss")
-        self.robot_ids.append(id(robot))
+        with self._counting:  # (the arms of a cell are built side by side, in threads)
+            self.events.append("hit" if self._outcome.hit else "miss")
+            self.robot_ids.append(id(robot))
+            self.arms.append(kwargs.get("arm"))
         return cs

@@ -170,15 +170,19 @@ def run_variant(task: VariantTask) -> VariantOutcome:
     except (PlannerError, RobotError) as exc:
         row["planning_time_s"] = time.perf_counter() - t0
         row["error"] = str(exc)
-    names = [r.get("name", "?") for r in task.data.get("robot", []) if isinstance(r, dict)]
     events = cache.events if cache is not None else []
     row["cache_hits"] = events.count("hit")
     row["cache_misses"] = events.count("miss")
+    built: list[str] = []
     if cache is not None and name_of:
-        row["cspace_built"] = [name_of.get(r, "?") for r, e in
-                               zip(cache.robot_ids, events, strict=True) if e == "miss"]
-    else:  # planning stopped inside prepare_cell: the calls came in the scenario's order
-        row["cspace_built"] = [n for n, e in zip(names, events, strict=False) if e == "miss"]
+        built = [name_of.get(r, "?") for r, e in zip(cache.robot_ids, events, strict=True)
+                 if e == "miss"]
+    elif cache is not None:  # planning stopped inside prepare_cell: the names it gave
+        built = [n or "?" for n, e in zip(cache.arms, events, strict=True) if e == "miss"]
+    # (the arms are built side by side: the calls end in any order; the scenario's here)
+    names = [r.get("name", "?") for r in task.data.get("robot", []) if isinstance(r, dict)]
+    order = {n: i for i, n in enumerate(names)}
+    row["cspace_built"] = sorted(built, key=lambda n: order.get(n, len(order)))
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     _trace("end", task.id)
     return VariantOutcome(task.id, row, result_gz)
