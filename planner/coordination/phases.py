@@ -278,9 +278,10 @@ def _phase2(
     paths = list(phase1)
     episodes = 0
     protected = [{a.start_node, a.goal_node} for a in cell.arms]
+    memo: dict = {}  # what the collision checks learnt of the paths that stay
     while True:
         col = first_collision(cell.bodies, paths, scn.planner.clearance,
-                              max_depth=scn.planner.max_depth)
+                              max_depth=scn.planner.max_depth, memo=memo)
         if col is None:
             return paths, episodes, None
         links = tuple(  # consecutive entries are the two bodies of one colliding pair
