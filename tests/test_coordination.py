@@ -677,6 +677,48 @@ def test_connector_certificates_are_kept_per_arm_and_obstacle_set(
     assert len(calls) > n_calls and arm.joins[id(blocker)][0] is blocker
 
 
+def test_connectors_certified_in_a_batch_are_decided_as_alone(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """ur5_panda's episodes ask about each end's connectors again and again: from the second
+    one on, arm_path certifies all of an end's motions to its node's neighbours at once.
+    Every batched decision is the single motion's certificate, and the plan is the one
+    without batches (``BATCH_AT`` out of reach); a flipped entry fails the comparison."""
+    from planner.coordination import paths as paths_mod
+
+    scn = load_scenario(SCENARIOS / "ur5_panda.toml")
+    real = paths_mod.check_motions
+
+    def run(batch_at: int):
+        monkeypatch.setattr(paths_mod, "BATCH_AT", batch_at)
+        cell = prepare_cell(scn)
+        calls = []
+        monkeypatch.setattr(paths_mod, "check_motions",
+                            lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
+        res = plan(scn, "lpa", cell=cell, coordination="auto")
+        monkeypatch.setattr(paths_mod, "check_motions", real)
+        return cell, res, calls
+
+    cell, res, calls = run(2)
+    _, alone, single = run(10**9)
+    assert max(calls) > 1 and max(single) == 1 and len(calls) < len(single)
+    for a, b in zip(res.arms, alone.arms, strict=True):
+        assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
+
+    def mismatches(arm, table) -> int:
+        opts = arm.cspace.options
+        return sum(kept != bool(real(arm.bodies, *(np.frombuffer(x, dtype=float) for x in key),
+                                     cell.obstacles, opts.clearance,
+                                     max_depth=opts.max_depth)[0])
+                   for key, kept in table.items())
+
+    tables = [(arm, arm.joins[id(cell.obstacles)][1]) for arm in cell.arms if arm.joins]
+    assert sum(len(t) for _, t in tables) > len(single)  # more decided than asked about
+    assert all(mismatches(arm, t) == 0 for arm, t in tables)
+    arm, table = tables[0]
+    key = next(iter(table))
+    assert mismatches(arm, {key: not table[key]}) == 1
+
+
 def test_plan_with_a_cell_honours_the_scenario_passed() -> None:
     base = load_scenario(SCENARIOS / "small.toml")
     cell = prepare_cell(base)

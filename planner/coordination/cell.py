@@ -61,7 +61,10 @@ class CellArm:
             itself) already decided: per obstacle set (by ``id``, the set kept
             with its table), by the two configurations' bytes. They are the
             path connectors of :func:`planner.coordination.paths.arm_path`,
-            which every replanning episode asks about again.
+            which every replanning episode asks about again; the third entry
+            counts the motions asked about per exact start or goal (at the
+            second, that end's motions to all its node's neighbours are
+            certified in one batch).
     """
 
     spec: RobotSpec
@@ -72,7 +75,8 @@ class CellArm:
     goal_q: np.ndarray
     start_node: Node
     goal_node: Node
-    joins: dict[int, tuple[Obstacles, dict[tuple[bytes, bytes], bool]]] = field(
+    joins: dict[int, tuple[Obstacles, dict[tuple[bytes, bytes], bool],
+                           dict[tuple[bytes, bool], int]]] = field(
         default_factory=dict, compare=False, repr=False)
 
 

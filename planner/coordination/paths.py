@@ -17,6 +17,10 @@ Node = tuple[int, int, int]
 #: configuration to ~1e-9 rad).
 _SAME_Q = 1e-6
 
+#: At this many motions asked about at one exact start or goal, that end's motions to
+#: all of its node's neighbours are certified in one batch (see :func:`arm_path`).
+BATCH_AT = 2
+
 
 def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> ArmPath:
     """The joint path of one arm through grid nodes, with its start and goal connectors.
@@ -49,23 +53,52 @@ def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> Arm
     # the same motion gets the same certificate: episodes ask about the same connectors
     kept = arm.joins.get(id(obstacles))
     if kept is None or kept[0] is not obstacles:  # (an id reused by another set)
-        kept = arm.joins[id(obstacles)] = (obstacles, {})
-    table = kept[1]
+        kept = arm.joins[id(obstacles)] = (obstacles, {}, {})
+    table, asked = kept[1], kept[2]
 
-    def joins(a: np.ndarray, b: np.ndarray) -> bool:
+    def joins(a: np.ndarray, b: np.ndarray, at_start: bool, node: Node) -> bool:
+        """Whether the motion a -> b is certified.
+
+        ``a`` is the exact start configuration (``at_start``), or ``b`` the exact goal
+        configuration; the other one is, but for a path of one node, the configuration
+        of a neighbour of ``node``, the grid node of that end.
+
+        At the second (:data:`BATCH_AT`) motion asked about at one end, the motions
+        between that end and all of its node's neighbours (those not decided yet) are
+        certified in one batch: the episodes go on to ask about them, and each motion
+        of a batch is decided on its own, as alone. A lazy Cspace is not asked for
+        neighbours it has not evaluated.
+        """
         key = (a.tobytes(), b.tobytes())
         hit = table.get(key)
-        if hit is None:
-            hit = table[key] = bool(check_motions(arm.bodies, a, b, obstacles, opts.clearance,
-                                                  max_depth=opts.max_depth)[0])
-        return hit
+        if hit is not None:
+            return hit
+        end = a if at_start else b
+        side = (end.tobytes(), at_start)
+        asked[side] = asked.get(side, 0) + 1
+        pairs = {key: (a, b)}
+        if asked[side] >= BATCH_AT and not getattr(cs, "lazy", False):
+            for m, _ in cs.neighbors(node):
+                c = cs.config(m)
+                pair = (end, c) if at_start else (c, end)
+                k = (pair[0].tobytes(), pair[1].tobytes())
+                if k not in table:
+                    pairs.setdefault(k, pair)
+        q0 = np.array([x for x, _ in pairs.values()])
+        q1 = np.array([y for _, y in pairs.values()])
+        free = check_motions(arm.bodies, q0, q1, obstacles, opts.clearance,
+                             max_depth=opts.max_depth)
+        for k, v in zip(pairs, free, strict=True):
+            table[k] = bool(v)
+        return table[key]
 
     keep = np.ones(len(q), dtype=bool)
-    if np.max(np.abs(q[1] - q[0])) < _SAME_Q and (len(q) < 3 or joins(q[0], q[2])):
+    if np.max(np.abs(q[1] - q[0])) < _SAME_Q and (len(q) < 3 or joins(q[0], q[2], True,
+                                                                       nodes[0])):
         keep[1] = False  # the start node coincides with the start: keep step 0 only
         steps[0] = steps[1]
     if (np.max(np.abs(q[-1] - q[-2])) < _SAME_Q and keep[-2]
-            and (len(q) < 3 or joins(q[-3], q[-1]))):
+            and (len(q) < 3 or joins(q[-3], q[-1], False, nodes[-1]))):
         keep[-2] = False
         steps[-1] = steps[-2]
     q = q[keep]
