@@ -317,3 +317,48 @@ def test_auto_starts_each_method_from_a_copy_of_phase_1(monkeypatch: pytest.Monk
     monkeypatch.setattr(phases._Replanner, "clone", lambda self: self)
     shared = plan(scn, algorithm, cell=prepare_cell(scn), coordination="auto")
     assert [a.metrics for a in shared.arms] != [a.metrics for a in want.arms]
+
+
+def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
+    """``_PairChecks.free`` (rates, axis distances, placements and margins kept per edge,
+    node and pose) decides every motion as :func:`motions_free` does from scratch, over
+    a sequence that revisits nodes and poses; a kept margin of the wrong pose does not."""
+    from planner.coordination.prioritised import _PairChecks, motions_free
+
+    scn = load_scenario(Path(__file__).parent / "scenarios" / "ur5_panda.toml")
+    cell = prepare_cell(scn)
+    arm, other = cell.arms
+    cs = arm.cspace
+    checks = _PairChecks(cs, arm.bodies, scn.planner.clearance, scn.planner.max_depth)
+    rng = np.random.default_rng(5)
+    nodes = [arm.start_node, arm.goal_node]
+    poses = [other.start_q, other.goal_q,
+             0.5 * (other.start_q + other.goal_q), 0.8 * other.start_q + 0.2 * other.goal_q]
+    decided = []
+    for _ in range(40):
+        n = nodes[rng.integers(len(nodes))]
+        targets = [n] + [m for m, _ in cs.neighbors(n)]
+        nodes.extend(targets[1:3])
+        k0, k1 = rng.integers(len(poses), size=2)
+        got = checks.free(n, targets, other.bodies, k0, poses[k0], k1, poses[k1])
+        a0 = np.repeat(cs.config(n)[None], len(targets), axis=0)
+        a1 = np.array([cs.config(m) for m in targets])
+        want = motions_free(arm.bodies, a0, a1, other.bodies,
+                            np.repeat(poses[k0][None], len(targets), axis=0),
+                            np.repeat(poses[k1][None], len(targets), axis=0),
+                            scn.planner.clearance, max_depth=scn.planner.max_depth)
+        assert np.array_equal(got, want)
+        decided.append(want)
+    both = np.concatenate(decided)
+    assert both.any() and not both.all()  # the sequence decides both ways
+    # control: margins kept under the wrong pose's key change decisions
+    wrong = _PairChecks(cs, arm.bodies, scn.planner.clearance, scn.planner.max_depth)
+    n = arm.start_node
+    targets = [n] + [m for m, _ in cs.neighbors(n)]
+    free_far = checks.free(n, targets, other.bodies, 0, poses[0], 0, poses[0])
+    free_near = checks.free(n, targets, other.bodies, 2, poses[2], 2, poses[2])
+    if np.array_equal(free_far, free_near):
+        pytest.skip("the two poses decide the same here")
+    wrong.free(n, targets, other.bodies, 0, poses[0], 0, poses[0])
+    assert not np.array_equal(wrong.free(n, targets, other.bodies, 0, poses[2], 0, poses[2]),
+                              free_near)

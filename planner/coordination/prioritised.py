@@ -62,7 +62,14 @@ from planner.coordination.paths import arm_path
 from planner.coordination.timing import Timed, timed_path
 from planner.errors import PlannerError
 from planner.results import ArmPath, CoordinationFailure
-from planner.world import ArmBodies, bodies_distances, motion_bounds, pair_motions_free
+from planner.world import (
+    ArmBodies,
+    CapsuleBodies,
+    bodies_distances,
+    motion_bounds,
+    pair_distances,
+    pair_motions_free,
+)
 from planner.world.scenario import Scenario
 
 __all__ = [
@@ -149,6 +156,19 @@ class _PairChecks:
         self._rates: dict[tuple[Node, Node], np.ndarray] = {}
         self._margins: dict[tuple[Node, object], np.ndarray] = {}
         self._other_rates: dict[object, np.ndarray] = {}
+        self._rho: dict[Node, np.ndarray] = {}  # a node's axis distances
+        self._seg: dict[Node, np.ndarray] = {}  # a node's capsules placed (capsule arms)
+        self._other_seg: dict[object, np.ndarray] = {}  # another arm's, per pose key
+
+    def _node_rows(self, table: dict[Node, np.ndarray], nodes: Sequence[Node],
+                   fn: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``fn`` of the nodes' configurations, row by row, each node's row computed once."""
+        todo = [m for m in dict.fromkeys(nodes) if m not in table]
+        if todo:
+            for m, row in zip(todo, fn(np.array([self.cs.config(m) for m in todo])),
+                              strict=True):
+                table[m] = row
+        return np.array([table[m] for m in nodes])
 
     def _edge_rates(self, n: Node, targets: Sequence[Node]) -> np.ndarray:
         todo = [m for m in targets if (n, m) not in self._rates]
@@ -156,10 +176,10 @@ class _PairChecks:
             cs = self.cs
             q0 = np.repeat(cs.config(n)[None], len(todo), axis=0)
             q1 = np.array([cs.config(m) for m in todo])
-            mb = motion_bounds(self.body.robot)
-            rho1 = mb.axis_distances(q1)
-            rho0 = np.repeat(mb.axis_distances(q0[:1]), len(todo), axis=0)
-            for m, row in zip(todo, self.body.body_rates(q0, q1, rho0, rho1), strict=True):
+            rho = self._node_rows(self._rho, [n, *todo],
+                                  motion_bounds(self.body.robot).axis_distances)
+            rho0 = np.repeat(rho[:1], len(todo), axis=0)
+            for m, row in zip(todo, self.body.body_rates(q0, q1, rho0, rho[1:]), strict=True):
                 self._rates[(n, m)] = row
         return np.array([self._rates[(n, m)] for m in targets])
 
@@ -167,10 +187,19 @@ class _PairChecks:
                       q: np.ndarray) -> np.ndarray:
         todo = list(dict.fromkeys(m for m in nodes if (m, key) not in self._margins))
         if todo:
-            qa = np.array([self.cs.config(m) for m in todo])
             qb = np.repeat(np.asarray(q, dtype=float)[None], len(todo), axis=0)
-            d = bodies_distances(self.body, qa, other, qb) - self.clearance
-            for m, row in zip(todo, d, strict=True):
+            if isinstance(self.body, CapsuleBodies) and isinstance(other, CapsuleBodies):
+                # bodies_distances from placements kept per node and per pose (row by row)
+                sa = self._node_rows(self._seg, todo, lambda x: self.body.place(x)[0])
+                sb = self._other_seg.get(key)
+                if sb is None:
+                    sb = self._other_seg[key] = other.place(qb[:1])[0]
+                d = pair_distances(sa, self.body.robot.capsule_radii,
+                                   np.repeat(sb, len(todo), axis=0), other.robot.capsule_radii)
+            else:
+                qa = np.array([self.cs.config(m) for m in todo])
+                d = bodies_distances(self.body, qa, other, qb)
+            for m, row in zip(todo, d - self.clearance, strict=True):
                 self._margins[(m, key)] = row
         return np.array([self._margins[(m, key)] for m in nodes])
 
