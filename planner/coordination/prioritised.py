@@ -364,20 +364,25 @@ def space_time_search(
             return SpaceTimePath(tuple(nodes), t, expanded)
         if expanded > max_expansions:
             break
-        nbrs = [(n, 0.0)] + list(cs.neighbors(n))
-        targets = [m for m, _ in nbrs]
-        ok_static = static_free(n, targets)
+        # only the moves that would improve a state are checked (the others' answers
+        # would not be used; each move's state is its own, so the answers are the same)
+        nbrs = []
+        for m, c in [(n, 0.0), *cs.neighbors(n)]:
+            k1 = (m, min(t + 1, horizon))
+            if k1 not in closed and not (k1 in best and best[k1] <= (t + 1, g_len + c)):
+                nbrs.append((m, c))
+        if not nbrs:
+            continue
+        ok_static = static_free(n, [m for m, _ in nbrs])
         cand = [(m, c) for (m, c), ok in zip(nbrs, ok_static, strict=True) if ok]
         if not cand:
             continue
         ok_t = timed_free(n, [m for m, _ in cand], t)
         for (m, c), ok in zip(cand, ok_t, strict=True):
+            if not ok:
+                continue
             k1 = (m, min(t + 1, horizon))
-            if not ok or k1 in closed:
-                continue
             g = (t + 1, g_len + c)
-            if k1 in best and best[k1] <= g:
-                continue
             best[k1] = g
             parent[k1] = key
             heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m, t + 1,
