@@ -66,6 +66,7 @@ import numpy as np
 from planner.cspace.graph import REMOVAL_REASONS, ArmCspace, NodeStatus, assemble
 from planner.cspace.motions import check_motions, node_margins
 from planner.cspace.options import CspaceOptions
+from planner.ssv.batch import kernel_backend
 from planner.world import Obstacles, arm_bodies, motion_bounds
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
@@ -78,6 +79,10 @@ Node = tuple[int, int, int]
 #: shortest first, then lexicographic, so the rule is translation-invariant.
 _SEED_RANK = np.lexsort((*NEIGHBOR_OFFSETS.T[::-1], np.abs(NEIGHBOR_OFFSETS).sum(axis=1)))
 _SEED_RANK = np.argsort(_SEED_RANK)
+
+#: The offsets and their ranks as the compiled flood fill takes them.
+_OFFSETS = np.ascontiguousarray(NEIGHBOR_OFFSETS, dtype=np.int64)
+_RANK = np.ascontiguousarray(_SEED_RANK, dtype=np.int64)
 
 #: The 13 offsets with a positive first non-zero component: each undirected edge once.
 _HALF = np.array([d for d in NEIGHBOR_OFFSETS if tuple(d) > (0, 0, 0)], dtype=int)
@@ -130,6 +135,44 @@ def analytic(robot: Robot) -> object | None:
         _ANALYTIC[key] = analytic_solver(robot)
         weakref.finalize(robot, _ANALYTIC.pop, key, None)
     return _ANALYTIC[key]
+
+
+def next_layer(grid: Grid, ok: np.ndarray, status: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The flood fill's next layer: the unreached 26-neighbours of the nodes ``ok``.
+
+    Each child comes with its seed parent, the node of ``ok`` in the direction
+    of smallest :data:`_SEED_RANK` from it. Compiled where the kernels are
+    (:mod:`planner.cspace.fill_kernels`, the same integers); this is the NumPy
+    reference.
+
+    Args:
+        grid: The grid.
+        ok: Flat indices of the layer's kept nodes (any order).
+        status: Every node's :class:`NodeStatus` (int8, flat).
+
+    Returns:
+        The children's flat indices (ascending) and their seed parents' (int64).
+    """
+    if kernel_backend() == "numba":
+        from planner.cspace.fill_kernels import next_layer as compiled
+
+        return compiled(np.ascontiguousarray(ok, dtype=np.int64),
+                        np.asarray(grid.shape, dtype=np.int64), status, _OFFSETS, _RANK,
+                        int(NodeStatus.UNREACHED))
+    nb = grid.unflat(ok)[:, None, :] - NEIGHBOR_OFFSETS[None]  # children (n, 26, 3)
+    parent = np.repeat(ok, len(NEIGHBOR_OFFSETS))
+    rank = np.tile(_SEED_RANK, ok.size)
+    nb = nb.reshape(-1, 3)
+    inside = np.all((nb >= 0) & (nb < np.asarray(grid.shape)), axis=1)
+    nb, parent, rank = nb[inside], parent[inside], rank[inside]
+    flat = grid.flat(nb)
+    fresh = status[flat] == NodeStatus.UNREACHED
+    flat, parent, rank = flat[fresh], parent[fresh], rank[fresh]
+    order = np.lexsort((rank, flat))
+    flat, parent = flat[order], parent[order]
+    first = np.ones(flat.size, dtype=bool)
+    first[1:] = flat[1:] != flat[:-1]
+    return flat[first].astype(np.int64), parent[first].astype(np.int64)
 
 
 def _classify_ik(
@@ -231,20 +274,7 @@ def build_cspace(
         # seed parent: the solved neighbour in the direction of smallest rank
         # (face, then edge, then corner neighbours, in a fixed order), so the
         # choice depends only on the geometry around a node, not on the box
-        nb = grid.unflat(ok)[:, None, :] - NEIGHBOR_OFFSETS[None]  # children (n, 26, 3)
-        parent = np.repeat(ok, len(NEIGHBOR_OFFSETS))
-        rank = np.tile(_SEED_RANK, ok.size)
-        nb = nb.reshape(-1, 3)
-        inside = np.all((nb >= 0) & (nb < shape), axis=1)
-        nb, parent, rank = nb[inside], parent[inside], rank[inside]
-        flat = grid.flat(nb)
-        fresh = status[flat] == NodeStatus.UNREACHED
-        flat, parent, rank = flat[fresh], parent[fresh], rank[fresh]
-        order = np.lexsort((rank, flat))
-        flat, parent = flat[order], parent[order]
-        first = np.ones(flat.size, dtype=bool)
-        first[1:] = flat[1:] != flat[:-1]
-        layer, par = flat[first], parent[first]
+        layer, par = next_layer(grid, ok, status)
         seeds = qs[par]
     t1 = time.perf_counter()
     solved = np.flatnonzero(status == NodeStatus.KEPT)

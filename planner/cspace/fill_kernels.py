@@ -1,0 +1,65 @@
+"""The compiled step of the Cspace build's flood fill (numba).
+
+Imported only where the compiled kernels run (:func:`planner.ssv.kernel_backend`);
+:func:`planner.cspace.build.next_layer` holds the NumPy reference, which the
+tests compare it with.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+__all__ = ["next_layer"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def next_layer(ok: Any, shape: Any, status: Any, offsets: Any, rank: Any,
+               unreached: int) -> tuple[Any, Any]:
+    """The unreached 26-neighbours of the nodes ``ok`` (flat indices), each with its seed parent.
+
+    A child ``c`` of node ``p`` is ``p - offsets[d]``; of the nodes it is a
+    child of, its seed parent is the one whose offset has the least ``rank``
+    (a parent and a child give one offset, so the choice is unique). Returns
+    the children's flat indices, ascending, and their parents' (int64 arrays).
+    """
+    n = ok.shape[0]
+    nd = offsets.shape[0]
+    keys = np.empty(n * nd, dtype=np.int64)
+    parents = np.empty(n * nd, dtype=np.int64)
+    span = np.int64(nd + 1)  # rank < span: key = child * span + rank is unique
+    s0, s1, s2 = shape[0], shape[1], shape[2]
+    m = 0
+    for i in range(n):
+        f = ok[i]
+        x = f // (s1 * s2)
+        y = (f // s2) % s1
+        z = f % s2
+        for d in range(nd):
+            cx = x - offsets[d, 0]
+            cy = y - offsets[d, 1]
+            cz = z - offsets[d, 2]
+            if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
+                c = (cx * s1 + cy) * s2 + cz
+                if status[c] == unreached:
+                    keys[m] = c * span + rank[d]
+                    parents[m] = f
+                    m += 1
+    order = np.argsort(keys[:m])
+    layer = np.empty(m, dtype=np.int64)
+    seed = np.empty(m, dtype=np.int64)
+    k = 0
+    last = np.int64(-1)
+    for t in range(m):
+        e = order[t]
+        c = keys[e] // span
+        if c != last:
+            layer[k] = c
+            seed[k] = parents[e]
+            k += 1
+            last = c
+    return layer[:k], seed[:k]
