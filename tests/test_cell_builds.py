@@ -89,3 +89,90 @@ def test_the_error_is_the_first_arms(monkeypatch: pytest.MonkeyPatch, threads: s
     monkeypatch.setattr(cellmod, "build_cspace", build)
     with pytest.raises(PlannerError, match="R1 failed"):
         prepare_cell(scn)
+
+
+def test_arms_after_a_failed_one_are_not_built(monkeypatch: pytest.MonkeyPatch) -> None:
+    """table4 on two threads: R2 fails at once; R3 and R4 (after it) are never built, R1
+    (before it) is, and R2's error is raised."""
+    scn = load_scenario(Path(__file__).parent / "scenarios" / "table4.toml")
+    monkeypatch.setenv(THREADS_ENV, "2")
+    real = cellmod.build_cspace
+    started = []
+
+    def build(robot, *args, **kwargs):
+        arm = _arm_of(scn, robot)
+        started.append(arm)
+        if arm == 1:
+            raise PlannerError("R2 failed")
+        return real(robot, *args, **kwargs)
+
+    monkeypatch.setattr(cellmod, "build_cspace", build)
+    with pytest.raises(PlannerError, match="R2 failed"):
+        prepare_cell(scn)
+    assert sorted(started) == [0, 1]
+
+
+def test_a_build_running_when_an_earlier_arm_fails_stops_at_its_next_layer(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    scn = load_scenario(CROSS)
+    monkeypatch.setenv(THREADS_ENV, "2")
+    second_running = threading.Event()
+    stopped = []
+
+    def build(robot, *args, progress=None, **kwargs):
+        if _arm_of(scn, robot) == 1:  # layers until told to stop
+            try:
+                for layer in range(2000):
+                    progress(layer, 2000)
+                    second_running.set()
+                    threading.Event().wait(0.005)
+            except Exception as exc:
+                stopped.append(type(exc).__name__)
+                raise
+            return None
+        assert second_running.wait(timeout=20)
+        raise PlannerError("R1 failed")
+
+    monkeypatch.setattr(cellmod, "build_cspace", build)
+    with pytest.raises(PlannerError, match="R1 failed"):
+        prepare_cell(scn)
+    assert stopped == ["_Stopped"]
+
+
+def test_with_more_threads_than_builds_they_run_one_after_the_other(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three threads, two arms: each build cuts its own batches among all the threads."""
+    scn = load_scenario(CROSS)
+    monkeypatch.setenv(THREADS_ENV, "3")
+    real = cellmod.build_cspace
+    seen = []
+
+    def build(robot, *args, **kwargs):
+        seen.append(threading.current_thread().name)
+        return real(robot, *args, **kwargs)
+
+    monkeypatch.setattr(cellmod, "build_cspace", build)
+    prepare_cell(scn)
+    assert seen == [threading.current_thread().name] * 2
+
+
+def test_numpy_kernels_do_not_read_the_thread_setting(monkeypatch: pytest.MonkeyPatch) -> None:
+    scn = load_scenario(Path(__file__).parent / "scenarios" / "small.toml")
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    monkeypatch.setenv(THREADS_ENV, "lots")  # (only the compiled loops use threads)
+    assert len(prepare_cell(scn).arms) == 2
+
+
+def test_side_by_side_builds_through_a_cache(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    from planner.cspace.cache import CspaceCache
+
+    scn = load_scenario(CROSS)
+    monkeypatch.setenv(THREADS_ENV, "1")
+    one = _arrays(prepare_cell(scn))
+    monkeypatch.setenv(THREADS_ENV, "2")
+    cache = CspaceCache(tmp_path)
+    built = _arrays(prepare_cell(scn, cache=cache))
+    again = _arrays(prepare_cell(scn, cache=cache))
+    assert (cache.misses, cache.hits) == (2, 2)
+    for a, b, c in zip(one, built, again, strict=True):
+        assert _same(a, b) and _same(a, c)

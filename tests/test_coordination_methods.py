@@ -9,6 +9,7 @@ examples' Table II figures are unchanged under coordination = "paper").
 
 from __future__ import annotations
 
+import itertools
 import json
 import tomllib
 from pathlib import Path
@@ -351,14 +352,49 @@ def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
         decided.append(want)
     both = np.concatenate(decided)
     assert both.any() and not both.all()  # the sequence decides both ways
-    # control: margins kept under the wrong pose's key change decisions
-    wrong = _PairChecks(cs, arm.bodies, scn.planner.clearance, scn.planner.max_depth)
-    n = arm.start_node
-    targets = [n] + [m for m, _ in cs.neighbors(n)]
-    free_far = checks.free(n, targets, other.bodies, 0, poses[0], 0, poses[0])
-    free_near = checks.free(n, targets, other.bodies, 2, poses[2], 2, poses[2])
-    if np.array_equal(free_far, free_near):
-        pytest.skip("the two poses decide the same here")
-    wrong.free(n, targets, other.bodies, 0, poses[0], 0, poses[0])
-    assert not np.array_equal(wrong.free(n, targets, other.bodies, 0, poses[2], 0, poses[2]),
-                              free_near)
+    # control: margins kept under another pose's key change some decision (the
+    # comparison above would catch a table keyed by less than the pose)
+    differ = 0
+    for n in nodes[:20]:
+        targets = [n] + [m for m, _ in cs.neighbors(n)]
+        right = [checks.free(n, targets, other.bodies, k, poses[k], k, poses[k])
+                 for k in range(len(poses))]
+        for i, k in itertools.permutations(range(len(poses)), 2):
+            wrong = _PairChecks(cs, arm.bodies, scn.planner.clearance, scn.planner.max_depth)
+            wrong.free(n, targets, other.bodies, i, poses[i], i, poses[i])
+            got = wrong.free(n, targets, other.bodies, i, poses[k], i, poses[k])
+            differ += not np.array_equal(got, right[k])
+    assert differ > 0
+
+
+@pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),
+                                              ("table4", "lazy")])
+def test_the_space_time_search_certifying_improving_moves_only_plans_the_same(
+        monkeypatch: pytest.MonkeyPatch, name: str, cspace: str) -> None:
+    """Certifying only the moves that would improve a state (``IMPROVING_ONLY``) gives the
+    paths and metrics of certifying every move, for two plans on one cell; a lazy Cspace
+    ends with the same edges certified (what a later search on the cell sees)."""
+    import dataclasses
+
+    import planner.coordination.prioritised as pr
+
+    scn = load_scenario(SCENARIOS / f"{name}.toml")
+    scn = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace=cspace))
+
+    def two_plans(improving: bool):
+        monkeypatch.setattr(pr, "IMPROVING_ONLY", improving)
+        cell = prepare_cell(scn)
+        runs = [plan(scn, "lpa", cell=cell, coordination="prioritised") for _ in range(2)]
+        snaps = [a.cspace.snapshot() for a in cell.arms if getattr(a.cspace, "lazy", False)]
+        return runs, snaps
+
+    (new, snaps_new), (old, snaps_old) = two_plans(True), two_plans(False)
+    assert all(r.coordination == "prioritised" for r in new + old)
+    for r_new, r_old in zip(new, old, strict=True):
+        assert r_new.status == r_old.status and r_new.makespan_ticks == r_old.makespan_ticks
+        for a, b in zip(r_new.arms, r_old.arms, strict=True):
+            assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
+    assert len(snaps_new) == (len(scn.robots) if cspace == "lazy" else 0)
+    for s_new, s_old in zip(snaps_new, snaps_old, strict=True):
+        assert s_new.keys() == s_old.keys()
+        assert all(np.array_equal(s_new[k], s_old[k]) for k in s_new)

@@ -149,3 +149,15 @@ def test_planted_entries_of_other_paths_are_not_used(variants) -> None:
         b = next(i for i, o in enumerate(others) if id(o) == ib)
         planted["pairs"][(id(paths[a]), id(paths[b]))] = entry
     assert first_collision(bodies, paths, clearance, memo=planted) == want
+
+
+def test_a_memo_is_not_used_for_another_clearance_or_depth(variants) -> None:
+    bodies, clearance, per_arm = variants
+    memo: dict = {}
+    paths = [opts[0] for opts in per_arm]
+    first_collision(bodies, paths, clearance, memo=memo)
+    for c, depth in ((clearance + 0.05, 10), (clearance, 2), (0.0, 10)):
+        assert (first_collision(bodies, paths, c, max_depth=depth, memo=memo)
+                == _oracle(bodies, paths, c, depth))
+    answers = {_oracle(bodies, paths, c) for c in (clearance, clearance + 0.05, 0.0)}
+    assert len(answers) > 1  # (the settings do decide differently here)

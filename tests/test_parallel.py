@@ -385,3 +385,17 @@ def test_for_each_raises_a_failing_task_and_starts_no_more(
     with pytest.raises(ValueError, match="task 1 failed"):
         for_each(4, task)
     assert ran == [0, 1]
+
+
+def test_for_each_on_two_threads_raises_a_failing_task(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(THREADS_ENV, "2")
+
+    def task(i: int) -> None:
+        if i == 1:
+            raise ValueError("task 1 failed")
+
+    with pytest.raises(ValueError, match="task 1 failed"):
+        for_each(6, task)
+    done = []  # the pool still works afterwards
+    for_each(4, done.append)
+    assert sorted(done) == [0, 1, 2, 3]

@@ -33,10 +33,11 @@ from planner.cspace import ArmCspace, CspaceOptions, build_cspace, check_motions
 from planner.cspace.build import analytic
 from planner.cspace.lazy import LazyCspace, lazy_available
 from planner.errors import ScenarioError
+from planner.ssv.batch import kernel_backend
 from planner.world import ArmBodies, Obstacles, arm_bodies, bodies_distances
 from planner.world.scenario import RobotSpec, Scenario
 from robots import Robot, RobotError, load_robot, pose_from_xyz_rpy
-from robots.parallel import for_each
+from robots.parallel import for_each, thread_count
 
 __all__ = ["Cell", "CellArm", "ProgressFn", "prepare_cell"]
 
@@ -378,12 +379,17 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
     """Every arm's Cspace; the full builds of several arms side by side.
 
     The builds are independent (each arm's own robot, bodies and arrays), and
-    most of a build runs in compiled loops that release the GIL, so they share
-    the threads of :mod:`robots.parallel` (``SSVPLAN_THREADS``) an arm each,
-    each build's own batches in its thread; every Cspace is the one a build on
-    its own gives. An error is the first arm's in the scenario's order, as
-    one build after the other would raise it. Progress goes to one bar for the
-    arms being built together (their nodes summed).
+    most of a build runs in compiled loops that release the GIL. So, with the
+    compiled kernels and at least as many full builds as threads
+    (``SSVPLAN_THREADS``, see :mod:`robots.parallel`), the builds share the
+    threads an arm each, each build's own batches in its thread; with more
+    threads than builds, one build after the other, each cutting its batches
+    among all the threads, as before. Either way every Cspace is the one a
+    build on its own gives. An error is the first arm's in the scenario's order,
+    as one build after the other raises it: the arms after a failed one are not
+    started, or stop at their next layer, and so does every build when the
+    calling thread is interrupted. Progress goes to one bar for the arms built
+    together (their nodes summed).
     """
     cspaces: list[ArmCspace | None] = [None] * len(robots)
     full: list[int] = []
@@ -404,12 +410,17 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
     lock = threading.Lock()
     counts = {i: (0, 0) for i in full}
     failed: dict[int, Exception] = {}
+    last = [len(full)]  # builds after this one (by position in ``full``) are not wanted
 
     def build(k: int) -> None:
+        if k > last[0]:
+            return
         i = full[k]
         opts = cspace_options(scn, scn.robots[i])
 
         def layer_progress(done: int, total: int) -> None:
+            if k > last[0]:
+                raise _Stopped
             if progress is not None:
                 with lock:  # (the builds report from their threads)
                     counts[i] = (done, total)
@@ -425,13 +436,28 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
                 cspaces[i] = build_cspace(robots[i], scn.grid, obstacles, start_q[i],
                                           options=opts, rotation=rotations[i],
                                           progress=layer_progress)
+        except _Stopped:
+            pass
         except Exception as exc:  # noqa: BLE001 - raised below, the first arm's first
-            failed[i] = exc
+            with lock:
+                failed[i] = exc
+                last[0] = min(last[0], k)
+        except BaseException:  # an interrupt: every build stops at its next layer
+            last[0] = -1
+            raise
 
-    for_each(len(full), build)
+    if len(full) > 1 and kernel_backend() == "numba" and len(full) >= thread_count():
+        for_each(len(full), build)
+    else:
+        for k in range(len(full)):
+            build(k)
     if failed:
         raise failed[min(failed)]
     return cspaces
+
+
+class _Stopped(Exception):
+    """A build stopped because an earlier arm's failed (or the caller was interrupted)."""
 
 
 # -- stage 5: goals and connectors -----------------------------------------------------

@@ -86,6 +86,10 @@ Node = tuple[int, int, int]
 #: Budget of state expansions of one arm's space-time search.
 MAX_EXPANSIONS = 200_000
 
+#: Certify only the moves that would improve a state (tests set False: every move, as
+#: the search used to; the same paths).
+IMPROVING_ONLY = True
+
 
 def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmBodies,
                  b0: np.ndarray, b1: np.ndarray, clearance: float, *,
@@ -340,6 +344,12 @@ def space_time_search(
 
     if not static_free(start, [start])[0] or not timed_free(start, [start], 0).all():
         raise NoSpaceTimePath(f"{ca.spec.name} collides at its start with the arms planned before")
+    lazy_cs = getattr(cs, "lazy", False)
+
+    def improves(k1: tuple[Node, int], g: tuple[int, float]) -> bool:
+        """Whether reaching state ``k1`` at cost ``g`` would change the search."""
+        return k1 not in closed and not (k1 in best and best[k1] <= g)
+
     tie = itertools.count()
     # heap entries carry the real tick; states are keyed by (node, tick capped at the horizon)
     open_: list = [(h(start), h_len(start), next(tie), start, 0, 0.0)]
@@ -364,25 +374,29 @@ def space_time_search(
             return SpaceTimePath(tuple(nodes), t, expanded)
         if expanded > max_expansions:
             break
-        # only the moves that would improve a state are checked (the others' answers
-        # would not be used; each move's state is its own, so the answers are the same)
-        nbrs = []
-        for m, c in [(n, 0.0), *cs.neighbors(n)]:
-            k1 = (m, min(t + 1, horizon))
-            if k1 not in closed and not (k1 in best and best[k1] <= (t + 1, g_len + c)):
-                nbrs.append((m, c))
+        # only the moves that would improve a state are certified: the others' answers
+        # would not be used, and each move's state is its own, so the answers are the
+        # same. (A lazy Cspace certifies its static edges as before: what it certifies
+        # stays in it, and later searches on the cell see it.)
+        moves = [(n, 0.0), *cs.neighbors(n)]
+        useful = [improves((m, min(t + 1, horizon)), (t + 1, g_len + c)) for m, c in moves]
+        nbrs = moves if lazy_cs else [mc for mc, u in zip(moves, useful, strict=True) if u]
+        if IMPROVING_ONLY:
+            keep = useful if lazy_cs else [True] * len(nbrs)
+        else:  # (tests: every move, as the search used to)
+            nbrs, keep = moves, [True] * len(moves)
         if not nbrs:
             continue
         ok_static = static_free(n, [m for m, _ in nbrs])
-        cand = [(m, c) for (m, c), ok in zip(nbrs, ok_static, strict=True) if ok]
+        cand = [mc for mc, ok, k in zip(nbrs, ok_static, keep, strict=True) if ok and k]
         if not cand:
             continue
         ok_t = timed_free(n, [m for m, _ in cand], t)
         for (m, c), ok in zip(cand, ok_t, strict=True):
-            if not ok:
-                continue
             k1 = (m, min(t + 1, horizon))
             g = (t + 1, g_len + c)
+            if not ok or not improves(k1, g):
+                continue
             best[k1] = g
             parent[k1] = key
             heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m, t + 1,
