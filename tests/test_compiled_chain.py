@@ -171,6 +171,84 @@ def test_settled_channels_rule_is_what_keeps_the_decisions(
     assert not np.array_equal(motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005), ref)
 
 
+def test_bounded_capsule_pairs_keep_the_decisions(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The bounding-box bound of ``_certify_chain`` (capsule pairs left unmeasured).
+
+    Against NumPy's bisection (which measures everything) for the six-axis arm,
+    and against the compiled bisection without the bound (scale inf, which the
+    tests above compare with NumPy) for the UR5's mesh-refined self pairs and
+    for two arms: the same decisions, first hits, sample counts and hand-overs,
+    with pairs bounded. Negative control: a bound kept wherever it clears the
+    clearance (scale 0) changes them.
+    """
+    from planner.coordination.prioritised import motions_free
+
+    def run(fused, *args, scale: float, **kwargs):
+        monkeypatch.setattr(fused, "_bound", scale)
+        stats: dict = {}
+        out = fused.certify(*args, stats=stats, **kwargs)
+        return out, stats["bounded"]
+
+    # the six-axis arm against NumPy
+    arm = _arm("six_axis_arm_tool")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 3000, 4)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    m0, m1 = (node_margins(bodies, q, OBSTACLES, 0.005) for q in (q0, q1))
+    rate = margin_rates(bodies, q0, q1)
+    ref = certify_motions(
+        m0, m1, rate,
+        lambda i, s: node_margins(bodies, q0[i] + s[:, None] * (q1 - q0)[i], OBSTACLES, 0.005))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    fused = bodies.compiled(OBSTACLES)
+    (free, hit, samples, _), bounded = run(fused, q0, q1, m0, m1, rate, 0.005, 10, scale=1.0)
+    assert bounded > 0
+    assert np.array_equal(free, ref.free) and samples == ref.samples
+    assert np.array_equal(hit, ref.hit_s, equal_nan=True)
+    (free0, hit0, samples0, _), _ = run(fused, q0, q1, m0, m1, rate, 0.005, 10, scale=0.0)
+    assert not (np.array_equal(free0, ref.free) and samples0 == ref.samples
+                and np.array_equal(hit0, ref.hit_s, equal_nan=True))
+    # the UR5: refined self pairs, against the compiled bisection without the bound
+    ur5 = _arm("ur5")
+    ub = arm_bodies(ur5, "capsules")
+    u0, u1 = _edges(ur5, 3000, 6)
+    um0, um1 = (node_margins(ub, q, OBSTACLES, 0.005) for q in (u0, u1))
+    urate = margin_rates(ub, u0, u1)
+    kern = ub.compiled(OBSTACLES)
+    below = max(ub.refine_below, 0.005)
+    args = (u0, u1, um0, um1, urate, 0.005, 10, below)
+    without, none = run(kern, *args, scale=math.inf)
+    with_, bounded = run(kern, *args, scale=1.0)
+    assert none == 0 and bounded > 0 and without[3].any() and not without[3].all()
+    assert np.array_equal(without[0][~without[3]], with_[0][~with_[3]])
+    assert np.array_equal(without[3], with_[3]) and without[2] == with_[2]
+    assert np.array_equal(without[1], with_[1], equal_nan=True)
+    # two arms, against NumPy's motions_free
+    other = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0.7, 0.1, 0.0],
+                                                                   [0.0, 0.0, math.pi]))
+    bb = arm_bodies(other, "capsules")
+    b0, b1 = _edges(other, 1500, 10)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref2 = motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    ka = bodies.kernels()
+    calls = []
+    real = type(ka).certify_pair
+
+    def counted(self, *a, **k):
+        stats: dict = {}
+        out = real(self, *a, stats=stats, **k)
+        calls.append(stats["bounded"])
+        return out
+
+    monkeypatch.setattr(type(ka), "certify_pair", counted)
+    assert np.array_equal(motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005), ref2)
+    assert sum(calls) > 0
+    monkeypatch.setattr(ka, "_bound", 0.0)
+    assert not np.array_equal(motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005),
+                              ref2)
+
+
 @pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5"])
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_motions_between_rows_equal_gathered_motions(monkeypatch: pytest.MonkeyPatch, name: str,

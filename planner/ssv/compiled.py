@@ -810,9 +810,16 @@ def _place_measure(out: Any, skip: Any, cos: Any, sin: Any, parents: Any, aligne
     ``cos`` and ``sin`` ``(nj,)``: each joint's; ``rot``, ``pos``, ``seg``: scratch.
     Channels with ``skip[c]`` are not measured (``out[c]`` is left as it was).
     """
-    nk = cap_joint.shape[0]
     _place_chain(cos, sin, parents, aligned, place_r, place_p, base_r, base_p, cap_joint,
                  cap_a, cap_b, rot, pos, seg)
+    _measure_placed(out, skip, seg, radii, spheres, capsules, rects, pairs)
+
+
+@_jit
+def _measure_placed(out: Any, skip: Any, seg: Any, radii: Any, spheres: Any, capsules: Any,
+                    rects: Any, pairs: Any) -> None:
+    """:func:`_place_measure` for capsules already placed (``seg`` ``(K, 2, 3)``) [m]."""
+    nk = seg.shape[0]
     # Obstacles.distances: the nearest obstacle of each capsule
     for k in range(nk):
         if skip[k]:
@@ -867,6 +874,22 @@ def _chain_segments(seg: Any, cos: Any, sin: Any, parents: Any, aligned: Any, pl
     for n in range(seg.shape[0]):
         _place_chain(cos[n], sin[n], parents, aligned, place_r, place_p, base_r, base_p,
                      cap_joint, cap_a, cap_b, rot, pos, seg[n])
+
+
+@_jit
+def _box_gap(seg_a: Any, i: int, seg_b: Any, k: int) -> float:
+    """Distance [m] between the bounding boxes of segments ``seg_a[i]`` and ``seg_b[k]``.
+
+    A lower bound of the segments' distance: each segment lies in its box.
+    """
+    g2 = 0.0
+    for t in range(3):
+        a0, a1 = seg_a[i, 0, t], seg_a[i, 1, t]
+        b0, b1 = seg_b[k, 0, t], seg_b[k, 1, t]
+        g = max(min(b0, b1) - max(a0, a1), min(a0, a1) - max(b0, b1))
+        if g > 0.0:
+            g2 += g * g
+    return math.sqrt(g2)
 
 
 @_jit
@@ -1006,7 +1029,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                    idx_qb: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
                    place_p_b: Any, base_r_b: Any, base_p_b: Any, cap_joint_b: Any,
                    cap_a_b: Any, cap_b_b: Any, radii_b: Any, refine_below: float,
-                   needs: Any, settle_scale: float, settle_tol: float) -> None:
+                   needs: Any, settle_scale: float, settle_tol: float,
+                   bound_scale: float) -> None:
     """The loop of :meth:`ChainCapsules.certify`: each motion's bisection, level by level.
 
     The same intervals, samples and decisions as
@@ -1035,6 +1059,19 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     the meshes are always measured (their end margins are the meshes', the
     midpoints the capsules'). ``settle_scale`` is 1; tests lower it to 0 to
     show the comparison catches a rule that skips too much.
+
+    **Bounded capsule pairs are not measured either.** At the midpoint of an
+    interval of width ``w``, a capsule pair (a self pair, or one of two arms)
+    whose bounding-box bound ``L`` (the distance of its segments' boxes minus
+    the radii, minus ``settle_tol``: at most its distance) leaves a margin of
+    at least ``w rate_c / 2`` (plus ``settle_tol``) keeps ``L``: every check
+    below that midpoint asks for at most ``w rate_c / 4``, which both ``L`` and
+    the distance pass, and at the next level such a channel is settled either
+    way (or, a refined self pair, measured again), so no decision, sample
+    count or first hit changes. A refined self pair is bounded only where ``L``
+    is at least ``refine_below`` (its distance too: no refinement is needed).
+    ``bound_scale`` is 1 (tests: 0 bounds too much, inf never bounds); the
+    channels bounded go to ``counts[1]`` where ``counts`` has two entries.
     """
     ne = free.shape[0]
     nc = m0.shape[1]
@@ -1057,6 +1094,7 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     qb = np.empty(q0b.shape[1])
     mm = np.empty(nc)
     skip = np.zeros(nc, dtype=np.bool_)
+    skip2 = np.zeros(nc, dtype=np.bool_)  # settled or bounded: not measured
     low = np.empty(nc)
     measure_self = refine_below > -math.inf  # refined self pairs: always measured
     lo = np.empty(64)
@@ -1068,6 +1106,7 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     a2 = np.empty((64, nc))
     b2 = np.empty((64, nc))
     total = 0
+    bounded = 0
     for e in range(ne):
         e0 = i0[e]
         e1 = i1[e]
@@ -1142,11 +1181,41 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                     _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b,
                                  base_r_b, base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b,
                                  pos_b, seg_b)
-                    _cross_distances(mm, skip, seg, radii, seg_b, radii_b)
+                    nbk = seg_b.shape[0]
+                    for c in range(nc):
+                        skip2[c] = skip[c]
+                        r = rate[e, c]
+                        if skip[c] or not 0.0 <= r < math.inf:
+                            continue
+                        i_a = c // nbk
+                        k_b = c - i_a * nbk
+                        bound = (_box_gap(seg, i_a, seg_b, k_b) - radii[i_a] - radii_b[k_b]
+                                 - settle_tol)
+                        if bound - clearance >= bound_scale * half * r + settle_tol:
+                            mm[c] = bound
+                            skip2[c] = True
+                            bounded += 1
+                    _cross_distances(mm, skip2, seg, radii, seg_b, radii_b)
                 else:
-                    _place_measure(mm, skip, cs, sn, parents, aligned, place_r, place_p,
-                                   base_r, base_p, cap_joint, cap_a, cap_b, radii, spheres,
-                                   capsules, rects, pairs, rot, pos, seg)
+                    _place_chain(cs, sn, parents, aligned, place_r, place_p, base_r, base_p,
+                                 cap_joint, cap_a, cap_b, rot, pos, seg)
+                    for c in range(nc):
+                        skip2[c] = skip[c]
+                    for p in range(pairs.shape[0]):
+                        c = nk + p
+                        r = rate[e, c]
+                        if skip[c] or not 0.0 <= r < math.inf:
+                            continue
+                        i_a = pairs[p, 0]
+                        k_b = pairs[p, 1]
+                        bound = (_box_gap(seg, i_a, seg, k_b) - radii[i_a] - radii[k_b]
+                                 - settle_tol)
+                        if (bound >= refine_below
+                                and bound - clearance >= bound_scale * half * r + settle_tol):
+                            mm[c] = bound
+                            skip2[c] = True
+                            bounded += 1
+                    _measure_placed(mm, skip2, seg, radii, spheres, capsules, rects, pairs)
                     for c in range(nk, nc):
                         if not skip[c] and mm[c] < refine_below:
                             needs[e] = True
@@ -1177,6 +1246,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
             b, b2 = b2, b
             n = k
     counts[0] = total
+    if counts.shape[0] > 1:
+        counts[1] = bounded
 
 
 def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: Any, lb: Any,
@@ -1413,7 +1484,7 @@ _CERTIFY_SIG = types.void(
     types.Array(types.boolean, 1, "C"), types.Array(types.float64, 1, "C"),
     types.Array(types.int64, 1, "C"), _F2, _F2, _F2, _F2, _F2, _I1, _I1, _I1, types.float64,
     types.int64, *_GEO_SIG, types.boolean, _F2, _F2, _I1, *_GEO_SIG[:10], types.float64,
-    types.Array(types.boolean, 1, "C"), types.float64, types.float64,
+    types.Array(types.boolean, 1, "C"), types.float64, types.float64, types.float64,
 )
 
 
@@ -1527,6 +1598,7 @@ class ChainCapsules:
         #: The bisection's rule for settled channels (see ``_certify_chain``): scale of
         #: ``width * rate`` [-] and tolerance [m]. Tests change it, nothing else does.
         self._settle = (1.0, SETTLE_TOL)
+        self._bound = 1.0  # (the bounded capsule pairs' scale: see _certify_chain)
         self.n_capsules = len(self._args[9])
         self.n_pairs = len(self._args[13])
         nj = len(self._args[0])
@@ -1667,7 +1739,7 @@ class ChainCapsules:
     def certify(self, q0: np.ndarray, q1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
                 rate: np.ndarray, clearance: float, max_depth: int,
                 refine_below: float = -math.inf, index0: np.ndarray | None = None,
-                index1: np.ndarray | None = None) -> tuple:
+                index1: np.ndarray | None = None, *, stats: dict | None = None) -> tuple:
         """Certify motions ``q0 -> q1``: :func:`planner.world.motion.certify_motions` compiled.
 
         The same bisection and decisions; the margins at the midpoints are
@@ -1692,6 +1764,8 @@ class ChainCapsules:
             index0: Motion e starts at row ``index0[e]`` of ``q0`` and ``margin0``
                 (None: row e); no gathered copies.
             index1: Motion e ends at row ``index1[e]`` of ``q1`` and ``margin1``.
+            stats: If given, ``stats["bounded"]`` is set to the number of capsule
+                pairs the bounding-box bound kept (see ``_certify_chain``).
 
         Returns:
             ``free`` ``(E,)``, ``hit_s`` ``(E,)``, the number of midpoint samples
@@ -1718,16 +1792,18 @@ class ChainCapsules:
             disp = _loop(_certify_chain, _CERTIFY_SIG)
 
             def chunk(lo: int, hi: int) -> None:
-                samples = np.zeros(1, dtype=np.int64)
+                samples = np.zeros(2, dtype=np.int64)
                 disp(free[lo:hi], hit[lo:hi], samples, arrays[0], arrays[1], arrays[2][lo:hi],
                      arrays[3], arrays[4], i0[lo:hi], i1[lo:hi], self._idx_q_ro,
                      float(clearance), int(max_depth), *self._args, False, arrays[3], arrays[4],
                      self._idx_q_ro, *self._args[:10], float(refine_below), needs[lo:hi],
-                     *self._settle)
-                counts.append(int(samples[0]))
+                     *self._settle, float(self._bound))
+                counts.append((int(samples[0]), int(samples[1])))
 
             for_row_chunks(e, chunk)
-        return free, hit, sum(counts), needs
+        if stats is not None:
+            stats["bounded"] = sum(b for _, b in counts)
+        return free, hit, sum(n for n, _ in counts), needs
 
     def certify_cells(self, other: ChainCapsules, qa: np.ndarray, qb: np.ndarray,
                       i: np.ndarray, j: np.ndarray, margins: np.ndarray, levers_a: np.ndarray,
@@ -1781,7 +1857,8 @@ class ChainCapsules:
 
     def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
                      b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,
-                     rate: np.ndarray, clearance: float, max_depth: int) -> np.ndarray:
+                     rate: np.ndarray, clearance: float, max_depth: int, *,
+                     stats: dict | None = None) -> np.ndarray:
         """Certify this arm moving ``a0 -> a1`` while ``other`` moves ``b0 -> b1``, compiled.
 
         :func:`planner.coordination.prioritised.motions_free`'s bisection, its
@@ -1799,6 +1876,8 @@ class ChainCapsules:
             rate: Displacement bounds of the margins ``(E, K * K_b)`` [m].
             clearance: Subtracted from the distances [m].
             max_depth: Bisection depth limit.
+            stats: If given, ``stats["bounded"]`` is set to the number of capsule
+                pairs the bounding-box bound kept (see ``_certify_chain``).
 
         Returns:
             ``free`` ``(E,)``.
@@ -1822,11 +1901,16 @@ class ChainCapsules:
 
             def chunk(lo: int, hi: int) -> None:
                 part = [x[lo:hi] for x in arrays]
-                disp(free[lo:hi], np.full(hi - lo, np.nan), np.zeros(1, dtype=np.int64),
+                got = np.zeros(2, dtype=np.int64)
+                disp(free[lo:hi], np.full(hi - lo, np.nan), got,
                      *part[:5], rows[:hi - lo], rows[:hi - lo], self._idx_q_ro, float(clearance),
                      int(max_depth), *self._args, True, part[5], part[6], other._idx_q_ro,
                      *other._args[:10], -math.inf, np.zeros(hi - lo, dtype=bool),
-                     *self._settle)
+                     *self._settle, float(self._bound))
+                bounded.append(int(got[1]))
 
+            bounded: list[int] = []
             for_row_chunks(e, chunk)
+            if stats is not None:
+                stats["bounded"] = sum(bounded)
         return free
