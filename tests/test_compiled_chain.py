@@ -603,3 +603,39 @@ def test_wrong_shapes_never_reach_the_compiled_loops(monkeypatch: pytest.MonkeyP
         fused.margin_rates(q0, q1, np.zeros((50, 6, 3)), np.zeros((50, 6, 8)), mb.lever_arms,
                            mb._after, bodies.capsule_of, np.zeros((6, 8)), bodies.self_pairs,
                            np.zeros((2, 6, len(bodies.self_pairs))))
+
+
+def test_the_box_gap_is_a_lower_bound_of_the_segments_distance() -> None:
+    """``_box_gap`` against ``_segment_segment`` (the certificate's exact distance) on random,
+    parallel, crossing and zero-length segments: never above it, and tight for
+    boxes apart along one axis (a pair stacked in z)."""
+    from planner.ssv.compiled import _box_gap, _segment_segment
+
+    rng = np.random.default_rng(2)
+    segs = []
+    for _ in range(4000):
+        a = rng.normal(size=(2, 3)) * rng.choice([0.01, 0.3, 2.0])
+        kind = rng.integers(4)
+        if kind == 0:
+            b = rng.normal(size=(2, 3))
+        elif kind == 1:  # parallel, shifted
+            b = a + rng.normal(size=3) * 0.1
+        elif kind == 2:  # zero length
+            b = np.repeat(rng.normal(size=(1, 3)), 2, axis=0)
+        else:  # crossing near a's middle
+            mid = a.mean(axis=0)
+            d = rng.normal(size=3)
+            b = np.array([mid - d, mid + d])
+        segs.append((a, b))
+    worst = -np.inf
+    for a, b in segs:
+        sa, sb = a[None], b[None]
+        gap = _box_gap(sa, 0, sb, 0)
+        exact = math.sqrt(_segment_segment(tuple(a[0]), tuple(a[1]), tuple(b[0]), tuple(b[1])))
+        worst = max(worst, gap - exact)
+    assert worst <= 64 * np.finfo(float).eps * 10  # (coordinates up to about 10 m)
+    stacked = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], [[0.2, 0.0, 0.5], [0.7, 0.0, 0.5]]])
+    assert _box_gap(stacked, 0, stacked, 1) == 0.5
+    nan = stacked.copy()
+    nan[1, 0, 2] = np.nan
+    assert math.isnan(_box_gap(nan, 0, nan, 1))

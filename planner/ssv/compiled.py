@@ -886,7 +886,9 @@ def _box_gap(seg_a: Any, i: int, seg_b: Any, k: int) -> float:
     for t in range(3):
         a0, a1 = seg_a[i, 0, t], seg_a[i, 1, t]
         b0, b1 = seg_b[k, 0, t], seg_b[k, 1, t]
-        g = max(min(b0, b1) - max(a0, a1), min(a0, a1) - max(b0, b1))
+        g = _max(_min(b0, b1) - _max(a0, a1), _min(a0, a1) - _max(b0, b1))
+        if g != g:
+            return math.nan  # (no bound: the distance is NaN too)
         if g > 0.0:
             g2 += g * g
     return math.sqrt(g2)
@@ -1056,8 +1058,8 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     tests compare them with NumPy's bisection, which measures everything). The
     tolerance (1 nm, far above the rounding of distances of metres) keeps the
     bound clear of zero and of the checks' thresholds. Self pairs refined on
-    the meshes are always measured (their end margins are the meshes', the
-    midpoints the capsules'). ``settle_scale`` is 1; tests lower it to 0 to
+    the meshes are never settled (their end margins are the meshes', the
+    midpoints the capsules'), only bounded (below). ``settle_scale`` is 1; tests lower it to 0 to
     show the comparison catches a rule that skips too much.
 
     **Bounded capsule pairs are not measured either.** At the midpoint of an
@@ -1096,7 +1098,7 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
     skip = np.zeros(nc, dtype=np.bool_)
     skip2 = np.zeros(nc, dtype=np.bool_)  # settled or bounded: not measured
     low = np.empty(nc)
-    measure_self = refine_below > -math.inf  # refined self pairs: always measured
+    measure_self = refine_below > -math.inf  # refined self pairs: never settled
     lo = np.empty(64)
     hi = np.empty(64)
     a = np.empty((64, nc))
@@ -1913,4 +1915,6 @@ class ChainCapsules:
             for_row_chunks(e, chunk)
             if stats is not None:
                 stats["bounded"] = sum(bounded)
+        elif stats is not None:
+            stats["bounded"] = 0
         return free
