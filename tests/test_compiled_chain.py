@@ -101,6 +101,13 @@ def _edges(arm, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return q0, q0 + rng.normal(size=q0.shape) * step
 
 
+def _facing_arm():
+    """A second six-axis arm facing the first 0.7 m away, and 1,500 of its motions."""
+    other = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0.7, 0.1, 0.0],
+                                                                   [0.0, 0.0, math.pi]))
+    return (arm_bodies(other, "capsules"), *_edges(other, 1500, 10))
+
+
 @pytest.mark.parametrize("clearance", [0.0, 0.005, 0.03])
 def test_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, clearance: float) -> None:
     """Same decisions, first hits and sample counts as certify_motions."""
@@ -160,10 +167,7 @@ def test_settled_channels_rule_is_what_keeps_the_decisions(
     free, hit, samples, _ = fused.certify(q0, q1, m0, m1, rate, 0.005, 10)
     assert np.array_equal(free, ref.free) and samples == ref.samples
     # two arms
-    other = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0.7, 0.1, 0.0],
-                                                                   [0.0, 0.0, math.pi]))
-    bb = arm_bodies(other, "capsules")
-    b0, b1 = _edges(other, 1500, 10)
+    bb, b0, b1 = _facing_arm()
     monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
     ref = motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005)
     monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
@@ -224,10 +228,7 @@ def test_bounded_capsule_pairs_keep_the_decisions(monkeypatch: pytest.MonkeyPatc
     assert np.array_equal(without[3], with_[3]) and without[2] == with_[2]
     assert np.array_equal(without[1], with_[1], equal_nan=True)
     # two arms, against NumPy's motions_free
-    other = load_robot("six_axis_arm_tool", base=pose_from_xyz_rpy([0.7, 0.1, 0.0],
-                                                                   [0.0, 0.0, math.pi]))
-    bb = arm_bodies(other, "capsules")
-    b0, b1 = _edges(other, 1500, 10)
+    bb, b0, b1 = _facing_arm()
     monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
     ref2 = motions_free(bodies, q0[:1500], q1[:1500], bb, b0, b1, 0.005)
     monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
