@@ -367,3 +367,25 @@ def test_schedule_is_deterministic(cross: Cell) -> None:
     a = schedule_paths(cross.cell.bodies, cross.paths, cross.clearance)
     b = schedule_paths(cross.cell.bodies, [p.copy() for p in cross.paths], cross.clearance)
     assert a.tick_waypoint == b.tick_waypoint and a.expanded == b.expanded
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_pair_geometry_margins_are_every_waypoint_pairs_distances(
+        monkeypatch: pytest.MonkeyPatch, backend: str) -> None:
+    """``PairGeometry`` places each waypoint once; its margins are, bit for bit, the
+    distances of every waypoint pair computed pair by pair, minus the clearance."""
+    from planner.coordination.schedule import PairGeometry
+
+    if backend == "numba":
+        pytest.importorskip("numba")
+    monkeypatch.setenv("SSVPLAN_KERNELS", backend)
+    scn = load_scenario(Path(__file__).parent / "scenarios" / "cross_wait.toml")
+    cell = prepare_cell(scn)
+    res = plan(scn, "lpa", cell=cell, coordination="paper")
+    qa, qb = res.arms[0].uncoordinated.q, res.arms[1].uncoordinated.q
+    geo = PairGeometry(cell.bodies[0], qa, cell.bodies[1], qb, 0.005)
+    want = np.array([[bodies_distances(cell.bodies[0], qa[i][None], cell.bodies[1],
+                                       qb[j][None])[0] - 0.005 for j in range(len(qb))]
+                     for i in range(len(qa))])
+    assert geo.margins.shape == want.shape and np.array_equal(geo.margins, want)
+    assert not np.array_equal(geo.margins[:, ::-1], want)  # (the pairs are told apart)

@@ -54,6 +54,7 @@ from planner.world import (
     CapsuleBodies,
     bodies_distances,
     motion_bounds,
+    pair_distances,
     pair_motions_free,
 )
 
@@ -456,7 +457,14 @@ class PairGeometry:
         self.max_depth = int(max_depth)
         p, q = len(self.qa), len(self.qb)
         ii, jj = np.meshgrid(np.arange(p), np.arange(q), indexing="ij")
-        d = bodies_distances(body_a, self.qa[ii.ravel()], body_b, self.qb[jj.ravel()])
+        if isinstance(body_a, CapsuleBodies) and isinstance(body_b, CapsuleBodies):
+            # bodies_distances of every waypoint pair, each waypoint placed once (the
+            # placement treats each row on its own: the same values)
+            sa, ra = body_a.place(self.qa)
+            sb, rb = body_b.place(self.qb)
+            d = pair_distances(sa[ii.ravel()], ra, sb[jj.ravel()], rb)
+        else:
+            d = bodies_distances(body_a, self.qa[ii.ravel()], body_b, self.qb[jj.ravel()])
         self.margins = (d - self.clearance).reshape(p, q, -1)  # (m + 1, n + 1, C)
         self.levers_a = _segment_levers(body_a, self.qa)  # (m, Ba)
         self.levers_b = _segment_levers(body_b, self.qb)  # (n, Bb)
