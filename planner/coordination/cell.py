@@ -392,9 +392,9 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
     together (their nodes summed).
     """
     cspaces: list[ArmCspace | None] = [None] * len(robots)
+    options = [cspace_options(scn, spec) for spec in scn.robots]
     full: list[int] = []
-    for i, (spec, robot) in enumerate(zip(scn.robots, robots, strict=True)):
-        opts = cspace_options(scn, spec)
+    for i, (opts, robot) in enumerate(zip(options, robots, strict=True)):
         if scn.planner.cspace == "lazy" and lazy_available(robot, opts):
             # nothing is evaluated yet: the searches evaluate what they touch (or take it
             # from the cache, where an earlier run of the same inputs evaluated it)
@@ -416,7 +416,7 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
         if k > last[0]:
             return
         i = full[k]
-        opts = cspace_options(scn, scn.robots[i])
+        opts = options[i]
 
         def layer_progress(done: int, total: int) -> None:
             if k > last[0]:
