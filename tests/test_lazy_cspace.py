@@ -75,19 +75,25 @@ def dense_clear(cs: LazyCspace, path) -> bool:
 
 
 CASES = [(arm, seed) for arm in ("six_axis", "ur5") for seed in range(6)]
+#: Arms whose lazy Cspace takes its nodes from the flood fill (a free orientation: no
+#: node-by-node closed form) and only its edges on demand.
+FILLED = [("six_axis", 10), ("ur5", 11), ("ur5", 12), ("six_axis", 13)]
 
 
-@pytest.mark.parametrize(("arm", "seed"), CASES)
+@pytest.mark.parametrize(("arm", "seed"), CASES + FILLED)
 def test_lazy_paths_cost_what_the_completed_graph_gives(arm: str, seed: int,
                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     # Even seeds at the default tile, odd ones at 3 nodes: the tile is a batch size,
     # and on these small grids the default's tiles cover most of the grid, so the
-    # laziness (fewer nodes evaluated than the full build) is checked at 3.
+    # laziness (fewer nodes evaluated than the full build) is checked at 3. The FILLED
+    # cases (a free orientation) evaluate every node up front: their laziness is in the
+    # edges, fewer certified than the completed graph's.
+    filled = (arm, seed) in FILLED
     small = seed % 2 == 1
     if small:
         monkeypatch.setattr(lazy_mod, "TILE", 3)
     rng = np.random.default_rng(seed)
-    opts = CspaceOptions(clearance=0.005)
+    opts = CspaceOptions(clearance=0.005, orientation="free" if filled else "fixed")
     for _ in range(10):  # draw until the obstacles leave the start and goal nodes free
         robot, grid, obs, qs, qg = random_cell(rng, arm)
         make = lambda: LazyCspace(robot, grid, obs, qs, options=opts)  # noqa: E731
@@ -117,7 +123,11 @@ def test_lazy_paths_cost_what_the_completed_graph_gives(arm: str, seed: int,
         assert got.cost == pytest.approx(want, rel=64 * np.finfo(float).eps), kind
         assert all(lz.known(a, b) for a, b in itertools.pairwise(got.path))
         assert dense_clear(lz, got.path)
-        assert lz.evaluated < full.evaluated or len(full) < 50 or not small
+        assert lz.filled == filled
+        if filled:
+            assert lz.evaluated == full.evaluated and lz.certified < full.certified
+        else:
+            assert lz.evaluated < full.evaluated or len(full) < 50 or not small
 
 
 def test_without_the_certificate_a_path_collides() -> None:
@@ -529,3 +539,114 @@ def test_the_cache_never_costs_the_plan(tmp_path, monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(Path, "unlink", read_only)
     assert CspaceCache._read_lazy(entry) == {}
     assert entry.exists()
+
+
+# -- arms without the node-by-node rule: the flood fill's nodes, the edges on demand ------
+def _free_ur5_cell():
+    robot = load_robot("ur5")
+    grid = Grid(lower=(0.25, -0.35, 0.2), upper=(0.65, 0.35, 0.6), resolution=0.05)
+    qs = np.radians([35.0, -90, 90, -90, -90, 0])
+    qg = np.radians([-35.0, -90, 90, -90, -90, 0])
+    obs = Obstacles([Sphere(np.array([0.45, 0.0, 0.42]), 0.06)])
+    opts = CspaceOptions(clearance=0.005, orientation="free")
+    return robot, grid, obs, qs, nodes_of(robot, grid, qs), nodes_of(robot, grid, qg), opts
+
+
+@pytest.mark.parametrize("orientation", ["free", "fixed"])
+def test_filled_nodes_and_completed_edges_are_the_full_builds(orientation: str) -> None:
+    """A lazy Cspace without the node-by-node rule (the Panda has no closed form; the UR5
+    with a free orientation) has the full build's nodes, bit for bit, and its completed
+    graph the full build's edges on the start's component."""
+    from planner.cspace import build_cspace
+
+    if orientation == "free":
+        robot, grid, obs, qs, s, _, opts = _free_ur5_cell()
+    else:
+        robot = load_robot("panda")
+        qs = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+        p = robot.ee_position(qs)
+        grid = Grid(lower=tuple(p - 0.15), upper=tuple(p + 0.15), resolution=0.05)
+        obs = Obstacles([Sphere(p + np.array([0.1, 0.1, 0.0]), 0.04)])
+        opts = CspaceOptions(clearance=0.005)
+        s = nodes_of(robot, grid, qs)
+    full = build_cspace(robot, grid, obs, qs, options=opts)
+    lz = LazyCspace(robot, grid, obs, qs, options=opts)
+    assert lz.filled and lz.evaluated == 0 and (lz.rotation is None) == (orientation == "free")
+    assert s in lz  # the first question fills every node
+    assert lz.evaluated == full.evaluated and len(lz) == len(full)
+    assert np.array_equal(lz._status, full.status)
+    for k, n in enumerate(full._node_t):
+        assert np.array_equal(lz.config(n), full.q[k])
+    lz.complete()
+    seen, todo = {s}, [s]  # the full build's component of the start
+    while todo:
+        for m, _ in full.neighbors(todo.pop()):
+            if m not in seen:
+                seen.add(m)
+                todo.append(m)
+    want = {frozenset((a, m)) for a in seen for m, _ in full.neighbors(a)}
+    got = {frozenset(e) for e, ok in lz._edges.items() if ok}
+    assert got == want and len(want) > 0
+    assert lz.rejected_edges["motion"] == sum(not ok for ok in lz._edges.values())
+
+
+def test_filled_lazy_cells_plan_the_full_builds_costs() -> None:
+    """Through prepare_cell / plan, a cell whose arm has a free orientation: lazy, the same
+    path lengths as the full build, far fewer edges certified, every path densely clear."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import bench_peers
+
+    scn = bench_peers.ur5_pair_scenario()
+    assert {r.orientation for r in scn.robots} == {"free"}
+    res_full = planner.plan(scn, "lpa", cell=planner.prepare_cell(scn), coordination="paper")
+    lazy = replace(scn, planner=replace(scn.planner, cspace="lazy"))
+    cell = planner.prepare_cell(lazy)
+    assert all(a.cspace.filled for a in cell.arms)
+    res = planner.plan(lazy, "lpa", cell=cell, coordination="paper")
+    assert res.ok and res_full.ok
+    for a, b in zip(res.arms, res_full.arms, strict=True):
+        assert a.metrics["coordinated_length_mm"] == pytest.approx(
+            b.metrics["coordinated_length_mm"], rel=64 * np.finfo(float).eps)
+    full = planner.prepare_cell(scn)
+    for arm, fa in zip(cell.arms, full.arms, strict=True):
+        assert len(arm.cspace) == len(fa.cspace)  # Table II's count: the same nodes
+        assert arm.cspace.certified < fa.cspace.edges / 4
+    for a, arm in zip(res.arms, cell.arms, strict=True):
+        nodes = [n for n in a.path.nodes if n is not None]
+        assert dense_clear(arm.cspace, [n for k, n in enumerate(nodes)
+                                        if k == 0 or n != nodes[k - 1]])
+
+
+def test_a_restored_filled_cspace_fills_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A filled Cspace restored from a snapshot takes its nodes from it (no flood fill) and
+    plans as a fresh one; a snapshot without a whole fill (an old entry, or a tampered
+    marker) is refused, so the nodes are never half known."""
+    robot, grid, obs, qs, s, g, opts = _free_ur5_cell()
+    first = LazyCspace(robot, grid, obs, qs, options=opts)
+    want = _lazy_run(first, s, g)
+    snap = first.snapshot()
+    assert snap["filled"].tolist() == [True]
+    warm = LazyCspace(robot, grid, obs, qs, options=opts)
+    assert warm.restore(snap)
+    calls = []
+    real = lazy_mod.fill_nodes
+    monkeypatch.setattr(lazy_mod, "fill_nodes", lambda *a, **k: calls.append(1) or real(*a, **k))
+    edges = _work(monkeypatch)
+    got = _lazy_run(warm, s, g)
+    assert calls == [] and edges["edges"] == 0
+    assert got.path == want.path and got.cost == want.cost
+    assert warm.counts() == first.counts()
+    # the control: a fresh one does fill (so the zero above is the restore's doing)
+    fresh = LazyCspace(robot, grid, obs, qs, options=opts)
+    _lazy_run(fresh, s, g)
+    assert calls == [1] and fresh.counts() == first.counts()
+    for broken in ({k: v for k, v in snap.items() if k != "filled"},
+                   {**snap, "filled": np.array([False])}):
+        assert not LazyCspace(robot, grid, obs, qs, options=opts).restore(broken)
+    # an entry written by a node-by-node Cspace is not a fill
+    assert not LazyCspace(robot, grid, obs, qs, options=opts).restore(
+        LazyCspace(robot, grid, obs, qs).snapshot())
+

@@ -479,8 +479,9 @@ def test_options_that_do_not_apply_are_refused(tmp_path) -> None:
 
 
 def test_cspace_built_names_the_arm_whose_cspace_was_built(tmp_path) -> None:
-    """With a lazy Cspace for R1 (closed-form IK) only R2 goes through the cache, and the
-    row names R2, not the first arm in the scenario."""
+    """Lazy Cspaces (every arm, with or without a closed form) do not go through the full
+    builds' cache; with full builds, an arm whose entry is cached is not built, and the row
+    names the one that was, not the first arm in the scenario."""
     from planner.sweeps.worker import VariantTask, run_variant
     from planner.world.scenario import load_scenario
 
@@ -488,17 +489,27 @@ def test_cspace_built_names_the_arm_whose_cspace_was_built(tmp_path) -> None:
     data = json.loads(json.dumps(base.data))
     data.setdefault("planner", {})["cspace"] = "lazy"
     scn = load_scenario(SMALL)
-    lazy_arms = {r.name for r in scn.robots}
     out = run_variant(VariantTask("x", data, base.source, str(base.base_dir), SweepOptions(
         refine_iterations=0), str(tmp_path / "cache")))
     assert out.row["status"] == "coordinated", out.row
-    # every arm of this cell has a closed-form IK: all lazy, none built through the cache
-    assert out.row["cspace_built"] == [] and out.row["cache_misses"] == 0, lazy_arms
-    # the second arm with a free orientation has no lazy Cspace: it alone is built, through
-    # the cache, and the row names it (call order alone would name the first arm)
+    assert out.row["cspace_built"] == [] and out.row["cache_misses"] == 0, out.row
+    # an arm with a free orientation (no node-by-node rule) is lazy too: its nodes come from
+    # the flood fill, its edges on demand; still no full build
     data["robot"][1]["orientation"] = "free"
     data["robot"][1].pop("orientation_rpy", None)
-    mixed = run_variant(VariantTask("y", data, base.source, str(base.base_dir), SweepOptions(
+    free = run_variant(VariantTask("y", data, base.source, str(base.base_dir), SweepOptions(
+        refine_iterations=0), str(tmp_path / "cache")))
+    assert free.row["status"] == "coordinated", free.row
+    assert free.row["cspace_built"] == [] and free.row["cache_misses"] == 0, free.row
+    # full builds: both arms built, then only the second, whose inputs changed (the first's
+    # entry is read), and the row names it (call order alone would name the first arm)
+    data["planner"]["cspace"] = "full"
+    both = run_variant(VariantTask("z", data, base.source, str(base.base_dir), SweepOptions(
+        refine_iterations=0), str(tmp_path / "cache2")))
+    assert both.row["cache_misses"] == 2, both.row
+    assert both.row["cspace_built"] == [r.name for r in scn.robots]
+    data["robot"][1]["orientation"] = "fixed"
+    mixed = run_variant(VariantTask("w", data, base.source, str(base.base_dir), SweepOptions(
         refine_iterations=0), str(tmp_path / "cache2")))
     assert mixed.row["cache_misses"] == 1, mixed.row
     assert mixed.row["cspace_built"] == [scn.robots[1].name]

@@ -31,7 +31,7 @@ import numpy as np
 
 from planner.cspace import ArmCspace, CspaceOptions, build_cspace, check_motions, node_margins
 from planner.cspace.build import analytic
-from planner.cspace.lazy import LazyCspace, lazy_available
+from planner.cspace.lazy import LazyCspace
 from planner.errors import ScenarioError
 from planner.ssv.batch import kernel_backend
 from planner.world import ArmBodies, Obstacles, arm_bodies, bodies_distances
@@ -395,15 +395,18 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
     options = [cspace_options(scn, spec) for spec in scn.robots]
     full: list[int] = []
     for i, (opts, robot) in enumerate(zip(options, robots, strict=True)):
-        if scn.planner.cspace == "lazy" and lazy_available(robot, opts):
+        if scn.planner.cspace == "lazy":
             # nothing is evaluated yet: the searches evaluate what they touch (or take it
-            # from the cache, where an earlier run of the same inputs evaluated it)
+            # from the cache, where an earlier run of the same inputs evaluated it); the
+            # arms whose nodes come from the flood fill fill them now, with the full builds
             if cache is not None:
                 cspaces[i] = cache.lazy(robot, scn.grid, obstacles, start_q[i], opts,
                                         rotations[i])
             else:
                 cspaces[i] = LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
                                         rotation=rotations[i])
+            if cspaces[i].filled:
+                full.append(i)
         else:
             full.append(i)
     label = "Cspace " + ", ".join(scn.robots[i].name for i in full)
@@ -428,7 +431,9 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
                              sum(t for _, t in counts.values()))
 
         try:
-            if cache is not None:
+            if isinstance(cspaces[i], LazyCspace):  # its nodes (or a restored snapshot's)
+                cspaces[i].fill(layer_progress)
+            elif cache is not None:
                 cspaces[i] = cache.get_or_build(robots[i], scn.grid, obstacles, start_q[i], opts,
                                                 rotations[i], layer_progress,
                                                 arm=scn.robots[i].name)

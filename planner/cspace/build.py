@@ -71,7 +71,7 @@ from planner.world import Obstacles, arm_bodies, motion_bounds
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
 
-__all__ = ["SINGULARITY_SAMPLES", "build_cspace", "singularity_reference"]
+__all__ = ["SINGULARITY_SAMPLES", "NodeFill", "build_cspace", "fill_nodes", "singularity_reference"]
 
 Node = tuple[int, int, int]
 
@@ -212,7 +212,36 @@ def _classify_ik(
     return res.q, status
 
 
-def build_cspace(
+@dataclasses.dataclass(frozen=True)
+class NodeFill:
+    """Steps 1 and 2 of a build: every grid node the flood fill reached, and what was decided.
+
+    Attributes:
+        status: Per grid node (flat index), a :class:`NodeStatus` value (read-only).
+        kept_flat: Flat indices of the kept nodes, ascending ``(N,)``.
+        kept_q: Their configurations ``(N, nq)`` [rad].
+        kept_margins: Their margins ``(N, B + P)`` [m] (exact: :func:`node_margins`).
+        removed_flat: Flat indices of the solved nodes that were removed.
+        removed_q: Their configurations [rad].
+        evaluated: Grid nodes whose IK was attempted.
+        removed: Removed nodes per reason (:data:`REMOVAL_REASONS`).
+        rotation: The fixed end-effector orientation (None: free).
+        timing: Wall time of the steps [s] (``ik``, ``nodes``).
+    """
+
+    status: np.ndarray
+    kept_flat: np.ndarray
+    kept_q: np.ndarray
+    kept_margins: np.ndarray
+    removed_flat: np.ndarray
+    removed_q: np.ndarray
+    evaluated: int
+    removed: dict[str, int]
+    rotation: np.ndarray | None
+    timing: dict[str, float]
+
+
+def fill_nodes(
     robot: Robot,
     grid: Grid,
     obstacles: Obstacles,
@@ -222,24 +251,10 @@ def build_cspace(
     rotation: np.ndarray | None = None,
     progress: ProgressFn | None = None,
     order_seed: int | None = None,
-) -> ArmCspace:
-    """Build the Cspace of one arm by layered flood fill from its start.
+) -> NodeFill:
+    """Steps 1 and 2 of :func:`build_cspace`: the layered IK flood fill and the node checks.
 
-    Args:
-        robot: The arm (at its base pose).
-        grid: The shared grid.
-        obstacles: Static obstacles of the cell.
-        start_q: Start configuration [rad]; the flood fill starts at the grid
-            node nearest to its end-effector position, seeded with it.
-        options: Construction options (defaults: :class:`CspaceOptions`).
-        rotation: Fixed end-effector orientation; default the start's (ignored
-            when ``options.orientation == "free"``).
-        progress: Called as ``progress(done, total_estimate)`` after each layer.
-        order_seed: If given, nodes of each layer are evaluated in a random
-            order (tests use it to show the result does not depend on order).
-
-    Returns:
-        The arm's Cspace.
+    The arguments are :func:`build_cspace`'s; its nodes are these.
     """
     opts = options or CspaceOptions()
     start_q = np.asarray(start_q, dtype=float)
@@ -247,7 +262,6 @@ def build_cspace(
         rot = robot.ee_pose(start_q)[:3, :3] if rotation is None else np.asarray(rotation, float)
     else:
         rot = None
-    shape = np.asarray(grid.shape)
     size = grid.size
     status = np.full(size, NodeStatus.UNREACHED, dtype=np.int8)
     qs = np.zeros((size, robot.nq))
@@ -301,9 +315,50 @@ def build_cspace(
     status[solved[bad_obs]] = NodeStatus.OBSTACLE
     status[solved[bad_self]] = NodeStatus.SELF_COLLISION
     status[solved[bad_sing]] = NodeStatus.SINGULAR
-    kept_flat = solved[keep]
-    kept_q = q_solved[keep]
-    kept_m = margins[keep]
+    status.setflags(write=False)
+    return NodeFill(status=status, kept_flat=solved[keep], kept_q=q_solved[keep],
+                    kept_margins=margins[keep], removed_flat=solved[~keep],
+                    removed_q=q_solved[~keep], evaluated=evaluated, removed=removed,
+                    rotation=rot, timing={"ik": t1 - t0, "nodes": time.perf_counter() - t1})
+
+
+def build_cspace(
+    robot: Robot,
+    grid: Grid,
+    obstacles: Obstacles,
+    start_q: np.ndarray,
+    *,
+    options: CspaceOptions | None = None,
+    rotation: np.ndarray | None = None,
+    progress: ProgressFn | None = None,
+    order_seed: int | None = None,
+) -> ArmCspace:
+    """Build the Cspace of one arm by layered flood fill from its start.
+
+    Args:
+        robot: The arm (at its base pose).
+        grid: The shared grid.
+        obstacles: Static obstacles of the cell.
+        start_q: Start configuration [rad]; the flood fill starts at the grid
+            node nearest to its end-effector position, seeded with it.
+        options: Construction options (defaults: :class:`CspaceOptions`).
+        rotation: Fixed end-effector orientation; default the start's (ignored
+            when ``options.orientation == "free"``).
+        progress: Called as ``progress(done, total_estimate)`` after each layer.
+        order_seed: If given, nodes of each layer are evaluated in a random
+            order (tests use it to show the result does not depend on order).
+
+    Returns:
+        The arm's Cspace.
+    """
+    opts = options or CspaceOptions()
+    start_q = np.asarray(start_q, dtype=float)
+    fill = fill_nodes(robot, grid, obstacles, start_q, options=opts, rotation=rotation,
+                      progress=progress, order_seed=order_seed)
+    shape = np.asarray(grid.shape)
+    size = grid.size
+    bodies = arm_bodies(robot, opts.collision)
+    kept_flat, kept_q, kept_m = fill.kept_flat, fill.kept_q, fill.kept_margins
     nodes = grid.unflat(kept_flat)
     t2 = time.perf_counter()
     row_of = np.full(size, -1, dtype=np.int64)
@@ -335,9 +390,8 @@ def build_cspace(
     rejected["motion"] = int((~free).sum())
     src, dst = src[free], dst[free]
     t3 = time.perf_counter()
-    status.setflags(write=False)
-    cs = assemble(robot, grid, opts, nodes, kept_q, start_q, rot, evaluated, removed,
-                  rejected, src, dst, status, solved[~keep], q_solved[~keep])
-    timing = {"ik": t1 - t0, "nodes": t2 - t1, "edges": t3 - t2,
-              "assemble": time.perf_counter() - t3}
+    cs = assemble(robot, grid, opts, nodes, kept_q, start_q, fill.rotation, fill.evaluated,
+                  dict(fill.removed), rejected, src, dst, fill.status, fill.removed_flat,
+                  fill.removed_q)
+    timing = {**fill.timing, "edges": t3 - t2, "assemble": time.perf_counter() - t3}
     return dataclasses.replace(cs, timing=timing)

@@ -39,8 +39,11 @@ certified. The tests compare lazy searches with searches on the completed
 graph (:meth:`LazyCspace.complete`: every node evaluated, every edge
 certified): the same path costs.
 
-Arms without a closed form, or a free orientation, use the full build
-(:func:`planner.cspace.build_cspace`).
+Arms without a closed form, or with a free orientation, take the full
+build's node rule instead (:attr:`LazyCspace.filled`): its flood fill
+(:func:`planner.cspace.build.fill_nodes`) evaluates every node at once, up
+front (:meth:`LazyCspace.fill`), so the nodes, their configurations and
+margins are the full build's, bit for bit; only the edges are lazy, as above.
 
 Limitation of the node rule: a joint whose range exceeds 2 pi takes the copy
 nearest its start value, so the graph is cut where that joint is half a turn
@@ -57,7 +60,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from planner.cspace.build import analytic, singularity_reference
+from planner.cspace.build import analytic, fill_nodes, singularity_reference
 from planner.cspace.graph import REMOVAL_REASONS, NodeStatus
 from planner.cspace.motions import check_motions, node_margins
 from planner.cspace.options import CspaceOptions
@@ -80,7 +83,11 @@ Node = tuple[int, int, int]
 
 
 def lazy_available(robot: Robot, options: CspaceOptions) -> bool:
-    """Whether the arm can have a lazy Cspace (a closed form and a fixed orientation)."""
+    """Whether the arm's lazy Cspace evaluates its nodes one by one.
+
+    That takes a closed form and a fixed orientation; every other arm's lazy Cspace takes
+    its nodes from the flood fill (:meth:`LazyCspace.fill`).
+    """
     return options.orientation == "fixed" and analytic(robot) is not None
 
 
@@ -93,10 +100,8 @@ class LazyCspace:
         obstacles: The cell's obstacles.
         start_q: Start configuration [rad] (its IK branch is every node's).
         options: Construction options.
-        rotation: The fixed end-effector orientation (3 x 3); default the start's.
-
-    Raises:
-        PlannerError: The arm has no closed form or the orientation is free.
+        rotation: The fixed end-effector orientation (3 x 3); default the start's
+            (None with a free orientation).
     """
 
     lazy = True
@@ -107,15 +112,17 @@ class LazyCspace:
         """Set up the arm's solver and empty tables."""
         opts = options or CspaceOptions()
         solver = analytic(robot) if opts.orientation == "fixed" else None
-        if solver is None:
-            raise PlannerError(f"{robot.name}: a lazy Cspace needs a closed-form IK and a fixed "
-                               "orientation; use the full build")
         self.robot, self.grid, self.options, self.obstacles = robot, grid, opts, obstacles
         self.start_q = np.asarray(start_q, dtype=float)
-        self.rotation = (robot.ee_pose(self.start_q)[:3, :3] if rotation is None
+        self.rotation = (None if opts.orientation == "free"
+                         else robot.ee_pose(self.start_q)[:3, :3] if rotation is None
                          else np.asarray(rotation, dtype=float))
         self._solver = solver
-        self.branch = int(solver.branch_of(self.start_q[None])[0])
+        #: The node rule: False, the closed form on the start's branch, node by node;
+        #: True, the full build's flood fill, all nodes at once (:meth:`fill`).
+        self.filled = solver is None
+        self._fill_done = False
+        self.branch = -1 if solver is None else int(solver.branch_of(self.start_q[None])[0])
         self.bodies: ArmBodies = arm_bodies(robot, opts.collision)
         self._cutoff = max(opts.singularity_threshold,
                            opts.singularity_ratio * singularity_reference(robot))
@@ -161,6 +168,9 @@ class LazyCspace:
         nodes it lies in, all in one batch: a batch costs far more than a
         node, and a search that needs a node soon needs its neighbours.
         """
+        if self.filled:  # every node is decided by the flood fill, all at once
+            self.fill()
+            return
         flat = flat[self._status[flat] == _UNREACHED]
         if not flat.size:
             return
@@ -207,6 +217,32 @@ class LazyCspace:
             good = st == NodeStatus.KEPT
             self._store(flat[rows[good]], qv[good], m[good])
         self._status[flat] = status
+
+    def fill(self, progress: Callable[[int, int], None] | None = None) -> None:
+        """The flood fill's nodes, once (arms without the node-by-node rule; else nothing).
+
+        The nodes, their configurations and margins are those of
+        :func:`planner.cspace.build_cspace` (its steps 1 and 2,
+        :func:`planner.cspace.build.fill_nodes`), or of a restored snapshot of
+        the same inputs; the edges stay lazy.
+
+        Args:
+            progress: Called as ``progress(done, total_estimate)`` after each layer.
+        """
+        if not self.filled or self._fill_done:
+            return
+        if self._pre_status is not None:  # an earlier run filled the same inputs
+            flat = np.flatnonzero(self._pre_status != _UNREACHED)
+            self._recall(flat)
+        else:
+            nodes = fill_nodes(self.robot, self.grid, self.obstacles, self.start_q,
+                               options=self.options, rotation=self.rotation, progress=progress)
+            flat = np.flatnonzero(nodes.status != _UNREACHED)
+            self._store(nodes.kept_flat, nodes.kept_q, nodes.kept_margins)
+            self._status[flat] = nodes.status[flat]
+            self._dirty = True
+        self.evaluated = int(flat.size)
+        self._fill_done = True
 
     def _recall(self, flat: np.ndarray) -> None:
         """Take nodes' status, configuration and margins from the restored tables."""
@@ -276,6 +312,8 @@ class LazyCspace:
         st = self.status(node)
         if st == NodeStatus.KEPT:
             return "it is in the Cspace"
+        if st == NodeStatus.UNREACHED:
+            return "the flood fill from the start never reached it (cut off by unreachable nodes)"
         return st.reason
 
     def counts(self) -> dict[str, int]:
@@ -404,7 +442,8 @@ class LazyCspace:
         ``flat`` / ``status``: the evaluated grid nodes and their status;
         ``kept_flat`` / ``q`` / ``margins``: the kept ones' configurations [rad]
         and margins [m]; ``edge_a`` / ``edge_b`` / ``edge_free``: the certified
-        edges (flat indices of their ends) and their certificates.
+        edges (flat indices of their ends) and their certificates; ``filled``
+        ``(1,)``: True when the nodes are a whole flood fill (:meth:`fill`).
         """
         status = self._status.copy()
         if self._pre_status is not None:
@@ -424,7 +463,9 @@ class LazyCspace:
             q[~have], m[~have] = self._pre_q[pre], self._pre_m[pre]
         certs = {**self._pre_edges, **self._edges}
         ends = np.array([[*a, *b] for a, b in certs], dtype=np.int64).reshape(-1, 6)
+        filled = self.filled and (self._fill_done or self._pre_status is not None)
         return {"flat": flat.astype(np.int64), "status": status[flat].astype(np.int8),
+                "filled": np.array([filled]),
                 "kept_flat": kept_flat.astype(np.int64), "q": q, "margins": m,
                 "edge_a": self._flat(ends[:, :3]) if len(ends) else np.zeros(0, np.int64),
                 "edge_b": self._flat(ends[:, 3:]) if len(ends) else np.zeros(0, np.int64),
@@ -435,8 +476,14 @@ class LazyCspace:
 
         Not: a missing array or another dtype, wrong shapes, indices outside the
         grid, repeated nodes, kept nodes that are not those of status kept,
-        configurations that are not finite, NaN margins.
+        configurations that are not finite, NaN margins; for an arm whose nodes
+        come from the flood fill, a snapshot that does not hold a whole one.
         """
+        if self.filled:
+            done = arrays.get("filled")
+            if not (isinstance(done, np.ndarray) and done.dtype == np.bool_
+                    and done.shape == (1,) and bool(done[0])):
+                return False
         want = {"flat": np.int64, "status": np.int8, "kept_flat": np.int64, "q": np.float64,
                 "margins": np.float64, "edge_a": np.int64, "edge_b": np.int64,
                 "edge_free": np.bool_}
@@ -541,6 +588,7 @@ def merge_snapshots(mine: dict[str, np.ndarray],
     first = np.sort(np.asarray(first, dtype=np.int64))
     out["edge_a"], out["edge_b"] = a[first], b[first]
     out["edge_free"] = np.concatenate([mine["edge_free"], theirs["edge_free"]])[first]
+    out["filled"] = np.array([any(bool(np.all(x.get("filled", False))) for x in (mine, theirs))])
     return out
 
 
