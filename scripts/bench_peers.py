@@ -144,6 +144,7 @@ goal). BIT* (``--ao bitstar``) solves those cells.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import math
@@ -1569,6 +1570,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=TRAJECTORY_RATE,
                     help=f"cycle times: sample rate of every timed trajectory [Hz] (default "
                          f"{TRAJECTORY_RATE:g}; 0 skips the cycle times)")
+    ap.add_argument("--cspace", choices=["scenario", "full", "lazy"], default="scenario",
+                    help="ssvplan's Cspace mode on every cell: each scenario's own (default), "
+                         "full or lazy")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     args = ap.parse_args(argv)
     quick = {"seeds": 2, "time_limit": 1.0, "reps": 1, "executions": 20}
@@ -1600,6 +1604,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # the OMPL objects live only in the forked planning processes (fresh RNG seeds there)
     cells = cells_from_args(args.cell) if args.cell else default_cells()
+    if args.cspace != "scenario":
+        cells = [(label, None if scn is None else dataclasses.replace(
+            scn, planner=dataclasses.replace(scn.planner, cspace=args.cspace)), source)
+                 for label, scn, source in cells]
     seeds = list(range(1, args.seeds + 1))
     doc: dict = {
         "benchmark": "bench_peers/1",
@@ -1616,6 +1624,7 @@ def main(argv: list[str] | None = None) -> int:
                         "violation": "min distance < clearance - 1e-9 m"},
             "cpus": os.cpu_count(),
             "ssvplan_coordination": SSV_COORDINATION,
+            "ssvplan_cspace": args.cspace,
             "executions_per_path": args.executions,
             "delay_test": {
                 "seed": DELAY_SEED,

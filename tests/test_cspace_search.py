@@ -167,3 +167,125 @@ def test_costs_that_do_not_fit_are_refused(cell) -> None:
     with pytest.raises(SearchError, match="2\\*\\*52"):
         tiny.plan()
     assert compiled_lpa(cs, start, (-1, -1, -1)) is None  # a goal off the graph: LPAStar's
+
+
+# -- filled lazy Cspaces: the compiled LPA* with LazySP's removed edges -----------------
+def _lazy_cell(name: str):
+    from dataclasses import replace
+
+    scn = load_scenario(SCENARIOS / name)
+    return prepare_cell(replace(scn, planner=replace(scn.planner, cspace="lazy")))
+
+
+def _obstacle_cell(seed: int):
+    """A UR5 with a free orientation, small spheres at grid cells' centres (between nodes, so
+    that optimistic edges fail their certificates), twice."""
+    import numpy as np
+
+    from planner.cspace import CspaceOptions
+    from planner.cspace.lazy import LazyCspace
+    from planner.ssv import Sphere
+    from planner.world import Obstacles
+    from planner.world.grid import Grid
+    from robots import load_robot
+
+    robot = load_robot("ur5")
+    grid = Grid(lower=(0.25, -0.35, 0.2), upper=(0.65, 0.35, 0.6), resolution=0.05)
+    qs = np.radians([35.0, -90, 90, -90, -90, 0])
+    qg = np.radians([-35.0, -90, 90, -90, -90, 0])
+    rng = np.random.default_rng(seed)
+    centres = grid.position(grid.unflat(np.arange(grid.size))) + grid.resolution / 2
+    obs = Obstacles([Sphere(c, 0.012) for c in centres[rng.choice(len(centres), 8,
+                                                                   replace=False)]])
+    opts = CspaceOptions(clearance=0.005, orientation="free")
+    ends = [tuple(int(v) for v in grid.near(robot.ee_position(q))[0]) for q in (qs, qg)]
+    return [LazyCspace(robot, grid, obs, qs, options=opts) for _ in range(2)], ends
+
+
+def _lazy_both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25) -> int:
+    """The Python LPA* on one copy of a filled lazy Cspace, the compiled one on the other,
+    the same LazySP rounds and blocks; returns the edges removed."""
+    from planner.cspace.lazy import lazy_search
+
+    assert ref_cs.filled and got_cs.filled
+    ref, got = LPAStar(ref_cs, start, goal), compiled_lpa(got_cs, start, goal)
+    assert isinstance(got, CompiledLPAStar) and got.quantum == ref.quantum
+    rng = random.Random(seed)
+    for _ in range(episodes):
+        try:
+            want = lazy_search(ref_cs, ref.plan, ref.remove_edges)
+        except NoPathFound as exc:
+            with pytest.raises(NoPathFound) as info:
+                lazy_search(got_cs, got.plan, got.remove_edges)
+            assert (info.value.expanded, info.value.generated) == (exc.expanded, exc.generated)
+            break
+        _same(want, lazy_search(got_cs, got.plan, got.remove_edges))
+        assert ref_cs.counts() == got_cs.counts()
+        inner = list(want.path[1:-1])
+        nodes = rng.sample(inner, min(len(inner), rng.randint(1, 2)))
+        ref.block(nodes)
+        got.block(nodes)
+        assert (got.total_expanded, got.total_generated) == (ref.total_expanded,
+                                                             ref.total_generated)
+    return ref_cs.rejected_edges["motion"]
+
+
+def test_same_lazy_search_as_lpastar() -> None:
+    """Filled lazy Cspaces (a free orientation; the Panda): the compiled LPA* gives the Python
+    one's paths, costs and counters round by round, through removed edges and blocks."""
+    removed = 0
+    for seed in (0, 3, 4):
+        (ref_cs, got_cs), (s, g) = _obstacle_cell(seed)
+        if s in ref_cs and g in ref_cs:
+            removed += _lazy_both(ref_cs, got_cs, s, g, seed)
+    assert removed > 0, "no certificate failed: remove_edges was never exercised"
+    for k in (0, 1):  # the cells' arms: UR5s with a free orientation, the Panda
+        for name in ("ur5_pair.toml", "ur5_panda.toml"):
+            ref_arm, got_arm = _lazy_cell(name).arms[k], _lazy_cell(name).arms[k]
+            _lazy_both(ref_arm.cspace, got_arm.cspace, ref_arm.start_node, ref_arm.goal_node,
+                       k, 10)
+
+
+def test_control_without_removed_edges_lazysp_never_ends() -> None:
+    """Negative control: a compiled LPA* that ignores the failed edges keeps returning a path
+    through one, which LazySP never accepts (the removal above is what lets it move on)."""
+    from planner.cspace.lazy import lazy_search
+
+    for seed in (0, 3, 4):
+        (cs, _), (s, g) = _obstacle_cell(seed)
+        if s not in cs or g not in cs:
+            continue
+        lpa = compiled_lpa(cs, s, g)
+        rng = random.Random(seed)
+        try:
+            for _ in range(25):
+                res = lazy_search(cs, lpa.plan, lambda edges: None, max_rounds=4)
+                inner = list(res.path[1:-1])
+                lpa.block(rng.sample(inner, min(len(inner), rng.randint(1, 2))))
+        except NoPathFound as exc:
+            if exc.start is None:  # LazySP's rounds ran out (a search's own failure names it)
+                assert cs.rejected_edges["motion"] > 0
+                return
+    pytest.fail("no history met a failed certificate: the control is vacuous")
+
+
+def test_a_lazy_copy_learns_its_removed_edges_itself() -> None:
+    """copy() of a compiled lazy search keeps its own edge costs: removing edges from one
+    leaves the other's graph (and its plan) as an LPA* of its own history gives it."""
+    arm = _lazy_cell("ur5_pair.toml").arms[0]
+    cs, s, g = arm.cspace, arm.start_node, arm.goal_node
+    got = compiled_lpa(cs, s, g)
+    first = got.plan()
+    twin = got.copy()
+    a, b = first.path[1], first.path[2]
+    cs._edges[(a, b) if a <= b else (b, a)] = False  # as a failed certificate leaves it
+    cs._adj.pop(a, None)
+    cs._adj.pop(b, None)
+    got.remove_edges([(a, b, cs.edge_cost(a, b))])
+    moved = got.plan()
+    assert (a, b) not in set(zip(moved.path, moved.path[1:], strict=False))
+    assert twin.plan().path == first.path  # the copy never heard of it
+    full = prepare_cell(load_scenario(SCENARIOS / "small.toml")).arms[0]
+    on_full = compiled_lpa(full.cspace, full.start_node, full.goal_node)
+    with pytest.raises(SearchError, match="lazy"):  # a full Cspace's edges never go
+        on_full.remove_edges([])

@@ -242,7 +242,41 @@ class LazyCspace:
             self._status[flat] = nodes.status[flat]
             self._dirty = True
         self.evaluated = int(flat.size)
+        self._index_graph()
         self._fill_done = True
+
+    def _index_graph(self, chunk: int = 20000) -> None:
+        """The optimistic edges of every kept node, as compressed rows (filled Cspaces).
+
+        Row r's entries are :meth:`neighbors`' of the node of row r, in its order
+        (the 26 offsets in :data:`NEIGHBOR_OFFSETS` order, kept ends within the
+        joint step, the same comparisons), before any certificate.
+        """
+        n = self._kept
+        flat_of = np.empty(n, dtype=np.int64)
+        kept = np.flatnonzero(self._row >= 0)
+        flat_of[self._row[kept]] = kept
+        nodes = self.grid.unflat(flat_of).astype(np.int64)
+        q = self._Q[:n]
+        counts = np.zeros(n, dtype=np.int64)
+        rows, offs = [], []
+        for lo in range(0, n, chunk):
+            nb = nodes[lo:lo + chunk, None, :] + NEIGHBOR_OFFSETS[None]
+            inside = np.all((nb >= 0) & (nb < self._shape), axis=2)
+            nrow = np.where(inside, self._row[np.where(inside, nb @ self._strides, 0)], -1)
+            ok = nrow >= 0
+            dq = np.abs(q[np.where(ok, nrow, 0)] - q[lo:lo + chunk, None, :]).max(axis=2)
+            ok &= dq <= self.options.max_joint_step
+            counts[lo:lo + chunk] = ok.sum(axis=1)
+            r, o = np.nonzero(ok)  # row by row, each in offset order
+            rows.append(nrow[r, o])
+            offs.append(o)
+        start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(counts, out=start[1:])
+        o = np.concatenate(offs) if offs else np.zeros(0, dtype=np.int64)
+        self._graph = _FilledGraph(
+            self, nodes, start, np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64),
+            self._offset_cost[o], [tuple(v) for v in nodes.tolist()])
 
     def _recall(self, flat: np.ndarray) -> None:
         """Take nodes' status, configuration and margins from the restored tables."""
@@ -295,6 +329,10 @@ class LazyCspace:
 
     def config(self, node: Node) -> np.ndarray:
         """The node's configuration [rad] (it must be kept)."""
+        if self.filled and self._fill_done:  # a kept node's row is its graph row
+            r = self._graph._index.get(node)
+            if r is not None:
+                return self._Q[r]
         f = int(self._flat(np.array(node))[0])
         self._evaluate(np.array([f]))
         q = self._config_of(f)
@@ -332,6 +370,8 @@ class LazyCspace:
         adj = self._adj.get(node)
         if adj is not None:
             return adj
+        if self.filled:
+            return self._filled_neighbors(node)
         i, j, k = node
         d0, d1, d2 = self._dims
         f0 = int(i * self._strides[0] + j * self._strides[1] + k)
@@ -362,6 +402,28 @@ class LazyCspace:
             out = tuple(res)
         self._adj[node] = out
         return out
+
+    def _filled_neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
+        """:meth:`neighbors` of a filled Cspace, read from its compressed rows."""
+        self.fill()
+        gr = self._graph
+        r0 = gr._index.get(node, -1)
+        out: tuple[tuple[Node, float], ...] = ()
+        if r0 >= 0:
+            lo, hi = int(gr._adj_start[r0]), int(gr._adj_start[r0 + 1])
+            names, edges = gr._node_t, self._edges
+            out = tuple((names[m], c) for m, c in zip(gr._adj_rows[lo:hi].tolist(),
+                                                      gr._adj_cost[lo:hi].tolist(), strict=True)
+                        if not (edges and edges.get(_key(node, names[m])) is False))
+        self._adj[node] = out
+        return out
+
+    def compiled_graph(self) -> _FilledGraph | None:
+        """The compressed rows of a filled Cspace (None for the node-by-node rule)."""
+        if not self.filled:
+            return None
+        self.fill()
+        return self._graph
 
     def heuristic(self, node: Node, goal: Node) -> float:
         """Length of the shortest 26-neighbour grid path between the nodes [m] (consistent).
@@ -557,6 +619,58 @@ class LazyCspace:
                     seen.add(m)
                     todo.append(m)
         return self
+
+
+class _FilledGraph:
+    """A filled :class:`LazyCspace`'s optimistic graph as compressed rows, for the compiled LPA*.
+
+    The attributes :class:`planner.cspace.search.CompiledLPAStar` reads of a full
+    Cspace (``nodes``, ``_index``, ``_node_t``, ``_adj_start``, ``_adj_rows``,
+    ``_adj_cost``, ``grid``), the Cspace's ``neighbors`` and ``heuristic``, its
+    heuristic for every row (:meth:`heuristic_rows`) and the entries of the edges
+    whose certificate failed so far (:meth:`failed_entries`).
+    """
+
+    lazy = True
+
+    def __init__(self, cs: LazyCspace, nodes: np.ndarray, start: np.ndarray, rows: np.ndarray,
+                 cost: np.ndarray, names: list[Node]) -> None:
+        """Keep the arrays (read-only)."""
+        for a in (nodes, start, rows, cost):
+            a.setflags(write=False)
+        self.cspace, self.grid, self.nodes = cs, cs.grid, nodes
+        self._adj_start, self._adj_rows, self._adj_cost = start, rows, cost
+        self._node_t = names
+        self._index = {t: r for r, t in enumerate(names)}
+
+    def neighbors(self, node: Node) -> tuple[tuple[Node, float], ...]:
+        """The Cspace's :meth:`LazyCspace.neighbors`."""
+        return self.cspace.neighbors(node)
+
+    def heuristic(self, node: Node, goal: Node) -> float:
+        """The Cspace's :meth:`LazyCspace.heuristic`."""
+        return self.cspace.heuristic(node, goal)
+
+    def heuristic_rows(self, goal: Node) -> np.ndarray:
+        """:meth:`LazyCspace.heuristic` from every row's node to ``goal`` [m], the same bits."""
+        d = np.sort(np.abs(self.nodes - np.asarray(goal, dtype=np.int64)), axis=1)
+        a, b, c = d[:, 0], d[:, 1], d[:, 2]
+        return self.grid.resolution * (_SQRT3 * a + _SQRT2 * (b - a) + (c - b))
+
+    def entry(self, a: Node, b: Node) -> int:
+        """The entry of edge ``a -> b`` in ``a``'s row (-1: none)."""
+        ra, rb = self._index.get(a, -1), self._index.get(b, -1)
+        if ra < 0 or rb < 0:
+            return -1
+        lo, hi = int(self._adj_start[ra]), int(self._adj_start[ra + 1])
+        hit = np.flatnonzero(self._adj_rows[lo:hi] == rb)
+        return int(lo + hit[0]) if hit.size else -1
+
+    def failed_entries(self) -> np.ndarray:
+        """The entries (both directions) of the edges whose certificate failed."""
+        out = [self.entry(x, y) for (a, b), ok in self.cspace._edges.items() if not ok
+               for x, y in ((a, b), (b, a))]
+        return np.array([e for e in out if e >= 0], dtype=np.int64)
 
 
 def _key(a: Node, b: Node) -> tuple[Node, Node]:

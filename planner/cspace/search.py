@@ -56,11 +56,16 @@ def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
     that is not one of its nodes, the NumPy kernels (``SSVPLAN_KERNELS=numpy``),
     or integer costs beyond :data:`LIMIT`.
     """
-    if (getattr(cs, "lazy", False) or not hasattr(cs, "_adj_start")
-            or start not in cs._index or goal not in cs._index):
-        return None
     from planner.ssv.batch import kernel_backend
 
+    if getattr(cs, "lazy", False):  # a filled lazy Cspace has rows; the node-by-node none
+        make = getattr(cs, "compiled_graph", None)
+        if make is None or kernel_backend() != "numba":
+            return None
+        cs = make()
+    if (cs is None or not hasattr(cs, "_adj_start") or start not in cs._index
+            or goal not in cs._index):
+        return None
     if kernel_backend() != "numba":
         return None
     lpa = CompiledLPAStar(cs, start, goal)
@@ -93,16 +98,23 @@ class CompiledLPAStar:
         # quantise_cost and quantise_heuristic, in floats until they are known to fit
         cf = np.floor(np.asarray(cs._adj_cost, dtype=float) * inv_q) + 2
         nodes = np.asarray(cs.nodes, dtype=np.int64)
-        gi = np.asarray(goal, dtype=np.int64)
-        d2 = ((nodes - gi) ** 2).sum(axis=1).astype(float)
-        hf = np.floor(cs.grid.resolution * np.sqrt(d2) / self._quantum)
+        rows_h = getattr(cs, "heuristic_rows", None)  # a lazy Cspace's own heuristic
+        if rows_h is not None:
+            hf = np.floor(rows_h(goal) / self._quantum)
+        else:
+            gi = np.asarray(goal, dtype=np.int64)
+            d2 = ((nodes - gi) ** 2).sum(axis=1).astype(float)
+            hf = np.floor(cs.grid.resolution * np.sqrt(d2) / self._quantum)
         self.fits = bool(np.isfinite(cf).all() and np.isfinite(hf).all()
                          and (not cf.size or cf.max() < LIMIT)
                          and (not hf.size or hf.max() < LIMIT))
         n = len(nodes)
+        self._lazy = bool(getattr(cs, "lazy", False))
+        cost = cf.astype(np.int64) if self.fits else np.zeros(len(cf), dtype=np.int64)
+        if self._lazy:  # the edges whose certificate failed already: gone
+            cost[cs.failed_entries()] = ABSENT
         self._adj = (np.ascontiguousarray(cs._adj_start, dtype=np.int64),
-                     np.ascontiguousarray(cs._adj_rows, dtype=np.int64),
-                     cf.astype(np.int64) if self.fits else np.zeros(len(cf), dtype=np.int64))
+                     np.ascontiguousarray(cs._adj_rows, dtype=np.int64), cost)
         self._h = hf.astype(np.int64) if self.fits else np.zeros(n, dtype=np.int64)
         self._si, self._gi = cs._index[start], cs._index[goal]
         self._g = np.full(n, ABSENT, dtype=np.int64)
@@ -143,8 +155,44 @@ class CompiledLPAStar:
         twin.__dict__.update(self.__dict__)
         for name in ("_g", "_rhs", "_open_m", "_open_c", "_heap", "_size", "_st"):
             setattr(twin, name, getattr(self, name).copy())
+        if self._lazy:  # its own edge costs: each copy learns of removed edges itself
+            twin._adj = (*self._adj[:2], self._adj[2].copy())
         twin._blocked = set(self._blocked)
         return twin
+
+    def remove_edges(self, edges: Iterable[tuple[Node, Node, float]]) -> None:
+        """:meth:`planner.search.LPAStar.remove_edges` (a lazy Cspace's failed certificates).
+
+        Args:
+            edges: ``(u, v, cost)`` of each removed edge, the cost it had [cost].
+
+        Raises:
+            SearchError: On a full Cspace, whose edges are all certified.
+        """
+        if not self._lazy:
+            raise SearchError("CompiledLPAStar.remove_edges: only a lazy Cspace's edges go")
+        edges = list(edges)
+        graph, cost = self._graph, self._adj[2]
+        index = graph._index
+        found = []
+        for u, v, _ in edges:  # first every removed edge's cost, as the graph no longer lists them
+            for x, y in ((u, v), (v, u)):
+                e = graph.entry(x, y)
+                found.append((x, y, e, int(cost[e]) if e >= 0 else -1))
+                if e >= 0:
+                    cost[e] = ABSENT
+        k = _kernels()
+        for x, y, e, old in found:
+            if e < 0 or old == ABSENT or x == self._start or x in self._blocked:
+                continue
+            rx, gy = int(self._rhs[index[x]]), int(self._g[index[y]])
+            if rx != ABSENT and gy != ABSENT and rx == gy + old:
+                best = int(k.best_rhs(index[x], rx, self._g, *self._adj))
+                if best != rx:
+                    self._rhs[index[x]] = best
+                    self._heap = k.update_vertex(index[x], self._g, self._rhs, self._h,
+                                                 self._open_m, self._open_c, self._heap,
+                                                 self._size, self._st)
 
     def block(self, nodes: Iterable[Node]) -> None:
         """Remove nodes from the graph, as :meth:`planner.search.LPAStar.block`.
