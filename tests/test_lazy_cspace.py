@@ -650,3 +650,26 @@ def test_a_restored_filled_cspace_fills_nothing(monkeypatch: pytest.MonkeyPatch)
     assert not LazyCspace(robot, grid, obs, qs, options=opts).restore(
         LazyCspace(robot, grid, obs, qs).snapshot())
 
+
+
+def test_the_compiled_rows_are_the_numpy_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A filled Cspace's compressed rows: compiled (numba) and NumPy give the same arrays,
+    bit for bit, on a cell where the joint step and removed nodes drop some neighbours."""
+    pytest.importorskip("numba")
+    robot, grid, obs, qs, s, _, opts = _free_ur5_cell()
+    rows = {}
+    for step in (opts.max_joint_step, 0.2):
+        lz = LazyCspace(robot, grid, obs, qs, options=replace(opts, max_joint_step=step))
+        monkeypatch.setattr(lazy_mod, "kernel_backend", lambda: "numba")
+        lz.fill()
+        got = lz.compiled_graph()
+        monkeypatch.setattr(lazy_mod, "kernel_backend", lambda: "numpy")
+        lz._index_graph()
+        want = lz.compiled_graph()
+        for a in ("_adj_start", "_adj_rows", "_adj_cost", "nodes"):
+            assert np.array_equal(getattr(got, a), getattr(want, a)), a
+        assert got._node_t == want._node_t
+        rows[step] = want._adj_rows
+        assert len(want._adj_rows) < 26 * len(lz)  # some neighbours dropped
+    # the control: another joint step drops other neighbours (the comparison sees them)
+    assert len(rows[0.2]) < len(rows[opts.max_joint_step])

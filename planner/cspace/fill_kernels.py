@@ -1,8 +1,9 @@
-"""The compiled step of the Cspace build's flood fill (numba).
+"""The compiled steps of the Cspace build's flood fill and of a filled lazy Cspace (numba).
 
 Imported only where the compiled kernels run (:func:`planner.ssv.kernel_backend`);
-:func:`planner.cspace.build.next_layer` holds the NumPy reference, which the
-tests compare it with.
+:func:`planner.cspace.build.next_layer` and
+:meth:`planner.cspace.lazy.LazyCspace._index_graph` hold the NumPy references,
+which the tests compare them with.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["next_layer"]
+__all__ = ["next_layer", "optimistic_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -63,3 +64,44 @@ def next_layer(ok: Any, shape: Any, status: Any, offsets: Any, rank: Any,
             k += 1
             last = c
     return layer[:k], seed[:k]
+
+
+@_jit
+def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
+                    max_step: float) -> tuple[Any, Any, Any]:
+    """A filled lazy Cspace's optimistic edges as compressed rows.
+
+    Row r (grid node ``nodes[r]``) lists, in the order of ``offsets``, each
+    26-neighbour inside ``shape`` that is a kept node (``row_of`` of its flat
+    index >= 0) and that no joint changes by more than ``max_step`` [rad] to
+    (``q`` the rows' configurations). Returns the rows' starts ``(N + 1,)``,
+    the neighbours' rows and the offsets' indices (int64).
+    """
+    n = nodes.shape[0]
+    nd = offsets.shape[0]
+    nq = q.shape[1]
+    s0, s1, s2 = shape[0], shape[1], shape[2]
+    start = np.zeros(n + 1, dtype=np.int64)
+    rows = np.empty(n * nd, dtype=np.int64)
+    offs = np.empty(n * nd, dtype=np.int64)
+    m = 0
+    for r in range(n):
+        x, y, z = nodes[r, 0], nodes[r, 1], nodes[r, 2]
+        for d in range(nd):
+            cx = x + offsets[d, 0]
+            cy = y + offsets[d, 1]
+            cz = z + offsets[d, 2]
+            if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
+                rr = row_of[(cx * s1 + cy) * s2 + cz]
+                if rr >= 0:
+                    big = abs(q[rr, 0] - q[r, 0])
+                    for j in range(1, nq):
+                        v = abs(q[rr, j] - q[r, j])
+                        if v > big or v != v:  # NumPy's max: NaN wins
+                            big = v
+                    if big <= max_step:
+                        rows[m] = rr
+                        offs[m] = d
+                        m += 1
+        start[r + 1] = m
+    return start, rows[:m], offs[:m]

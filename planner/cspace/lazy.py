@@ -66,6 +66,7 @@ from planner.cspace.motions import check_motions, node_margins
 from planner.cspace.options import CspaceOptions
 from planner.errors import NoPathFound, PlannerError
 from planner.search import SearchResult
+from planner.ssv.batch import kernel_backend
 from planner.world import ArmBodies, Obstacles, arm_bodies
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
@@ -78,6 +79,7 @@ TILE = 6
 _SQRT2, _SQRT3 = math.sqrt(2.0), math.sqrt(3.0)
 _UNREACHED = int(NodeStatus.UNREACHED)  # plain ints for the hot paths (enum lookups cost)
 _ALL26 = np.arange(len(NEIGHBOR_OFFSETS))
+_OFFSETS = np.ascontiguousarray(NEIGHBOR_OFFSETS, dtype=np.int64)
 
 Node = tuple[int, int, int]
 
@@ -258,6 +260,15 @@ class LazyCspace:
         flat_of[self._row[kept]] = kept
         nodes = self.grid.unflat(flat_of).astype(np.int64)
         q = self._Q[:n]
+        if kernel_backend() == "numba":  # the same rows, compiled
+            from planner.cspace.fill_kernels import optimistic_rows
+
+            start, rows_c, o = optimistic_rows(
+                np.ascontiguousarray(nodes), self._shape.astype(np.int64), self._row,
+                np.ascontiguousarray(q), _OFFSETS, float(self.options.max_joint_step))
+            self._graph = _FilledGraph(self, nodes, start, rows_c, self._offset_cost[o],
+                                       [tuple(v) for v in nodes.tolist()])
+            return
         counts = np.zeros(n, dtype=np.int64)
         rows, offs = [], []
         for lo in range(0, n, chunk):
