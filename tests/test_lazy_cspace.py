@@ -673,3 +673,22 @@ def test_the_compiled_rows_are_the_numpy_rows(monkeypatch: pytest.MonkeyPatch) -
         assert len(want._adj_rows) < 26 * len(lz)  # some neighbours dropped
     # the control: another joint step drops other neighbours (the comparison sees them)
     assert len(rows[0.2]) < len(rows[opts.max_joint_step])
+
+
+def test_the_nodes_evaluated_for_the_connectors_count_as_cspace_time() -> None:
+    """A lazy cell's node evaluations (the tiles near the starts and goals, asked while the
+    connectors are made) are Cspace time, not setup: cspace_s holds every second of them,
+    and setup_s + cspace_s is still the whole preparation."""
+    import time
+    from pathlib import Path
+
+    scn = planner.load_scenario(Path(__file__).parent / "scenarios" / "cross_wait.toml")
+    scn = replace(scn, planner=replace(scn.planner, cspace="lazy"))
+    t0 = time.perf_counter()
+    cell = planner.prepare_cell(scn)
+    total = time.perf_counter() - t0
+    spent = sum(a.cspace.evaluate_s for a in cell.arms)
+    assert spent > 0 and not any(a.cspace.filled for a in cell.arms)
+    assert cell.timing["cspace_s"] >= spent
+    assert cell.timing["setup_s"] > 0
+    assert cell.timing["setup_s"] + cell.timing["cspace_s"] <= total

@@ -147,14 +147,23 @@ def prepare_cell(
     t1 = time.perf_counter()
     cspaces = _build_cspaces(scn, robots, obstacles, start_q, rotations, progress, cache)
     t2 = time.perf_counter()
+    lazy_s = _evaluate_s(cspaces)
     ends = _connect_ends(scn, robots, bodies, cspaces, obstacles, start_q)
     t3 = time.perf_counter()
+    # the nodes a lazy Cspace evaluated for the connectors count as Cspace time, not setup
+    lazy_s = _evaluate_s(cspaces) - lazy_s
     arms = tuple(
         CellArm(spec, robot, body, cs, q0, qg, sn, gn)
         for spec, robot, body, cs, q0, (qg, sn, gn) in zip(
             scn.robots, robots, bodies, cspaces, start_q, ends, strict=True)
     )
-    return Cell(scn, arms, obstacles, {"setup_s": (t1 - t0) + (t3 - t2), "cspace_s": t2 - t1})
+    return Cell(scn, arms, obstacles, {"setup_s": (t1 - t0) + (t3 - t2) - lazy_s,
+                                       "cspace_s": t2 - t1 + lazy_s})
+
+
+def _evaluate_s(cspaces: list) -> float:
+    """Wall time the lazy Cspaces spent evaluating nodes so far [s]."""
+    return sum(getattr(cs, "evaluate_s", 0.0) for cs in cspaces)
 
 
 # -- stage 1: arms ---------------------------------------------------------------------

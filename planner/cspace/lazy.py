@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -146,6 +147,8 @@ class LazyCspace:
         self._cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"),
                               -1).reshape(-1, 3)
         self.evaluated = 0
+        #: Wall time spent evaluating nodes so far [s] (:meth:`fill` and the tiles).
+        self.evaluate_s = 0.0
         self.certified = 0
         self.rejected_edges = {"joint_step": 0, "motion": 0}
         # what an earlier run evaluated (restore): used in place of evaluating, never shown
@@ -170,9 +173,17 @@ class LazyCspace:
         nodes it lies in, all in one batch: a batch costs far more than a
         node, and a search that needs a node soon needs its neighbours.
         """
-        if self.filled:  # every node is decided by the flood fill, all at once
-            self.fill()
-            return
+        t0 = time.perf_counter()
+        try:
+            if self.filled:  # every node is decided by the flood fill, all at once
+                self.fill()
+            else:
+                self._evaluate_tiles(flat)
+        finally:
+            self.evaluate_s += time.perf_counter() - t0
+
+    def _evaluate_tiles(self, flat: np.ndarray) -> None:
+        """:meth:`_evaluate` by the node-by-node rule."""
         flat = flat[self._status[flat] == _UNREACHED]
         if not flat.size:
             return
@@ -233,6 +244,14 @@ class LazyCspace:
         """
         if not self.filled or self._fill_done:
             return
+        t0 = time.perf_counter()
+        try:
+            self._fill(progress)
+        finally:
+            self.evaluate_s += time.perf_counter() - t0
+
+    def _fill(self, progress: Callable[[int, int], None] | None) -> None:
+        """:meth:`fill`, timed there."""
         if self._pre_status is not None:  # an earlier run filled the same inputs
             flat = np.flatnonzero(self._pre_status != _UNREACHED)
             self._recall(flat)
