@@ -16,6 +16,14 @@ It offers what the planner's phases use: :meth:`plan`, :meth:`block`,
 :meth:`copy`, and the counters. :func:`compiled_lpa` gives one where it
 applies (a full Cspace, the compiled kernels on, integer costs that fit
 64 bits), else None, and the caller keeps ``LPAStar``.
+
+A lazy Cspace whose nodes are all in (:attr:`planner.cspace.lazy.LazyCspace.filled`)
+has the same compressed rows of its optimistic edges
+(:meth:`~planner.cspace.lazy.LazyCspace.compiled_graph`); the search then takes
+the lazy Cspace's heuristic per row, starts with the edges whose certificate
+failed already gone, and :meth:`CompiledLPAStar.remove_edges` is
+``LPAStar.remove_edges`` for the ones LazySP finds later (each copy keeps its
+own edge costs).
 """
 
 from __future__ import annotations
