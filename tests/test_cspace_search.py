@@ -177,9 +177,10 @@ def _lazy_cell(name: str):
     return prepare_cell(replace(scn, planner=replace(scn.planner, cspace="lazy")))
 
 
-def _obstacle_cell(seed: int):
-    """A UR5 with a free orientation, small spheres at grid cells' centres (between nodes, so
-    that optimistic edges fail their certificates), twice."""
+def _obstacle_cell(seed: int, orientation: str = "free"):
+    """A UR5, small spheres at grid cells' centres (between nodes, so that optimistic edges
+    fail their certificates), twice: a free orientation fills the nodes by the flood fill, a
+    fixed one evaluates this small grid whole by the closed form."""
     import numpy as np
 
     from planner.cspace import CspaceOptions
@@ -197,7 +198,7 @@ def _obstacle_cell(seed: int):
     centres = grid.position(grid.unflat(np.arange(grid.size))) + grid.resolution / 2
     obs = Obstacles([Sphere(c, 0.012) for c in centres[rng.choice(len(centres), 8,
                                                                    replace=False)]])
-    opts = CspaceOptions(clearance=0.005, orientation="free")
+    opts = CspaceOptions(clearance=0.005, orientation=orientation)
     ends = [tuple(int(v) for v in grid.near(robot.ee_position(q))[0]) for q in (qs, qg)]
     return [LazyCspace(robot, grid, obs, qs, options=opts) for _ in range(2)], ends
 
@@ -207,7 +208,7 @@ def _lazy_both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25) -> in
     the same LazySP rounds and blocks; returns the edges removed."""
     from planner.cspace.lazy import lazy_search
 
-    assert ref_cs.filled and got_cs.filled
+    assert (ref_cs.filled or ref_cs.whole) and (got_cs.filled or got_cs.whole)
     ref, got = LPAStar(ref_cs, start, goal), compiled_lpa(got_cs, start, goal)
     assert isinstance(got, CompiledLPAStar) and got.quantum == ref.quantum
     rng = random.Random(seed)
@@ -230,15 +231,20 @@ def _lazy_both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25) -> in
     return ref_cs.rejected_edges["motion"]
 
 
-def test_same_lazy_search_as_lpastar() -> None:
-    """Filled lazy Cspaces (a free orientation; the Panda): the compiled LPA* gives the Python
-    one's paths, costs and counters round by round, through removed edges and blocks."""
+@pytest.mark.parametrize("orientation", ["free", "fixed"])
+def test_same_lazy_search_as_lpastar(orientation: str) -> None:
+    """Lazy Cspaces with every node in (filled: a free orientation, the Panda; whole: a small
+    grid by the closed form): the compiled LPA* gives the Python one's paths, costs and
+    counters round by round, through removed edges and blocks."""
     removed = 0
     for seed in (0, 3, 4):
-        (ref_cs, got_cs), (s, g) = _obstacle_cell(seed)
+        (ref_cs, got_cs), (s, g) = _obstacle_cell(seed, orientation)
+        assert ref_cs.whole == (orientation == "fixed")
         if s in ref_cs and g in ref_cs:
             removed += _lazy_both(ref_cs, got_cs, s, g, seed)
     assert removed > 0, "no certificate failed: remove_edges was never exercised"
+    if orientation == "fixed":
+        return
     for k in (0, 1):  # the cells' arms: UR5s with a free orientation, the Panda
         for name in ("ur5_pair.toml", "ur5_panda.toml"):
             ref_arm, got_arm = _lazy_cell(name).arms[k], _lazy_cell(name).arms[k]

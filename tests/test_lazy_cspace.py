@@ -6,7 +6,8 @@ Oracles:
 * dense sampling of every edge of every lazy path (64 configurations per edge, the exact SSV
   distances to the obstacles and between the arm's self pairs): all clear, while the same
   search without the edge certificate returns a path that is not (the negative control);
-* order independence: nodes evaluated in another order get the same configurations;
+* order independence: nodes evaluated in another order get the same configurations, and a
+  small grid evaluated whole (``WHOLE_AT``) the same as node by node;
 * LPA*'s edge removal against Dijkstra on random graphs.
 """
 
@@ -29,6 +30,13 @@ from planner.ssv import Sphere
 from planner.world import Obstacles
 from planner.world.grid import Grid
 from robots import load_robot
+
+
+@pytest.fixture(autouse=True)
+def node_by_node(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These small grids are evaluated node by node, as a large grid is (the tests of the
+    whole-grid batch set ``WHOLE_AT`` back themselves)."""
+    monkeypatch.setattr(lazy_mod, "WHOLE_AT", 0)
 
 
 def six_axis_task():
@@ -692,3 +700,63 @@ def test_the_nodes_evaluated_for_the_connectors_count_as_cspace_time() -> None:
     assert cell.timing["cspace_s"] >= spent
     assert cell.timing["setup_s"] > 0
     assert cell.timing["setup_s"] + cell.timing["cspace_s"] <= total
+
+
+# -- small grids, evaluated whole ---------------------------------------------------------
+@pytest.mark.parametrize("arm", ["six_axis", "ur5"])
+def test_a_whole_grid_is_the_node_by_node_graph(arm: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A grid of at most WHOLE_AT nodes is evaluated in one batch at the first question: every
+    node's status and configuration are the node-by-node rule's, bit for bit, and LazySP on it
+    (compiled LPA* and Python A*) gives the completed graph's costs, every path certified and
+    densely clear."""
+    from planner.cspace.search import CompiledLPAStar, compiled_lpa
+
+    rng = np.random.default_rng(21 if arm == "ur5" else 20)
+    for _ in range(10):
+        robot, grid, obs, qs, qg = random_cell(rng, arm)
+        s, g = nodes_of(robot, grid, qs), nodes_of(robot, grid, qg)
+        tiles = LazyCspace(robot, grid, obs, qs)
+        if s in tiles and g in tiles:
+            break
+    full = LazyCspace(robot, grid, obs, qs).complete()
+    want = astar(full, s, g).cost
+    monkeypatch.setattr(lazy_mod, "WHOLE_AT", grid.size)
+    whole = LazyCspace(robot, grid, obs, qs)
+    assert whole.whole and not whole.filled and whole.evaluated == 0
+    assert s in whole and whole.evaluated == grid.size
+    for f in range(grid.size):  # the same rule, node by node
+        n = tuple(int(v) for v in grid.unflat(np.array([f]))[0])
+        assert whole.status(n) == tiles.status(n)
+        if n in tiles:
+            assert np.array_equal(whole.config(n), tiles.config(n))
+    lpa = compiled_lpa(whole, s, g)
+    assert isinstance(lpa, CompiledLPAStar)
+    for got in (lazy_search(whole, lpa.plan, lpa.remove_edges),
+                lazy_search(whole, lambda: astar(whole, s, g))):
+        assert got.cost == pytest.approx(want, rel=64 * np.finfo(float).eps)
+        assert all(whole.known(a, b) for a, b in itertools.pairwise(got.path))
+        assert dense_clear(whole, got.path)
+    assert whole.certified < full.certified
+    # one above the threshold: node by node again
+    monkeypatch.setattr(lazy_mod, "WHOLE_AT", grid.size - 1)
+    assert not LazyCspace(robot, grid, obs, qs).whole
+
+
+def test_a_restored_whole_grid_evaluates_only_what_is_new(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A whole grid restored from a node-by-node run's snapshot recalls those nodes and
+    evaluates only the others, with the counts of a fresh whole evaluation."""
+    robot, grid, obs, qs, s, g, _ = _cell_and_goals()
+    first = LazyCspace(robot, grid, obs, qs)
+    _lazy_run(first, s, g)
+    snap = first.snapshot()
+    monkeypatch.setattr(lazy_mod, "WHOLE_AT", grid.size)
+    fresh = LazyCspace(robot, grid, obs, qs)
+    want = _lazy_run(fresh, s, g)
+    warm = LazyCspace(robot, grid, obs, qs)
+    assert warm.restore(snap)
+    rows = _count_ik(monkeypatch, warm)
+    got = _lazy_run(warm, s, g)
+    assert got.path == want.path and got.cost == want.cost
+    assert warm.counts()["evaluated"] == fresh.counts()["evaluated"] == grid.size
+    assert sum(rows) == grid.size - first.evaluated  # the rest, in one batch
+

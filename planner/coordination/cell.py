@@ -407,14 +407,15 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
         if scn.planner.cspace == "lazy":
             # nothing is evaluated yet: the searches evaluate what they touch (or take it
             # from the cache, where an earlier run of the same inputs evaluated it); the
-            # arms whose nodes come from the flood fill fill them now, with the full builds
+            # arms whose nodes are evaluated all at once (the flood fill's, or a small
+            # grid's) evaluate them now, side by side with the full builds
             if cache is not None:
                 cspaces[i] = cache.lazy(robot, scn.grid, obstacles, start_q[i], opts,
                                         rotations[i])
             else:
                 cspaces[i] = LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
                                         rotation=rotations[i])
-            if cspaces[i].filled:
+            if cspaces[i].filled or cspaces[i].whole:
                 full.append(i)
         else:
             full.append(i)

@@ -72,10 +72,15 @@ from planner.world import ArmBodies, Obstacles, arm_bodies
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
 
-__all__ = ["TILE", "LazyCspace", "lazy_available", "lazy_search", "merge_snapshots"]
+__all__ = ["TILE", "WHOLE_AT", "LazyCspace", "lazy_available", "lazy_search", "merge_snapshots"]
 
 #: Edge of the aligned cube of grid nodes evaluated together [nodes].
 TILE = 6
+
+#: Grids of at most this many nodes are evaluated whole at the first question, even by
+#: the node-by-node rule (:attr:`LazyCspace.whole`): one batch costs less than the
+#: searches' tiles and the Python LPA*, and the compiled LPA* then runs on the rows.
+WHOLE_AT = 20_000
 
 _SQRT2, _SQRT3 = math.sqrt(2.0), math.sqrt(3.0)
 _UNREACHED = int(NodeStatus.UNREACHED)  # plain ints for the hot paths (enum lookups cost)
@@ -124,7 +129,11 @@ class LazyCspace:
         #: The node rule: False, the closed form on the start's branch, node by node;
         #: True, the full build's flood fill, all nodes at once (:meth:`fill`).
         self.filled = solver is None
+        #: Node by node, but the grid is small (at most :data:`WHOLE_AT` nodes): every
+        #: grid node in one batch (:meth:`fill`), and the edges as :attr:`filled`'s.
+        self.whole = solver is not None and grid.size <= WHOLE_AT
         self._fill_done = False
+        self._graph: _FilledGraph | None = None
         self.branch = -1 if solver is None else int(solver.branch_of(self.start_q[None])[0])
         self.bodies: ArmBodies = arm_bodies(robot, opts.collision)
         self._cutoff = max(opts.singularity_threshold,
@@ -175,7 +184,7 @@ class LazyCspace:
         """
         t0 = time.perf_counter()
         try:
-            if self.filled:  # every node is decided by the flood fill, all at once
+            if self.filled or self.whole:  # every node decided at once
                 self.fill()
             else:
                 self._evaluate_tiles(flat)
@@ -232,17 +241,18 @@ class LazyCspace:
         self._status[flat] = status
 
     def fill(self, progress: Callable[[int, int], None] | None = None) -> None:
-        """The flood fill's nodes, once (arms without the node-by-node rule; else nothing).
+        """Every node at once, once: a :attr:`filled` or :attr:`whole` Cspace (else nothing).
 
-        The nodes, their configurations and margins are those of
+        Filled: the nodes, their configurations and margins are those of
         :func:`planner.cspace.build_cspace` (its steps 1 and 2,
         :func:`planner.cspace.build.fill_nodes`), or of a restored snapshot of
-        the same inputs; the edges stay lazy.
+        the same inputs. Whole: every grid node by the node-by-node rule, in
+        one batch (the restored ones recalled). The edges stay lazy either way.
 
         Args:
             progress: Called as ``progress(done, total_estimate)`` after each layer.
         """
-        if not self.filled or self._fill_done:
+        if not (self.filled or self.whole) or self._fill_done:
             return
         t0 = time.perf_counter()
         try:
@@ -252,6 +262,11 @@ class LazyCspace:
 
     def _fill(self, progress: Callable[[int, int], None] | None) -> None:
         """:meth:`fill`, timed there."""
+        if self.whole:  # the node-by-node rule, every grid node in one batch
+            self._fill_done = True
+            self._evaluate_tiles(np.arange(self.grid.size, dtype=np.int64))
+            self._index_graph()
+            return
         if self._pre_status is not None:  # an earlier run filled the same inputs
             flat = np.flatnonzero(self._pre_status != _UNREACHED)
             self._recall(flat)
@@ -359,7 +374,7 @@ class LazyCspace:
 
     def config(self, node: Node) -> np.ndarray:
         """The node's configuration [rad] (it must be kept)."""
-        if self.filled and self._fill_done:  # a kept node's row is its graph row
+        if self._graph is not None:  # a kept node's row is its graph row
             r = self._graph._index.get(node)
             if r is not None:
                 return self._Q[r]
@@ -400,7 +415,7 @@ class LazyCspace:
         adj = self._adj.get(node)
         if adj is not None:
             return adj
-        if self.filled:
+        if self.filled or self.whole:
             return self._filled_neighbors(node)
         i, j, k = node
         d0, d1, d2 = self._dims
@@ -449,8 +464,8 @@ class LazyCspace:
         return out
 
     def compiled_graph(self) -> _FilledGraph | None:
-        """The compressed rows of a filled Cspace (None for the node-by-node rule)."""
-        if not self.filled:
+        """The compressed rows of a filled or whole Cspace (None: evaluated node by node)."""
+        if not (self.filled or self.whole):
             return None
         self.fill()
         return self._graph
