@@ -39,6 +39,12 @@ certified. The tests compare lazy searches with searches on the completed
 graph (:meth:`LazyCspace.complete`: every node evaluated, every edge
 certified): the same path costs.
 
+A grid of at most :data:`WHOLE_AT` nodes is evaluated whole instead
+(:attr:`LazyCspace.whole`): every node by the same rule, in one batch, the
+first time anything is asked (:meth:`LazyCspace.fill`); its optimistic edges
+are then compressed rows, which the compiled LPA* searches
+(:func:`planner.cspace.search.compiled_lpa`).
+
 Arms without a closed form, or with a free orientation, take the full
 build's node rule instead (:attr:`LazyCspace.filled`): its flood fill
 (:func:`planner.cspace.build.fill_nodes`) evaluates every node at once, up

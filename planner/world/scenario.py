@@ -239,8 +239,9 @@ _PLANNER = {"clearance", "max_episodes", "singularity_threshold", "singularity_r
 #: Values of ``[planner] cspace`` (and ``ssvplan run --cspace``): ``"full"`` builds every
 #: arm's whole Cspace up front (the paper's Table II counts); ``"lazy"`` certifies edges only
 #: where the searches need them, and evaluates nodes only there too for arms with a
-#: closed-form IK and a fixed orientation (the others take every node from the full build's
-#: flood fill). See :mod:`planner.cspace.lazy`.
+#: closed-form IK and a fixed orientation on large grids (small grids: every node at once;
+#: the other arms take every node from the full build's flood fill). See
+#: :mod:`planner.cspace.lazy`.
 CSPACE_MODES = ("full", "lazy")
 
 #: Values of ``[planner] coordination`` (and ``ssvplan run --coordination``).
