@@ -203,13 +203,14 @@ def _obstacle_cell(seed: int, orientation: str = "free"):
     return [LazyCspace(robot, grid, obs, qs, options=opts) for _ in range(2)], ends
 
 
-def _lazy_both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25) -> int:
+def _lazy_both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25,
+               make=compiled_lpa) -> int:
     """The Python LPA* on one copy of a filled lazy Cspace, the compiled one on the other,
     the same LazySP rounds and blocks; returns the edges removed."""
     from planner.cspace.lazy import lazy_search
 
     assert (ref_cs.filled or ref_cs.whole) and (got_cs.filled or got_cs.whole)
-    ref, got = LPAStar(ref_cs, start, goal), compiled_lpa(got_cs, start, goal)
+    ref, got = LPAStar(ref_cs, start, goal), make(got_cs, start, goal)
     assert isinstance(got, CompiledLPAStar) and got.quantum == ref.quantum
     rng = random.Random(seed)
     for _ in range(episodes):
@@ -228,6 +229,16 @@ def _lazy_both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25) -> in
         got.block(nodes)
         assert (got.total_expanded, got.total_generated) == (ref.total_expanded,
                                                              ref.total_generated)
+    # new searches on the Cspaces as the history left them (the failed edges gone from the
+    # start, as auto's later methods begin): the same again
+    ref2, got2 = LPAStar(ref_cs, start, goal), make(got_cs, start, goal)
+    try:
+        want = lazy_search(ref_cs, ref2.plan, ref2.remove_edges)
+    except NoPathFound:
+        with pytest.raises(NoPathFound):
+            lazy_search(got_cs, got2.plan, got2.remove_edges)
+    else:
+        _same(want, lazy_search(got_cs, got2.plan, got2.remove_edges))
     return ref_cs.rejected_edges["motion"]
 
 
@@ -250,6 +261,36 @@ def test_same_lazy_search_as_lpastar(orientation: str) -> None:
             ref_arm, got_arm = _lazy_cell(name).arms[k], _lazy_cell(name).arms[k]
             _lazy_both(ref_arm.cspace, got_arm.cspace, ref_arm.start_node, ref_arm.goal_node,
                        k, 10)
+
+
+class _NoRepair(CompiledLPAStar):
+    """remove_edges without the rhs repair: the costs go, the nodes they supported keep theirs."""
+
+    def remove_edges(self, edges) -> None:
+        from planner.cspace.search import ABSENT
+
+        for u, v, _ in edges:
+            for x, y in ((u, v), (v, u)):
+                e = self._graph.entry(x, y)
+                if e >= 0:
+                    self._adj[2][e] = ABSENT
+
+
+def test_control_the_comparison_sees_the_rhs_repair() -> None:
+    """Negative control: a compiled search that drops the failed edges' costs but skips the
+    rhs repair of LPAStar.remove_edges departs from the Python one in these histories, so
+    their equality above checks the repair too."""
+    differs = False
+    for seed in (0, 3, 4):
+        (ref_cs, got_cs), (s, g) = _obstacle_cell(seed)
+        if s not in ref_cs or g not in ref_cs:
+            continue
+        make = lambda cs, a, b: _NoRepair(cs.compiled_graph(), a, b)  # noqa: E731
+        try:
+            _lazy_both(ref_cs, got_cs, s, g, seed, make=make)
+        except (AssertionError, SearchError, NoPathFound):
+            differs = True
+    assert differs, "skipping the repair changed nothing: the control is vacuous"
 
 
 def test_control_without_removed_edges_lazysp_never_ends() -> None:

@@ -737,6 +737,13 @@ def test_a_whole_grid_is_the_node_by_node_graph(arm: str, monkeypatch: pytest.Mo
         assert all(whole.known(a, b) for a, b in itertools.pairwise(got.path))
         assert dense_clear(whole, got.path)
     assert whole.certified < full.certified
+    fresh_whole = LazyCspace(robot, grid, obs, qs)
+    monkeypatch.setattr(lazy_mod, "WHOLE_AT", 0)
+    fresh_tiles = LazyCspace(robot, grid, obs, qs)
+    kept = [n for n in map(tuple, grid.unflat(np.arange(grid.size)).tolist()) if n in tiles]
+    assert fresh_whole.whole and not fresh_tiles.whole
+    for n in kept:  # the optimistic edges, read from the rows, are neighbors' own
+        assert fresh_whole.neighbors(n) == fresh_tiles.neighbors(n)
     # one above the threshold: node by node again
     monkeypatch.setattr(lazy_mod, "WHOLE_AT", grid.size - 1)
     assert not LazyCspace(robot, grid, obs, qs).whole
@@ -759,4 +766,52 @@ def test_a_restored_whole_grid_evaluates_only_what_is_new(monkeypatch: pytest.Mo
     assert got.path == want.path and got.cost == want.cost
     assert warm.counts()["evaluated"] == fresh.counts()["evaluated"] == grid.size
     assert sum(rows) == grid.size - first.evaluated  # the rest, in one batch
+
+
+def test_the_merged_entry_keeps_the_fill_marker() -> None:
+    """Two runs' snapshots of a filled Cspace merge into one that still restores (a lost
+    marker would make every later run fill again); with an entry that lacks it, the filled
+    side's marker stands."""
+    from planner.cspace.lazy import merge_snapshots
+
+    robot, grid, obs, qs, s, g, opts = _free_ur5_cell()
+    a = LazyCspace(robot, grid, obs, qs, options=opts)
+    _lazy_run(a, s, g)
+    b = LazyCspace(robot, grid, obs, qs, options=opts)
+    b.fill()
+    merged = merge_snapshots(a.snapshot(), b.snapshot())
+    assert merged["filled"].tolist() == [True]
+    assert LazyCspace(robot, grid, obs, qs, options=opts).restore(merged)
+    old = {k: v for k, v in b.snapshot().items() if k != "filled"}
+    assert merge_snapshots(a.snapshot(), old)["filled"].tolist() == [True]
+    assert merge_snapshots(old, old)["filled"].tolist() == [False]
+
+
+def test_an_interrupted_fill_leaves_nothing_half_done(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fill that fails (here: interrupted in the flood fill's IK) leaves the Cspace as it
+    was, and the next question fills it as a fresh one would; its time is counted once."""
+    import time
+
+    robot, grid, obs, qs, s, g, opts = _free_ur5_cell()
+    lz = LazyCspace(robot, grid, obs, qs, options=opts)
+    real = lazy_mod.fill_nodes
+
+    def interrupted(*a, **k):
+        k["progress"] = lambda done, total: (_ for _ in ()).throw(KeyboardInterrupt)
+        return real(*a, **k)
+
+    monkeypatch.setattr(lazy_mod, "fill_nodes", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        lz.fill()
+    assert len(lz) == 0 and lz.evaluated == 0 and not lz._fill_done
+    assert (lz._status == int(lazy_mod.NodeStatus.UNREACHED)).all() and lz._graph is None
+    monkeypatch.setattr(lazy_mod, "fill_nodes", real)
+    before = lz.evaluate_s
+    t0 = time.perf_counter()
+    assert s in lz  # the first question fills it, timed once (not again by the question)
+    wall = time.perf_counter() - t0
+    assert 0 < lz.evaluate_s - before <= wall
+    fresh = LazyCspace(robot, grid, obs, qs, options=opts)
+    assert _lazy_run(lz, s, g).path == _lazy_run(fresh, s, g).path
+    assert lz.counts() == fresh.counts()
 

@@ -55,7 +55,8 @@ class _Replanner:
     def __init__(self, cs: ArmCspace, start: Node, goal: Node, algorithm: str) -> None:
         self.cs, self.start, self.goal, self.algorithm = cs, start, goal, algorithm
         self.blocked: set[Node] = set()
-        # (the compiled LPA* on a full Cspace: the same search, see planner.cspace.search)
+        # (the compiled LPA* on a full Cspace, or a lazy one with every node in: the same
+        # search, see planner.cspace.search)
         self.lpa = ((compiled_lpa(cs, start, goal) or LPAStar(cs, start, goal))
                     if algorithm == "lpa" else None)
         self.expanded_total = 0

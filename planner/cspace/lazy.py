@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -112,7 +113,8 @@ class LazyCspace:
         robot: The arm at its base.
         grid: The shared grid.
         obstacles: The cell's obstacles.
-        start_q: Start configuration [rad] (its IK branch is every node's).
+        start_q: Start configuration [rad] (by the node-by-node rule its IK branch is
+            every node's; a filled Cspace's flood fill starts there).
         options: Construction options.
         rotation: The fixed end-effector orientation (3 x 3); default the start's
             (None with a free orientation).
@@ -139,6 +141,7 @@ class LazyCspace:
         #: grid node in one batch (:meth:`fill`), and the edges as :attr:`filled`'s.
         self.whole = solver is not None and grid.size <= WHOLE_AT
         self._fill_done = False
+        self._fill_lock = threading.Lock()
         self._graph: _FilledGraph | None = None
         self.branch = -1 if solver is None else int(solver.branch_of(self.start_q[None])[0])
         self.bodies: ArmBodies = arm_bodies(robot, opts.collision)
@@ -188,12 +191,12 @@ class LazyCspace:
         nodes it lies in, all in one batch: a batch costs far more than a
         node, and a search that needs a node soon needs its neighbours.
         """
+        if self.filled or self.whole:  # every node decided at once (fill times itself)
+            self.fill()
+            return
         t0 = time.perf_counter()
         try:
-            if self.filled or self.whole:  # every node decided at once
-                self.fill()
-            else:
-                self._evaluate_tiles(flat)
+            self._evaluate_tiles(flat)
         finally:
             self.evaluate_s += time.perf_counter() - t0
 
@@ -260,16 +263,26 @@ class LazyCspace:
         """
         if not (self.filled or self.whole) or self._fill_done:
             return
-        t0 = time.perf_counter()
-        try:
-            self._fill(progress)
-        finally:
-            self.evaluate_s += time.perf_counter() - t0
+        with self._fill_lock:  # (from a worker thread, or the first question)
+            if self._fill_done:
+                return
+            saved = (self._status.copy(), self._row.copy(), self._kept, self.evaluated,
+                     self._Q, self._M, self._dirty)
+            t0 = time.perf_counter()
+            try:
+                self._fill(progress)
+            except BaseException:  # nothing half done: as before the call
+                (self._status, self._row, self._kept, self.evaluated, self._Q, self._M,
+                 self._dirty) = saved
+                self._graph = None
+                raise
+            finally:
+                self.evaluate_s += time.perf_counter() - t0
+            self._fill_done = True
 
     def _fill(self, progress: Callable[[int, int], None] | None) -> None:
-        """:meth:`fill`, timed there."""
+        """:meth:`fill`'s work (under its lock; it marks it done)."""
         if self.whole:  # the node-by-node rule, every grid node in one batch
-            self._fill_done = True
             self._evaluate_tiles(np.arange(self.grid.size, dtype=np.int64))
             self._index_graph()
             return
@@ -285,10 +298,9 @@ class LazyCspace:
             self._dirty = True
         self.evaluated = int(flat.size)
         self._index_graph()
-        self._fill_done = True
 
     def _index_graph(self, chunk: int = 20000) -> None:
-        """The optimistic edges of every kept node, as compressed rows (filled Cspaces).
+        """The optimistic edges of every kept node, as compressed rows (filled or whole).
 
         Row r's entries are :meth:`neighbors`' of the node of row r, in its order
         (the 26 offsets in :data:`NEIGHBOR_OFFSETS` order, kept ends within the
@@ -381,7 +393,7 @@ class LazyCspace:
     def config(self, node: Node) -> np.ndarray:
         """The node's configuration [rad] (it must be kept)."""
         if self._graph is not None:  # a kept node's row is its graph row
-            r = self._graph._index.get(node)
+            r = self._graph._index.get(tuple(map(int, node)))
             if r is not None:
                 return self._Q[r]
         f = int(self._flat(np.array(node))[0])
@@ -673,7 +685,7 @@ class LazyCspace:
 
 
 class _FilledGraph:
-    """A filled :class:`LazyCspace`'s optimistic graph as compressed rows, for the compiled LPA*.
+    """A filled or whole :class:`LazyCspace`'s optimistic graph as rows, for the compiled LPA*.
 
     The attributes :class:`planner.cspace.search.CompiledLPAStar` reads of a full
     Cspace (``nodes``, ``_index``, ``_node_t``, ``_adj_start``, ``_adj_rows``,

@@ -17,9 +17,9 @@ It offers what the planner's phases use: :meth:`plan`, :meth:`block`,
 applies (a full Cspace, the compiled kernels on, integer costs that fit
 64 bits), else None, and the caller keeps ``LPAStar``.
 
-A lazy Cspace whose nodes are all in (:attr:`planner.cspace.lazy.LazyCspace.filled`)
-has the same compressed rows of its optimistic edges
-(:meth:`~planner.cspace.lazy.LazyCspace.compiled_graph`); the search then takes
+A lazy Cspace whose nodes are all in (:attr:`planner.cspace.lazy.LazyCspace.filled`
+or :attr:`~planner.cspace.lazy.LazyCspace.whole`) has the same compressed rows of
+its optimistic edges (:meth:`~planner.cspace.lazy.LazyCspace.compiled_graph`); the search then takes
 the lazy Cspace's heuristic per row, starts with the edges whose certificate
 failed already gone, and :meth:`CompiledLPAStar.remove_edges` is
 ``LPAStar.remove_edges`` for the ones LazySP finds later (each copy keeps its
@@ -60,13 +60,14 @@ def _kernels() -> Any:
 def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
     """A :class:`CompiledLPAStar` for this search, or None where ``LPAStar`` must do it.
 
-    None for a graph without compressed rows (a lazy Cspace), a start or goal
-    that is not one of its nodes, the NumPy kernels (``SSVPLAN_KERNELS=numpy``),
-    or integer costs beyond :data:`LIMIT`.
+    None for a graph without compressed rows (a lazy Cspace evaluated node by
+    node), a start or goal that is not one of its nodes, the NumPy kernels
+    (``SSVPLAN_KERNELS=numpy``), or integer costs beyond :data:`LIMIT`. A lazy
+    Cspace with every node in (filled or whole) is searched on its rows.
     """
     from planner.ssv.batch import kernel_backend
 
-    if getattr(cs, "lazy", False):  # a filled lazy Cspace has rows; the node-by-node none
+    if getattr(cs, "lazy", False):  # filled or whole: rows; node by node: none
         make = getattr(cs, "compiled_graph", None)
         if make is None or kernel_backend() != "numba":
             return None
@@ -84,7 +85,8 @@ class CompiledLPAStar:
     """:class:`planner.search.LPAStar` on a full Cspace, compiled (see the module docstring).
 
     Args:
-        cs: The arm's full Cspace.
+        cs: The arm's full Cspace, or a lazy one's compressed rows
+            (:meth:`planner.cspace.lazy.LazyCspace.compiled_graph`).
         start: Start node (never blockable).
         goal: Goal node (never blockable).
         quantum: Integer-cost quantum [cost]; default as ``LPAStar``'s.
