@@ -222,6 +222,17 @@ def _root(x: np.ndarray, y2: np.ndarray, r2: float | np.ndarray,
     return np.arctan2(np.sqrt(np.maximum(y2, 0.0)), x), ok
 
 
+def _sides(branch: int | None) -> tuple[slice, slice, slice]:
+    """Per branching step (shoulder, elbow, wrist), the sides kept: both, or ``branch``'s.
+
+    Branch ``k = 4 s + 2 e + w`` (see the module docstring).
+    """
+    if branch is None:
+        return (slice(None),) * 3
+    k = int(branch)
+    return tuple(slice(b, b + 1) for b in (k >> 2, (k >> 1) & 1, k & 1))
+
+
 def _wrap(x: np.ndarray) -> np.ndarray:
     """Angles into [-pi, pi) [rad]."""
     return np.remainder(x + np.pi, _TWO_PI) - np.pi
@@ -390,12 +401,17 @@ class AnalyticIK(ABC):
         """Constants of the wrist steps; sets :attr:`q5_singular`."""
 
     @abstractmethod
-    def _solve_root(self, rt: np.ndarray, pt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _solve_root(self, rt: np.ndarray, pt: np.ndarray,
+                    branch: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """All branches for rotations (N, 3, 3) and positions (N, 3) [m] in the root frame.
+
+        With ``branch``, only that one: each branching step keeps its side
+        (the same operations on fewer elements).
 
         Returns:
             Angles (N, 2, 2, 2, 6) in [-pi, pi) [rad], axes (shoulder, elbow,
-            wrist, joint), and existence (N, 2, 2, 2).
+            wrist, joint), and existence (N, 2, 2, 2); (N, 1, 1, 1, ...) with
+            ``branch``.
         """
 
     # -- public ---------------------------------------------------------------------------
@@ -422,6 +438,16 @@ class AnalyticIK(ABC):
         Raises:
             RobotError: ``poses`` is not (N, 4, 4) or not finite.
         """
+        rt, pt = self._root_targets(poses)
+        q, exists = self._solve_root(rt, pt)
+        n = rt.shape[0]
+        q = q.reshape(n, BRANCHES, 6)
+        exists = exists.reshape(n, BRANCHES)
+        q, inside = self._into_limits(q)
+        return IKBranches(q, exists & inside, exists)
+
+    def _root_targets(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Checked poses as rotations (N, 3, 3) and positions (N, 3) [m] in the root frame."""
         t = np.asarray(poses, dtype=float)
         if t.shape == (4, 4):
             t = t[None]
@@ -429,14 +455,7 @@ class AnalyticIK(ABC):
             raise RobotError(f"robot {self.name!r}: poses must be (N, 4, 4), got {t.shape}")
         if not np.all(np.isfinite(t)):
             raise RobotError(f"robot {self.name!r}: poses must be finite")
-        rt = self._base_rt @ t[:, :3, :3]
-        pt = (t[:, :3, 3] - self._base_p) @ self._base_rt.T
-        q, exists = self._solve_root(rt, pt)
-        n = t.shape[0]
-        q = q.reshape(n, BRANCHES, 6)
-        exists = exists.reshape(n, BRANCHES)
-        q, inside = self._into_limits(q)
-        return IKBranches(q, exists & inside, exists)
+        return self._base_rt @ t[:, :3, :3], (t[:, :3, 3] - self._base_p) @ self._base_rt.T
 
     def solve(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every branch for a batch of end-effector poses.
@@ -508,11 +527,14 @@ class AnalyticIK(ABC):
         """
         if not 0 <= int(branch) < BRANCHES:
             raise RobotError(f"branch must be 0..{BRANCHES - 1}, got {branch}")
-        res = self.branches(poses)
-        q = res.q[:, int(branch)]
+        rt, pt = self._root_targets(poses)
+        q, exists = self._solve_root(rt, pt, int(branch))  # that branch alone
+        n = rt.shape[0]
+        q, inside = self._into_limits(q.reshape(n, 1, 6))
+        q, exists = q[:, 0], exists.reshape(n).copy()
         s = np.broadcast_to(np.asarray(seed, dtype=float), q.shape)
         q = self._near_seed(q, s)
-        return q, res.exists[:, int(branch)].copy(), res.valid[:, int(branch)].copy()
+        return q, exists, exists & inside[:, 0]
 
     def branch_of(self, q: np.ndarray) -> np.ndarray:
         """The branch index 0..7 that configurations lie on.
@@ -673,13 +695,16 @@ class PieperIK(AnalyticIK):
         self.q5_singular = float(psi - turns * np.pi)
         self._sigma_w = 1.0 if int(turns) % 2 == 0 else -1.0
 
-    def _solve_root(self, rt: np.ndarray, pt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _solve_root(self, rt: np.ndarray, pt: np.ndarray,
+                    branch: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         w, p, ax = self._g.w, self._g.p, self._g.axes
-        n = rt.shape[0]
+        side = _sides(branch)
         c_t = rt @ self._wrist_ee + pt
         q1, ok1 = self._shoulder(c_t)  # (N, 2)
+        q1, ok1 = q1[:, side[0]], ok1[:, side[0]]
         cp = _rotate_point(ax[0], p[0], -q1, c_t[:, None, :])  # (N, 2, 3)
         q2, q3, ok3 = self._elbow(cp[:, :, None, :])  # (N, 2, 2), ok (N, 2, 1)
+        q2, q3 = q2[..., side[1]], q3[..., side[1]]
         # axis 6 and a direction across it, with joints 1-3 undone: (N, 2, 2, 2, 3)
         vec = np.stack([rt @ self._w6_ee, rt @ self._x6_ee], axis=1)[:, None, None]
         vec = _rotate(ax[0], -q1[:, :, None, None], vec)
@@ -700,19 +725,20 @@ class PieperIK(AnalyticIK):
         okw = g2 >= -2.0 * _ROOT_TOL
         g = np.sqrt(np.maximum(g2, 0.0)) / (1.0 - c * c)
         gam = np.stack([self._sigma_w * g, -self._sigma_w * g], axis=-1)  # (N, 2, 2, 2)
+        gam = gam[..., side[2]]
         z = (alpha[..., None, None] * w4 + beta[..., None, None] * w5
              + gam[..., None] * self._n45)
         q5 = _angle_about(ax[4], w6, z)
         q4 = _angle_about(ax[3], z, d[..., None, :])
         y = _rotate(ax[4], -q5, _rotate(ax[3], -q4, xg[..., None, :]))
         q6 = _angle_about(ax[5], self._x6, y)
-        q = np.empty((n, 2, 2, 2, 6))
+        q = np.empty(q4.shape + (6,))
         q[..., 0] = q1[:, :, None, None]
         q[..., 1] = q2[..., None]
         q[..., 2] = q3[..., None]
         q[..., 3], q[..., 4], q[..., 5] = q4, q5, q6
         exists = ok1[:, :, None, None] & ok3[..., None] & okw[..., None]
-        return _wrap(q), np.broadcast_to(exists, (n, 2, 2, 2))
+        return _wrap(q), np.broadcast_to(exists, q4.shape)
 
 
 class HawkinsIK(AnalyticIK):
@@ -777,11 +803,13 @@ class HawkinsIK(AnalyticIK):
         self._m_inv_r = m[:3, :3].T
         self._m_inv_p = -m[:3, :3].T @ m[:3, 3]
 
-    def _solve_root(self, rt: np.ndarray, pt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _solve_root(self, rt: np.ndarray, pt: np.ndarray,
+                    branch: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         w, p, ax = self._g.w, self._g.p, self._g.axes
-        n = rt.shape[0]
+        side = _sides(branch)
         w_t = rt @ self._wrist_ee + pt
         q1, ok1 = self._shoulder(w_t)  # (N, 2)
+        q1, ok1 = q1[:, side[0]], ok1[:, side[0]]
         q1b = q1[:, :, None, None]  # (N, 2, 1, 1): axes (shoulder, elbow, wrist)
         # theta5: w2 . exp(-w1 q1) (axis 6 in the target) = f(q5)
         a6 = _rotate(ax[0], -q1, (rt @ self._w6_ee)[:, None, :])  # (N, 2, 3)
@@ -789,7 +817,7 @@ class HawkinsIK(AnalyticIK):
         w2xa6 = a6 @ ax[1].kt
         s2 = _dot(w2xa6, w2xa6) + self._k5 + 2.0 * self._c5 * t5
         root, ok5 = _root(t5 - self._c5, s2, self._amp2)
-        m = np.array([self._sigma_w, -self._sigma_w])
+        m = np.array([self._sigma_w, -self._sigma_w])[side[2]]
         q5 = (self._phase5 + m * root[..., None])[:, :, None, :]  # (N, 2, 1, 2)
         # theta6: exp(-w6 q6) exp(-w5 q5) w2 = Re^T exp(w1 q1) w2, Re = Rt M_R^T
         u = _rotate(ax[0], q1, w[1])  # (N, 2, 3)
@@ -809,14 +837,15 @@ class HawkinsIK(AnalyticIK):
         x = _rotate_point(ax[0], p[0], -q1b, x)  # (N, 2, 1, 2, 3)
         q2, q3, ok3 = self._elbow(np.swapaxes(x, 2, 3))  # (N, 2, 2, 2): last axis elbow
         q2, q3, ok3 = (np.swapaxes(v, 2, 3) for v in (q2, q3, ok3))
+        q2, q3 = q2[:, :, side[1]], q3[:, :, side[1]]
         q4 = self._sig4 * (q234 - q2 - self._sig3 * q3)
-        q = np.empty((n, 2, 2, 2, 6))
+        q = np.empty(q4.shape + (6,))
         q[..., 0] = q1b
         q[..., 1], q[..., 2], q[..., 3] = q2, q3, q4
         q[..., 4] = q5
         q[..., 5] = q6
         exists = ok1[:, :, None, None] & ok5[:, :, None, None] & ok3
-        return _wrap(q), np.broadcast_to(exists, (n, 2, 2, 2))
+        return _wrap(q), np.broadcast_to(exists, q4.shape)
 
 
 def analytic_solver(robot: Robot) -> AnalyticIK | None:

@@ -316,6 +316,27 @@ def test_nearest_picks_the_branch_of_the_seed(arm):
     np.testing.assert_allclose(near.distance, np.linalg.norm(near.q - seeds, axis=1))
 
 
+def test_one_branch_alone_is_that_branch_of_all(arm):
+    """on_branch solves only its branch (each branching step keeps one side): the same angles,
+    existence and validity as that branch of branches(), bit for bit, on random and on
+    unreachable poses, with the seed's 2 pi copies; a neighbouring branch is another answer
+    (the comparison sees which branch is taken)."""
+    robot, solver, _ = arm
+    qs = random_q(robot, 300, seed=31)
+    targets = fk(robot, qs)
+    targets[::7, :3, 3] += 5.0  # out of reach: no branch exists there
+    res = solver.branches(targets)
+    seed = qs[0]
+    assert not res.exists[::7].any() and res.exists.any()
+    for k in range(8):
+        q, exists, valid = solver.on_branch(targets, k, seed)
+        want = solver._near_seed(res.q[:, k], np.broadcast_to(seed, res.q[:, k].shape))
+        assert np.array_equal(q, want) and np.array_equal(exists, res.exists[:, k])
+        assert np.array_equal(valid, res.valid[:, k])
+        other = solver._near_seed(res.q[:, k ^ 1], np.broadcast_to(seed, q.shape))
+        assert not np.array_equal(q[exists], other[exists])
+
+
 def test_dls_seeded_near_a_branch_converges_to_it(arm):
     robot, solver, _ = arm
     qs = regular(robot, solver, random_q(robot, 30, seed=13), margin=1e-3)

@@ -67,27 +67,6 @@ def next_layer(ok: Any, shape: Any, status: Any, offsets: Any, rank: Any,
 
 
 @_jit
-def _joined(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any, max_step: float,
-            r: int, d: int) -> int:
-    """The row that offset ``d`` joins row ``r`` to in :func:`optimistic_rows` (-1: none)."""
-    s0, s1, s2 = shape[0], shape[1], shape[2]
-    cx = nodes[r, 0] + offsets[d, 0]
-    cy = nodes[r, 1] + offsets[d, 1]
-    cz = nodes[r, 2] + offsets[d, 2]
-    if not (0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2):
-        return -1
-    rr = row_of[(cx * s1 + cy) * s2 + cz]
-    if rr < 0:
-        return -1
-    big = abs(q[rr, 0] - q[r, 0])
-    for j in range(1, q.shape[1]):
-        v = abs(q[rr, j] - q[r, j])
-        if v > big or v != v:  # NumPy's max: NaN wins
-            big = v
-    return rr if big <= max_step else -1
-
-
-@_jit
 def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
                     max_step: float) -> tuple[Any, Any, Any]:
     """A filled lazy Cspace's optimistic edges as compressed rows.
@@ -96,26 +75,35 @@ def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
     26-neighbour inside ``shape`` that is a kept node (``row_of`` of its flat
     index >= 0) and that no joint changes by more than ``max_step`` [rad] to
     (``q`` the rows' configurations). Returns the rows' starts ``(N + 1,)``,
-    the neighbours' rows and the offsets' indices (int64). Two passes (count,
-    then fill), so the arrays are no larger than the edges.
+    the neighbours' rows and the offsets' indices (int64), trimmed to the edges
+    (one pass into room for 26 per row: a second, counting pass took ten times
+    as long).
     """
     n = nodes.shape[0]
     nd = offsets.shape[0]
+    nq = q.shape[1]
+    s0, s1, s2 = shape[0], shape[1], shape[2]
     start = np.zeros(n + 1, dtype=np.int64)
+    rows = np.empty(n * nd, dtype=np.int64)
+    offs = np.empty(n * nd, dtype=np.int64)
+    m = 0
     for r in range(n):
-        c = 0
+        x, y, z = nodes[r, 0], nodes[r, 1], nodes[r, 2]
         for d in range(nd):
-            if _joined(nodes, shape, row_of, q, offsets, max_step, r, d) >= 0:
-                c += 1
-        start[r + 1] = start[r] + c
-    rows = np.empty(start[n], dtype=np.int64)
-    offs = np.empty(start[n], dtype=np.int64)
-    for r in range(n):
-        m = start[r]
-        for d in range(nd):
-            rr = _joined(nodes, shape, row_of, q, offsets, max_step, r, d)
-            if rr >= 0:
-                rows[m] = rr
-                offs[m] = d
-                m += 1
-    return start, rows, offs
+            cx = x + offsets[d, 0]
+            cy = y + offsets[d, 1]
+            cz = z + offsets[d, 2]
+            if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
+                rr = row_of[(cx * s1 + cy) * s2 + cz]
+                if rr >= 0:
+                    big = abs(q[rr, 0] - q[r, 0])
+                    for j in range(1, nq):
+                        v = abs(q[rr, j] - q[r, j])
+                        if v > big or v != v:  # NumPy's max: NaN wins
+                            big = v
+                    if big <= max_step:
+                        rows[m] = rr
+                        offs[m] = d
+                        m += 1
+        start[r + 1] = m
+    return start, rows[:m].copy(), offs[:m].copy()
