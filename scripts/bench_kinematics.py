@@ -9,8 +9,9 @@ kinematics the Cspace uses, per configuration (``Chain``: the batched IK runs
 compiled by default, NumPy with ``SSVPLAN_KERNELS=numpy``; ``kernels`` says
 which). The closed-form IK (:mod:`robots.analytic_ik`, all 8 branches of a
 pose in one call, no seed) is timed for the Table I arm and the UR5, one pose
-per call and batched (per pose), next to the batched DLS IK of the UR5 (one
-branch, seeded 0.05 rad away). The batched Jacobians and IK are warmed up
+per call and batched (per pose), and one branch alone, batched (``on_branch``,
+each branch in turn), next to the batched DLS IK of the UR5 (one branch,
+seeded 0.05 rad away). The batched Jacobians and IK are warmed up
 first (a fresh checkout compiles them once), then timed on ``threads``
 threads (``SSVPLAN_THREADS``) and again on one, side by side.
 """
@@ -44,8 +45,12 @@ def _poses(arm, qs: np.ndarray) -> np.ndarray:
     return out
 
 
-def _analytic(arm, n: int, rng: np.random.Generator) -> tuple[float, float, float]:
-    """Closed-form IK of ``arm``: single call [us], batched [us per pose], valid branches."""
+def _analytic(arm, n: int, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """Closed-form IK of ``arm``, four figures.
+
+    A single call [us], batched [us per pose], the mean number of valid branches,
+    and one branch alone, batched (``on_branch``, the lazy Cspace's node rule) [us per pose].
+    """
     solver = analytic_solver(arm)
     if solver is None:
         raise SystemExit(f"{arm.name}: no closed-form IK")
@@ -56,7 +61,13 @@ def _analytic(arm, n: int, rng: np.random.Generator) -> tuple[float, float, floa
     t0 = time.perf_counter()
     _, valid = solver.solve(targets)
     batch = (time.perf_counter() - t0) / n * 1e6
-    return single, batch, float(valid.sum(axis=1).mean())
+    seed = np.zeros(6)
+    solver.on_branch(targets[:8], 0, seed)  # warm up
+    t0 = time.perf_counter()
+    for k in range(8):
+        solver.on_branch(targets, k, seed)
+    one = (time.perf_counter() - t0) / (8 * n) * 1e6
+    return single, batch, float(valid.sum(axis=1).mean()), one
 
 
 def main() -> None:
@@ -100,9 +111,9 @@ def main() -> None:
     batch_jac, batch_ik, res = batch()
     with threads(1):  # the same batches on one thread, side by side
         jac_1, ik_1, _ = batch()
-    a_single, a_batch, a_valid = _analytic(arm, n, rng)
+    a_single, a_batch, a_valid, a_one = _analytic(arm, n, rng)
     ur5 = load_robot("ur5")
-    u_single, u_batch, u_valid = _analytic(ur5, n, rng)
+    u_single, u_batch, u_valid, u_one = _analytic(ur5, n, rng)
     qu = rng.uniform(ur5.lower, ur5.upper, size=(n, 6))
     tu = _poses(ur5, qu)
     t0 = time.perf_counter()
@@ -122,9 +133,11 @@ def main() -> None:
         "analytic_ik_us_six_axis": round(a_batch, 3),
         "analytic_ik_single_us_six_axis": round(a_single, 2),
         "analytic_ik_valid_six_axis": round(a_valid, 3),
+        "analytic_ik_one_branch_us_six_axis": round(a_one, 3),
         "analytic_ik_us_ur5": round(u_batch, 3),
         "analytic_ik_single_us_ur5": round(u_single, 2),
         "analytic_ik_valid_ur5": round(u_valid, 3),
+        "analytic_ik_one_branch_us_ur5": round(u_one, 3),
         "batch_ik_us_ur5": round(batch_ik_ur5, 3),
         "batch_ik_success_ur5": float(np.mean(res_u.success)),
         "kernels": kernel_backend(),
@@ -144,6 +157,7 @@ def main() -> None:
     print("  closed-form IK, all 8 branches (robots.analytic_ik):")
     print(f"    single pose per call              {a_single:9.2f}")
     print(f"    batch (per pose)                  {a_batch:9.3f}  valid branches {a_valid:.2f}")
+    print(f"    one branch alone, batch (per pose){a_one:9.3f}")
     print("ur5 kinematics [us per call]")
     label = f"batch IK (DLS, {out['kernels']}, per config)"
     print(f"  {label:<36}{batch_ik_ur5:9.3f}  success "
@@ -151,6 +165,7 @@ def main() -> None:
     print("  closed-form IK, all 8 branches (Hawkins):")
     print(f"    single pose per call              {u_single:9.2f}")
     print(f"    batch (per pose)                  {u_batch:9.3f}  valid branches {u_valid:.2f}")
+    print(f"    one branch alone, batch (per pose){u_one:9.3f}")
 
 
 if __name__ == "__main__":
