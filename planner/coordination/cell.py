@@ -415,7 +415,7 @@ def _build_cspaces(scn: Scenario, robots: list[Robot], obstacles: Obstacles,
             else:
                 cspaces[i] = LazyCspace(robot, scn.grid, obstacles, start_q[i], options=opts,
                                         rotation=rotations[i])
-            if cspaces[i].filled or cspaces[i].whole:
+            if cspaces[i].at_once:
                 full.append(i)
         else:
             full.append(i)

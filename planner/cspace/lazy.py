@@ -140,6 +140,8 @@ class LazyCspace:
         #: Node by node, but the grid is small (at most :data:`WHOLE_AT` nodes): every
         #: grid node in one batch (:meth:`fill`), and the edges as :attr:`filled`'s.
         self.whole = solver is not None and grid.size <= WHOLE_AT
+        #: Every node evaluated at once (:attr:`filled` or :attr:`whole`; :meth:`fill`).
+        self.at_once = self.filled or self.whole
         self._fill_done = False
         self._fill_lock = threading.Lock()
         self._graph: _FilledGraph | None = None
@@ -191,7 +193,7 @@ class LazyCspace:
         nodes it lies in, all in one batch: a batch costs far more than a
         node, and a search that needs a node soon needs its neighbours.
         """
-        if self.filled or self.whole:  # every node decided at once (fill times itself)
+        if self.at_once:  # (fill times itself)
             self.fill()
             return
         t0 = time.perf_counter()
@@ -261,7 +263,7 @@ class LazyCspace:
         Args:
             progress: Called as ``progress(done, total_estimate)`` after each layer.
         """
-        if not (self.filled or self.whole) or self._fill_done:
+        if not self.at_once or self._fill_done:
             return
         with self._fill_lock:  # (from a worker thread, or the first question)
             if self._fill_done:
@@ -433,7 +435,7 @@ class LazyCspace:
         adj = self._adj.get(node)
         if adj is not None:
             return adj
-        if self.filled or self.whole:
+        if self.at_once:
             return self._filled_neighbors(node)
         i, j, k = node
         d0, d1, d2 = self._dims
@@ -483,7 +485,7 @@ class LazyCspace:
 
     def compiled_graph(self) -> _FilledGraph | None:
         """The compressed rows of a filled or whole Cspace (None: evaluated node by node)."""
-        if not (self.filled or self.whole):
+        if not self.at_once:
             return None
         self.fill()
         return self._graph

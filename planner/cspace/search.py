@@ -67,15 +67,13 @@ def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
     """
     from planner.ssv.batch import kernel_backend
 
+    if kernel_backend() != "numba":
+        return None
     if getattr(cs, "lazy", False):  # filled or whole: rows; node by node: none
         make = getattr(cs, "compiled_graph", None)
-        if make is None or kernel_backend() != "numba":
-            return None
-        cs = make()
+        cs = None if make is None else make()
     if (cs is None or not hasattr(cs, "_adj_start") or start not in cs._index
             or goal not in cs._index):
-        return None
-    if kernel_backend() != "numba":
         return None
     lpa = CompiledLPAStar(cs, start, goal)
     return lpa if lpa.fits else None
