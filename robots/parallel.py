@@ -33,8 +33,8 @@ import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
-__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "for_each", "for_row_chunks",
-           "thread_count", "threads"]
+__all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "env_values", "for_each",
+           "for_row_chunks", "thread_count", "threads"]
 
 #: The environment variable that sets the number of threads.
 THREADS_ENV = "SSVPLAN_THREADS"
@@ -57,7 +57,7 @@ _inside = threading.local()
 _pool: ThreadPoolExecutor | None = None
 _pool_key: tuple[int, int] = (0, 0)
 #: thread_count's answers per setting: (SSVPLAN_THREADS, OMP_NUM_THREADS) -> threads.
-_COUNTS: dict[tuple[str | None, str | None], int] = {}
+_COUNTS: dict[tuple, int] = {}  # env_values(THREADS_ENV, OMP_NUM_THREADS) -> count
 
 
 def _reset_after_fork() -> None:
@@ -72,18 +72,43 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_reset_after_fork)
 
 
+def env_values(*names: str) -> tuple[str | bytes | None, ...]:
+    """What ``os.environ`` holds for ``names`` now (None where unset), fast: a cache key.
+
+    Every compiled call asks for its settings, so this reads them where
+    ``os.environ`` keeps them (on POSIX, its dict of bytes, which every change made
+    through ``os.environ`` updates) without ``os.environ.get``'s encoding and
+    decoding: about 0.1 us a name against 0.7 us. The values are then the raw
+    bytes; elsewhere (or without that dict) the strings of ``os.environ.get``.
+    Decode with :func:`os.fsdecode`, which takes either.
+    """
+    data = getattr(os.environ, "_data", None)
+    if _POSIX and type(data) is dict:
+        get = data.get
+        try:
+            return tuple([get(_ENCODED[name]) for name in names])
+        except KeyError:  # a name not asked for before
+            for name in names:
+                _ENCODED.setdefault(name, os.fsencode(name))
+            return tuple([get(_ENCODED[name]) for name in names])
+    return tuple([os.environ.get(name) for name in names])
+
+
+_POSIX = os.name == "posix"
+_ENCODED: dict[str, bytes] = {}  # name -> os.fsencode(name)
+
+
 def thread_count() -> int:
     """Threads a batch may use: ``SSVPLAN_THREADS``, ``OMP_NUM_THREADS``, or the processors.
 
     Raises:
         RobotError: If ``SSVPLAN_THREADS`` is set but not a positive integer.
     """
-    environ = os.environ
-    key = (environ.get(THREADS_ENV), environ.get("OMP_NUM_THREADS"))
+    key = env_values(THREADS_ENV, "OMP_NUM_THREADS")
     hit = _COUNTS.get(key)  # (every compiled call asks: the setting's answer, kept)
     if hit is not None:
         return hit
-    raw = (key[0] or "").strip()
+    raw = (os.fsdecode(key[0]) if key[0] is not None else "").strip()
     if raw:
         if not _POSITIVE.fullmatch(raw) or int(raw) < 1:
             from robots.errors import RobotError
@@ -92,7 +117,7 @@ def thread_count() -> int:
                              f"got {raw!r}")
         count = int(raw)
     else:
-        omp = (key[1] or "").split(",")[0].strip()
+        omp = (os.fsdecode(key[1]) if key[1] is not None else "").split(",")[0].strip()
         if _POSITIVE.fullmatch(omp) and int(omp) > 0:  # anything else is OpenMP's business
             count = min(MAX_THREADS, int(omp))
         else:

@@ -598,6 +598,50 @@ def test_filled_nodes_and_completed_edges_are_the_full_builds(orientation: str) 
     assert lz.rejected_edges["motion"] == sum(not ok for ok in lz._edges.values())
 
 
+def test_certificates_are_the_full_builds_whichever_way_asked(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each edge is certified from its lesser end, with the axis distances of its ends'
+    rows (kept, computed once): the full build's motion, so its certificate is the full
+    build's however the search asks for it (here, edges asked both ways round)."""
+    from planner.cspace import build_cspace
+    from planner.world import motion_bounds
+
+    robot, grid, obs, qs, s, _, opts = _free_ur5_cell()
+    full = build_cspace(robot, grid, obs, qs, options=opts)
+    lz = LazyCspace(robot, grid, obs, qs, options=opts)
+    calls = []
+    real = lazy_mod.check_motions
+
+    def recording(bodies, q0, q1, *args, **kw):
+        calls.append((q0.copy(), q1.copy(), kw["rho0"].copy(), kw["rho1"].copy()))
+        return real(bodies, q0, q1, *args, **kw)
+
+    monkeypatch.setattr(lazy_mod, "check_motions", recording)
+    assert s in lz
+    rng = np.random.default_rng(5)
+    nodes = [n for n in full._node_t]
+    asked = []
+    for n in rng.choice(len(nodes), 40, replace=False):
+        a = nodes[n]
+        for m, _ in lz.neighbors(a)[:4]:
+            asked.append((a, m) if rng.random() < 0.5 else (m, a))
+    asked = list(dict.fromkeys(tuple(sorted(e)) for e in asked))
+    asked = [e if k % 2 else e[::-1] for k, e in enumerate(asked)]  # half of them reversed
+    got = lz.certify(asked)
+    want = np.array([any(m == b for m, _ in full.neighbors(a)) for a, b in asked])
+    assert np.array_equal(got, want) and 0 < want.sum()
+    q0, q1, r0, r1 = (np.concatenate(x) for x in zip(*calls, strict=True))
+    lesser = [min(e) for e in asked]
+    greater = [max(e) for e in asked]
+    assert np.array_equal(q0, np.array([lz.config(n) for n in lesser]))
+    assert np.array_equal(q1, np.array([lz.config(n) for n in greater]))
+    bounds = motion_bounds(robot)
+    assert np.array_equal(r0, bounds.axis_distances(q0))
+    assert np.array_equal(r1, bounds.axis_distances(q1))
+    # asked again, either way round: the kept answers, no new certificate
+    assert np.array_equal(lz.certify([e[::-1] for e in asked]), got) and len(calls) == 1
+
+
 def test_filled_lazy_cells_plan_the_full_builds_costs() -> None:
     """Through prepare_cell / plan, a cell whose arm has a free orientation: lazy, the same
     path lengths as the full build, far fewer edges certified, every path densely clear."""

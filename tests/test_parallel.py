@@ -21,7 +21,14 @@ from planner.cspace.motions import check_motions, margin_rates, node_margins
 from planner.ssv import Rectangle, Sphere
 from planner.world import Obstacles, arm_bodies
 from robots import RobotError, load_robot, pose_from_xyz_rpy
-from robots.parallel import THREADS_ENV, for_each, for_row_chunks, thread_count, threads
+from robots.parallel import (
+    THREADS_ENV,
+    env_values,
+    for_each,
+    for_row_chunks,
+    thread_count,
+    threads,
+)
 
 OBSTACLES = Obstacles([
     Sphere([-0.2, 0.3, 1.0], 0.025), Sphere([0.1, 0.25, 0.8], 0.025),
@@ -182,6 +189,54 @@ def test_thread_count_settings(monkeypatch: pytest.MonkeyPatch) -> None:
     for bad in ("0", "-1", "two", "1.5", "1_0", "\u00b2"):
         monkeypatch.setenv(THREADS_ENV, bad)
         with pytest.raises(RobotError, match="SSVPLAN_THREADS must be a positive integer"):
+            thread_count()
+
+
+def test_env_values_are_what_os_environ_holds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fast read of the settings sees every change made through os.environ at once,
+    set or unset, non-ASCII too; decoded, the values are os.environ's."""
+    names = ("SSVPLAN_TEST_A", "SSVPLAN_TEST_B")
+    for a, b in (("3", None), (None, "x y"), ("\u00e9t\u00e9", "2"), (None, None)):
+        for name, value in zip(names, (a, b), strict=True):
+            if value is None:
+                monkeypatch.delenv(name, raising=False)
+            else:
+                monkeypatch.setenv(name, value)
+        got = env_values(*names)
+        want = tuple(os.environ.get(n) for n in names)
+        assert tuple(None if v is None else os.fsdecode(v) for v in got) == want
+    os.environ["SSVPLAN_TEST_A"] = "7"  # (not through monkeypatch)
+    try:
+        assert os.fsdecode(env_values("SSVPLAN_TEST_A")[0]) == "7"
+    finally:
+        del os.environ["SSVPLAN_TEST_A"]
+    assert env_values("SSVPLAN_TEST_A") == (None,)
+
+
+def test_kept_answers_follow_the_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    """thread_count and kernel_backend keep their answer per setting: a change is seen
+    on the next call, and a bad setting is refused on every call, not once."""
+    pytest.importorskip("numba")
+    from planner.errors import PlannerError
+    from planner.ssv.batch import kernel_backend
+
+    monkeypatch.delenv("SSVPLAN_KERNELS", raising=False)
+    for n in ("3", "1", "3"):
+        monkeypatch.setenv(THREADS_ENV, n)
+        assert thread_count() == int(n) and kernel_backend() == "numba"
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    assert kernel_backend() == "numpy"
+    monkeypatch.setenv("SSVPLAN_KERNELS", "cuda")
+    for _ in range(2):
+        with pytest.raises(PlannerError, match="SSVPLAN_KERNELS must be"):
+            kernel_backend()
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    assert kernel_backend() == "numba"
+    monkeypatch.setenv(THREADS_ENV, "none")
+    for _ in range(2):
+        with pytest.raises(PlannerError, match="SSVPLAN_THREADS"):
+            kernel_backend()
+        with pytest.raises(RobotError, match="SSVPLAN_THREADS"):
             thread_count()
 
 

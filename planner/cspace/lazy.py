@@ -75,7 +75,7 @@ from planner.cspace.options import CspaceOptions
 from planner.errors import NoPathFound, PlannerError
 from planner.search import SearchResult
 from planner.ssv.batch import kernel_backend
-from planner.world import ArmBodies, Obstacles, arm_bodies
+from planner.world import ArmBodies, Obstacles, arm_bodies, motion_bounds
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
 from robots import Robot, singularity_measure
 
@@ -153,6 +153,10 @@ class LazyCspace:
         self._row = np.full(grid.size, -1, dtype=np.int64)  # flat index -> row of kept nodes
         self._Q = np.zeros((64, robot.nq))  # kept configurations, grown by doubling
         self._M: np.ndarray | None = None  # their margins (obstacles, then self pairs)
+        # their axis distances (the motion bounds' rho), computed the first time an edge
+        # at the row is certified: row -> (nq, K) [m], and which rows have them
+        self._R: np.ndarray | None = None
+        self._R_ok = np.zeros(0, dtype=bool)
         self._kept = 0
         self._adj: dict[Node, tuple[tuple[Node, float], ...]] = {}
         self._edges: dict[tuple[Node, Node], bool] = {}
@@ -368,6 +372,31 @@ class LazyCspace:
         self._row[flat] = np.arange(self._kept, need)
         self._kept = need
 
+    def _axis_rows(self, rows: np.ndarray) -> np.ndarray:
+        """The axis distances (:meth:`planner.world.MotionBounds.axis_distances`) of kept rows.
+
+        Each row's are computed once, when first asked for (row by row, so the same
+        values as for the rows alone), and kept: a node's edges are certified a few
+        at a time, as the searches reach them.
+        """
+        if self._R is None or len(self._R_ok) < self._kept:
+            cap = len(self._Q)
+            grown = np.zeros(cap, dtype=bool)
+            grown[:len(self._R_ok)] = self._R_ok
+            self._R_ok = grown
+            if self._R is not None:
+                old = self._R
+                self._R = np.zeros((cap,) + old.shape[1:])
+                self._R[:len(old)] = old
+        todo = np.unique(rows[~self._R_ok[rows]])
+        if todo.size:
+            rho = motion_bounds(self.robot).axis_distances(self._Q[todo])
+            if self._R is None:
+                self._R = np.zeros((len(self._R_ok),) + rho.shape[1:])
+            self._R[todo] = rho
+            self._R_ok[todo] = True
+        return self._R[rows]
+
     def _config_of(self, f: int) -> np.ndarray | None:
         r = self._row[f]
         return None if r < 0 else self._Q[r]
@@ -516,7 +545,10 @@ class LazyCspace:
     def certify(self, edges: Sequence[tuple[Node, Node]]) -> np.ndarray:
         """Certify edges (optimistic ones, both ends kept) once each; (E,) True where free.
 
-        An edge that fails is removed from both ends' neighbour lists.
+        An edge that fails is removed from both ends' neighbour lists. Each edge
+        is certified as the motion from its lesser end (in the nodes' order) to
+        the other, whichever way it is asked for: the motion a full build
+        certifies, so a filled Cspace's certificates are the full build's, bit for bit.
         """
         out = np.zeros(len(edges), dtype=bool)
         todo = []
@@ -540,15 +572,18 @@ class LazyCspace:
                     fresh.append(t)
                 else:
                     free[t] = v
-            if fresh:
-                fa = self._flat(np.array([edges[todo[t]][0] for t in fresh]))
-                fb = self._flat(np.array([edges[todo[t]][1] for t in fresh]))
+            if fresh:  # each from its lesser end, as the full build certifies it
+                keys = [_key(*edges[todo[t]]) for t in fresh]
+                fa = self._flat(np.array([k[0] for k in keys]))
+                fb = self._flat(np.array([k[1] for k in keys]))
                 ra, rb = self._row[fa], self._row[fb]
                 q0, q1 = self._Q[ra], self._Q[rb]
                 m0, m1 = self._M[ra], self._M[rb]
+                rho = self._axis_rows(np.concatenate([ra, rb]))
                 free[fresh] = check_motions(
                     self.bodies, q0, q1, self.obstacles, self.options.clearance,
-                    margin0=m0, margin1=m1, max_depth=self.options.max_depth)
+                    margin0=m0, margin1=m1, rho0=rho[:ra.size], rho1=rho[ra.size:],
+                    max_depth=self.options.max_depth)
                 self._dirty = True
             self.certified += len(todo)
             for i, ok in zip(todo, free, strict=True):

@@ -52,7 +52,7 @@ from planner.ssv.pairs import (
 )
 from planner.ssv.validation import FloatArray
 from robots.errors import RobotError
-from robots.parallel import thread_count
+from robots.parallel import THREADS_ENV, env_values, thread_count
 
 __all__ = [
     "KERNELS_ENV",
@@ -216,7 +216,11 @@ def kernel_backend() -> str:
             are chosen and ``SSVPLAN_THREADS`` (:mod:`robots.parallel`) is not
             a positive integer.
     """
-    want = os.environ.get(KERNELS_ENV, "").strip().lower()
+    key = env_values(KERNELS_ENV, THREADS_ENV, "OMP_NUM_THREADS")
+    hit = _BACKENDS.get(key)  # (every batch call asks: the settings' answer, kept)
+    if hit is not None:
+        return hit
+    want = (os.fsdecode(key[0]) if key[0] is not None else "").strip().lower()
     if want == "numpy":
         return "numpy"
     if want in ("", "auto"):
@@ -233,7 +237,14 @@ def kernel_backend() -> str:
             thread_count()
         except RobotError as exc:  # the planner's own error family, the same message
             raise PlannerError(str(exc)) from None
+    if len(_BACKENDS) > 64:
+        _BACKENDS.clear()
+    _BACKENDS[key] = backend  # (only valid settings: an error is raised each time)
     return backend
+
+
+#: kernel_backend's answers: env_values(KERNELS_ENV, THREADS_ENV, OMP_NUM_THREADS) -> backend.
+_BACKENDS: dict[tuple, str] = {}
 
 
 # --------------------------------------------------------------------------
