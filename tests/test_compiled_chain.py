@@ -606,6 +606,45 @@ def test_wrong_shapes_never_reach_the_compiled_loops(monkeypatch: pytest.MonkeyP
                            np.zeros((2, 6, len(bodies.self_pairs))))
 
 
+def test_the_rates_arm_arrays_are_checked_once_only_when_read_only(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """margin_rates keeps its checked arm arrays only for read-only ones (their contents
+    cannot change): a writable array is checked again on every call, so an index made
+    out of range after a good call is refused (the control); a read-only bad one is
+    refused on every call; kept arrays give the unkept call's rates, bit for bit."""
+    from planner.world import motion_bounds, self_pair_masks
+
+    arm = _arm("ur5")
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 40, 15)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    fused = bodies.kernels()
+    mb = motion_bounds(arm)
+    r0, r1 = mb.axis_distances(q0), mb.axis_distances(q1)
+    pairs = bodies.self_pairs
+    masks = self_pair_masks(arm, bodies.capsule_of[pairs])
+    extra = bodies._extra
+    assert not any(x.flags.writeable for x in (mb.lever_arms, mb._after, bodies.capsule_of,
+                                                extra, pairs, masks))
+    fused._rate_kept.clear()
+    args = (mb.lever_arms, mb._after, bodies.capsule_of, extra)
+    kept = fused.margin_rates(q0, q1, r0, r1, *args, pairs, masks)
+    assert len(fused._rate_kept) == 1
+    again = fused.margin_rates(q0, q1, r0, r1, *args, pairs, masks)
+    assert len(fused._rate_kept) == 1 and np.array_equal(again, kept)
+    loose = pairs.copy()  # writable: never kept
+    fresh = fused.margin_rates(q0, q1, r0, r1, *args, loose, masks)
+    assert len(fused._rate_kept) == 1 and np.array_equal(fresh, kept)
+    loose[0, 0] = len(bodies) + 3
+    with pytest.raises(GeometryError, match="index out of range"):
+        fused.margin_rates(q0, q1, r0, r1, *args, loose, masks)
+    loose.setflags(write=False)
+    for _ in range(2):
+        with pytest.raises(GeometryError, match="index out of range"):
+            fused.margin_rates(q0, q1, r0, r1, *args, loose, masks)
+    assert len(fused._rate_kept) == 1
+
+
 def test_the_box_gap_is_a_lower_bound_of_the_segments_distance() -> None:
     """``_box_gap`` against ``_segment_segment`` (the certificate's exact distance) on random,
     parallel, crossing and zero-length segments: never above it, and tight for

@@ -557,8 +557,10 @@ class LazyCspace:
             self._evaluate(ends)
             if np.any(self._row[ends] < 0):
                 raise PlannerError("certify: both ends of every edge must be kept nodes")
-        for i, (a, b) in enumerate(edges):
-            v = self._edges.get(_key(a, b))
+        keys = [_key(a, b) for a, b in edges]
+        known = self._edges
+        for i, k in enumerate(keys):
+            v = known.get(k)
             if v is None:
                 todo.append(i)
             else:
@@ -567,15 +569,14 @@ class LazyCspace:
             free = np.zeros(len(todo), dtype=bool)
             fresh = []
             for t, i in enumerate(todo):  # an earlier run's certificate, where there is one
-                v = self._pre_edges.get(_key(*edges[i]))
+                v = self._pre_edges.get(keys[i])
                 if v is None:
                     fresh.append(t)
                 else:
                     free[t] = v
             if fresh:  # each from its lesser end, as the full build certifies it
-                keys = [_key(*edges[todo[t]]) for t in fresh]
-                fa = self._flat(np.array([k[0] for k in keys]))
-                fb = self._flat(np.array([k[1] for k in keys]))
+                ends = np.array([keys[todo[t]] for t in fresh])  # (F, 2, 3)
+                fa, fb = self._flat(ends[:, 0]), self._flat(ends[:, 1])
                 ra, rb = self._row[fa], self._row[fb]
                 q0, q1 = self._Q[ra], self._Q[rb]
                 m0, m1 = self._M[ra], self._M[rb]
@@ -588,7 +589,7 @@ class LazyCspace:
             self.certified += len(todo)
             for i, ok in zip(todo, free, strict=True):
                 a, b = edges[i]
-                self._edges[_key(a, b)] = bool(ok)
+                known[keys[i]] = bool(ok)
                 out[i] = bool(ok)
                 if not ok:
                     self.rejected_edges["motion"] += 1

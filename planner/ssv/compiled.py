@@ -1601,6 +1601,7 @@ class ChainCapsules:
         #: ``width * rate`` [-] and tolerance [m]. Tests change it, nothing else does.
         self._settle = (1.0, SETTLE_TOL)
         self._bound = 1.0  # (the bounded capsule pairs' scale: see _certify_chain)
+        self._rate_kept: dict[tuple, tuple] = {}  # margin_rates' checked arm arrays
         self.n_capsules = len(self._args[9])
         self.n_pairs = len(self._args[13])
         nj = len(self._args[0])
@@ -1672,34 +1673,61 @@ class ChainCapsules:
         Returns:
             Displacement bounds ``(E, B + P)`` [m].
         """
-        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (q0, q1, rho0, rho1, lever)]
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (q0, q1, rho0, rho1)]
         i0, i1 = _motion_rows("margin_rates", arrays[0], arrays[1], index0, index1)
-        arrays += [np.ascontiguousarray(after, dtype=bool),
-                   np.ascontiguousarray(capsule_of, dtype=np.int64),
-                   np.ascontiguousarray(extra, dtype=np.float64),
-                   np.ascontiguousarray(np.reshape(pairs, (-1, 2)), dtype=np.int64),
-                   np.ascontiguousarray(masks, dtype=np.float64)]
+        arrays += self._rate_constants(lever, after, capsule_of, extra, pairs, masks)
         n0, n1, nq, k = arrays[0].shape[0], arrays[1].shape[0], self.nq, self.n_capsules
-        nb, npairs = len(arrays[6]), len(arrays[8])
         for what, arr, shape in (("q0", arrays[0], (n0, nq)), ("q1", arrays[1], (n1, nq)),
                                  ("rho0", arrays[2], (n0, nq, k)),
-                                 ("rho1", arrays[3], (n1, nq, k)),
-                                 ("lever", arrays[4], (nq, k)), ("after", arrays[5], (nq, nq)),
-                                 ("extra", arrays[7], (nq, nb)),
-                                 ("masks", arrays[9], (2, nq, npairs))):
+                                 ("rho1", arrays[3], (n1, nq, k))):
             _expect("margin_rates", what, arr, shape)
-        if ((nb and np.any((arrays[6] < 0) | (arrays[6] >= k)))
-                or (npairs and np.any((arrays[8] < 0) | (arrays[8] >= nb)))):
-            from planner.errors import GeometryError
-
-            raise GeometryError("ChainCapsules.margin_rates: capsule_of or pairs has an "
-                                "index out of range")
         out = np.empty((len(i0), len(arrays[6]) + len(arrays[8])))
         if len(out):
             disp = _loop(_margin_rates, _RATES_SIG)
             for_row_chunks(len(out), lambda lo, hi: disp(
                 out[lo:hi], *arrays[:4], i0[lo:hi], i1[lo:hi], *arrays[4:]))
         return out
+
+    def _rate_constants(self, lever: np.ndarray, after: np.ndarray, capsule_of: np.ndarray,
+                        extra: np.ndarray, pairs: np.ndarray, masks: np.ndarray) -> list:
+        """:meth:`margin_rates`' arm arrays, as the loop takes them, checked.
+
+        They are the same arrays batch after batch: read-only ones (whose contents
+        cannot change) are checked once and kept, by identity; others every time.
+
+        Raises:
+            GeometryError: A shape that does not fit the arm, or an index out of range.
+        """
+        given = (lever, after, capsule_of, extra, pairs, masks)
+        fixed = all(isinstance(x, np.ndarray) and not x.flags.writeable for x in given)
+        key = tuple(map(id, given))
+        if fixed:
+            hit = self._rate_kept.get(key)
+            if hit is not None and all(a is b for a, b in zip(hit[0], given, strict=True)):
+                return hit[1]
+        arrays = [np.ascontiguousarray(lever, dtype=np.float64),
+                  np.ascontiguousarray(after, dtype=bool),
+                  np.ascontiguousarray(capsule_of, dtype=np.int64),
+                  np.ascontiguousarray(extra, dtype=np.float64),
+                  np.ascontiguousarray(np.reshape(pairs, (-1, 2)), dtype=np.int64),
+                  np.ascontiguousarray(masks, dtype=np.float64)]
+        nq, k = self.nq, self.n_capsules
+        nb, npairs = len(arrays[2]), len(arrays[4])
+        for what, arr, shape in (("lever", arrays[0], (nq, k)), ("after", arrays[1], (nq, nq)),
+                                 ("extra", arrays[3], (nq, nb)),
+                                 ("masks", arrays[5], (2, nq, npairs))):
+            _expect("margin_rates", what, arr, shape)
+        if ((nb and np.any((arrays[2] < 0) | (arrays[2] >= k)))
+                or (npairs and np.any((arrays[4] < 0) | (arrays[4] >= nb)))):
+            from planner.errors import GeometryError
+
+            raise GeometryError("ChainCapsules.margin_rates: capsule_of or pairs has an "
+                                "index out of range")
+        if fixed:
+            if len(self._rate_kept) > 16:
+                self._rate_kept.clear()
+            self._rate_kept[key] = (given, arrays)  # (the given arrays kept alive: ids stay)
+        return arrays
 
     def axis_distances(self, q: np.ndarray, moves: np.ndarray) -> np.ndarray:
         """:meth:`planner.world.motion_bound.MotionBounds.axis_distances`, compiled.

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import weakref
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import coal
 import numpy as np
@@ -67,6 +68,16 @@ COLLIDE_SLACK = 1e-4
 
 _NO_OBSTACLES = Obstacles([])  # the compiled placement alone
 _NO_PAIRS = np.zeros((0, 2), dtype=int)  # the bodies' rates alone
+_NO_PAIRS.setflags(write=False)
+_NO_MASKS: dict[int, np.ndarray] = {}  # nq -> (2, nq, 0) masks of no pairs (read-only)
+
+
+def _no_masks(nq: int) -> np.ndarray:
+    hit = _NO_MASKS.get(nq)
+    if hit is None:
+        hit = _NO_MASKS[nq] = np.zeros((2, nq, 0))
+        hit.setflags(write=False)
+    return hit
 
 
 class ArmBodies(ABC):
@@ -90,7 +101,8 @@ class ArmBodies(ABC):
         self.robot = robot
         self.names = names
         self.joints = joints
-        self.capsule_of = capsule_of
+        self.capsule_of = np.array(capsule_of, dtype=int)
+        self.capsule_of.setflags(write=False)
         self.self_pairs = np.array(self_pairs, dtype=int).reshape(-1, 2)
         self.self_pairs.setflags(write=False)
 
@@ -191,10 +203,12 @@ class CapsuleBodies(ArmBodies):
         self._fused: dict[int, tuple[Obstacles, object | None]] = {}
         self._meshes = link_meshes(robot) if fitted(robot) and len(self.self_pairs) else None
         self._extra: np.ndarray | None = None
+        self._rates_for: tuple[object, Callable] | None = None  # compiled_rates' closure
         if self._meshes is not None:
             refined = np.zeros(len(caps), dtype=bool)
             refined[self.self_pairs.reshape(-1)] = True
             self._extra = _radius_levers(robot, np.arange(len(caps))) * refined[None]
+            self._extra.setflags(write=False)
             self._links = self._meshes.capsule_link[self.self_pairs]  # (P, 2) link indices
             self._hulls = np.array([self._meshes.hulls[i] is not None
                                     and self._meshes.hulls[k] is not None
@@ -275,7 +289,7 @@ class CapsuleBodies(ArmBodies):
             return super().body_rates(q0, q1, rho0, rho1)
         q0 = np.atleast_2d(np.asarray(q0, dtype=float))
         q1 = np.atleast_2d(np.asarray(q1, dtype=float))
-        return fast(q0, q1, rho0, rho1, np.zeros((2, self.robot.nq, 0)), pairs=_NO_PAIRS)
+        return fast(q0, q1, rho0, rho1, _no_masks(self.robot.nq), pairs=_NO_PAIRS)
 
     def compiled_rates(self) -> object | None:
         """``margin_rates`` compiled for this arm (``(q0, q1, rho0, rho1, masks) -> rates``).
@@ -288,12 +302,15 @@ class CapsuleBodies(ArmBodies):
         revolute joints (see :func:`planner.cspace.motions.margin_rates`).
         """
         fast = self.kernels()
-        chain = self.robot.chain
-        if fast is None or not chain.revolute[1:].all():
+        if fast is not None and self._rates_for is not None and self._rates_for[0] is fast:
+            return self._rates_for[1]
+        if fast is None or not self.robot.chain.revolute[1:].all():
             return None
         bounds = motion_bounds(self.robot)
-        extra = (np.zeros((self.robot.nq, len(self))) if self._extra is None
-                 else self._extra)
+        extra = self._extra
+        if extra is None:
+            extra = np.zeros((self.robot.nq, len(self)))
+            extra.setflags(write=False)
 
         def rates(q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None,
                   rho1: np.ndarray | None, masks: np.ndarray,
@@ -318,6 +335,7 @@ class CapsuleBodies(ArmBodies):
                 return np.zeros((0, len(self) + len(pairs)))
             return np.concatenate(out, axis=0)
 
+        self._rates_for = (fast, rates)  # (for these kernels: asked for on every batch)
         return rates
 
     def kernels(self) -> object | None:

@@ -146,6 +146,7 @@ class MotionBounds:
             while j > 0:
                 after[model.joints[j].idx_q, model.joints[jp].idx_q] = True
                 j = model.parents[j]
+        after.setflags(write=False)
         return after
 
     def motion_levers(self, rho0: np.ndarray, rho1: np.ndarray, dq: np.ndarray) -> np.ndarray:
