@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -418,6 +419,50 @@ class Robot:
                 "needs <collision> elements on its links"
             )
         return caps
+
+    @property
+    def fits_capsules(self) -> bool:
+        """True when the capsules are fitted to the URDF's geometry (not its own capsules).
+
+        Known without fitting them (see :meth:`adopt_fitted_capsules`).
+        """
+        return self._d.urdf_capsules is None
+
+    @property
+    def capsules_fitted(self) -> bool:
+        """True when fitted capsules are at hand for this description (fitted or adopted)."""
+        return getattr(self._d, "fitted", None) is not None
+
+    def adopt_fitted_capsules(self, caps: tuple[LinkCapsule, ...]) -> bool:
+        """Take capsules fitted to this arm's geometry earlier (a disk cache) instead of fitting.
+
+        They become the capsules of every instance of the description when they
+        can be its fit: the arm fits its capsules (:attr:`fits_capsules`) and has
+        none yet in this process, and every capsule is a fitted one (``"fit"``)
+        on a link with collision geometry, carried by that link's joint, with
+        finite end points, a finite positive radius and hull corners ``(n, 3)``
+        (finite) or none. Whether they are the fit of *these* meshes is the
+        caller's key (the URDF's and the meshes' bytes).
+
+        Returns:
+            True when they were taken; False (nothing changed) otherwise.
+        """
+        if not self.fits_capsules or self.capsules_fitted or not caps:
+            return False
+        from .capsule_fit import _link_name
+
+        joint_of = {_link_name(self.model, g): int(g.parentJoint)
+                    for g in self.geometry_model.geometryObjects}
+        for c in caps:
+            if not (isinstance(c, LinkCapsule) and c.source == "fit"
+                    and joint_of.get(c.link, -1) == c.joint
+                    and np.all(np.isfinite(c.a)) and np.all(np.isfinite(c.b))
+                    and math.isfinite(c.radius) and c.radius > 0.0
+                    and (c.hull is None or (c.hull.ndim == 2 and c.hull.shape[1] == 3
+                                            and np.all(np.isfinite(c.hull))))):
+                return False
+        self._d.fitted = tuple(caps)
+        return True
 
     @cached_property
     def _capsule_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -126,7 +126,9 @@ def prepare_cell(
     Args:
         scenario: The cell and tasks.
         progress: ``progress(label, done, total)`` for progress bars.
-        cache: A :class:`planner.cspace.cache.CspaceCache`, or None.
+        cache: A :class:`planner.cspace.cache.CspaceCache`, or None. It keeps the
+            Cspaces, and the arms' fitted capsules and self pairs
+            (:meth:`~planner.cspace.cache.CspaceCache.arm_model`).
 
     Returns:
         The prepared cell.
@@ -141,6 +143,10 @@ def prepare_cell(
     t0 = time.perf_counter()
     obstacles = Obstacles([o.shape for o in scn.obstacles])
     robots = _load_arms(scn)
+    arm_model = getattr(cache, "arm_model", None)
+    if arm_model is not None:  # fitted capsules and self pairs made in an earlier process
+        for robot in robots:
+            arm_model(robot)
     bodies = _collision_bodies(scn, robots, obstacles)
     start_q, rotations = _start_configurations(scn, robots, bodies, obstacles)
     _check_goals(scn, robots, bodies, obstacles, start_q, rotations)

@@ -9,7 +9,10 @@ configuration, the fixed orientation and every Cspace option. A changed input
 therefore never reads a stale entry. Entries are ``.npz`` files written
 atomically (temporary file + rename): ``cspace-<key>.npz`` a full build,
 ``cspace-lazy-<key>.npz`` what the lazy Cspaces of those inputs have evaluated
-so far (:meth:`CspaceCache.lazy`).
+so far (:meth:`CspaceCache.lazy`), and ``arm-<key>.npz`` an arm description's
+capsules fitted to its meshes and its self-collision matrix
+(:meth:`CspaceCache.arm_model`, keyed by :func:`arm_key`), which a fresh process
+would otherwise spend about a second per arm making again.
 
 The code: :func:`source_hash` is a SHA-256 over every ``.py`` file of the
 ``planner`` and ``robots`` packages, found recursively (so sub-packages count
@@ -54,11 +57,19 @@ from planner.cspace.options import CspaceOptions
 from planner.files import atomic_path
 from planner.world import Obstacles, obstacle_json
 from planner.world.grid import Grid
-from robots import Robot
+from planner.world.self_pairs import (
+    adopt_matrix,
+    matrix_from_json,
+    matrix_json,
+    self_collision_matrix,
+)
+from robots import LinkCapsule, Robot, RobotError
 
 __all__ = [
+    "ARM_FORMAT",
     "CACHE_FORMAT",
     "CspaceCache",
+    "arm_key",
     "cspace_key",
     "default_cache_dir",
     "library_versions",
@@ -186,10 +197,7 @@ def cspace_key(
         h.update(Path(srdf).read_bytes())
     fitted = any(c.source == "fit" for c in robot.capsules)
     if options.collision == "urdf" or fitted:  # the meshes decide (model, or exact self pairs)
-        for g in robot.geometry_model.geometryObjects:
-            mesh = getattr(g, "meshPath", "")
-            if mesh and Path(mesh).is_file():
-                h.update(Path(mesh).read_bytes())
+        _mesh_bytes(robot, h)
     caps = [(c.name, c.joint, c.a.tolist(), c.b.tolist(), c.radius) for c in robot.capsules]
     meta = {
         "ee": robot.ee_frame,
@@ -205,6 +213,75 @@ def cspace_key(
     return h.hexdigest()
 
 
+#: Bumped whenever arm-model entries (:meth:`CspaceCache.arm_model`) change layout or meaning.
+ARM_FORMAT = "arm/1"
+
+
+def _mesh_bytes(robot: Robot, h: hashlib._Hash) -> None:
+    """Feed ``h`` the bytes of every mesh file the arm's collision objects read."""
+    for g in robot.geometry_model.geometryObjects:
+        mesh = getattr(g, "meshPath", "")
+        if mesh and Path(mesh).is_file():
+            h.update(Path(mesh).read_bytes())
+
+
+def arm_key(robot: Robot) -> str:
+    """The cache key of an arm description's fitted capsules and self pairs (hex SHA-256).
+
+    Everything they depend on and nothing they do not: the code and libraries
+    (as for :func:`cspace_key`), the URDF's, the SRDF's and the meshes' bytes,
+    and the end-effector frame (it decides the chain). Not the base pose: both
+    live in the joint frames. Known without fitting anything.
+    """
+    h = hashlib.sha256()
+    h.update(f"ssvplan {__version__} {ARM_FORMAT}\n".encode())
+    h.update(f"code {source_hash()}\n".encode())
+    h.update(f"libs {json.dumps(library_versions(), sort_keys=True)}\n".encode())
+    h.update(Path(robot.urdf_path).read_bytes())
+    srdf = robot.srdf_path
+    h.update(b"srdf\n" + (Path(srdf).read_bytes() if srdf is not None else b""))
+    _mesh_bytes(robot, h)
+    h.update(json.dumps({"ee": robot.ee_frame}).encode())
+    return h.hexdigest()
+
+
+def _arm_arrays(robot: Robot) -> dict[str, np.ndarray]:
+    """An arm-model entry: the fitted capsules (hull corners concatenated) and the matrix."""
+    caps = robot.capsules
+    hulls = [c.hull if c.hull is not None else np.zeros((0, 3)) for c in caps]
+    start = np.zeros(len(caps) + 1, dtype=np.int64)
+    np.cumsum([len(x) for x in hulls], out=start[1:])
+    return {
+        "name": np.array([c.name for c in caps]), "link": np.array([c.link for c in caps]),
+        "joint": np.array([c.joint for c in caps], dtype=np.int64),
+        "a": np.array([c.a for c in caps]), "b": np.array([c.b for c in caps]),
+        "radius": np.array([c.radius for c in caps]),
+        "has_hull": np.array([c.hull is not None for c in caps]),
+        "hull_start": start, "hull": np.concatenate(hulls).reshape(-1, 3),
+        "matrix": np.array(matrix_json(self_collision_matrix(robot))),
+    }
+
+
+def _arm_capsules(z: dict[str, np.ndarray]) -> tuple[LinkCapsule, ...]:
+    """The capsules of an entry (:func:`_arm_arrays`).
+
+    Raises:
+        ValueError: Arrays that do not fit together.
+    """
+    k = len(z["name"])
+    start = z["hull_start"]
+    if not (len(z["link"]) == len(z["joint"]) == len(z["radius"]) == len(z["has_hull"]) == k
+            and z["a"].shape == z["b"].shape == (k, 3) and start.shape == (k + 1,)
+            and start[0] == 0 and np.all(np.diff(start) >= 0) and start[-1] == len(z["hull"])
+            and z["has_hull"].dtype == np.bool_):
+        raise ValueError("the arrays do not fit together")
+    return tuple(
+        LinkCapsule(str(z["name"][i]), str(z["link"][i]), int(z["joint"][i]), z["a"][i],
+                    z["b"][i], float(z["radius"][i]), "fit",
+                    z["hull"][start[i]:start[i + 1]] if z["has_hull"][i] else None)
+        for i in range(k))
+
+
 class CspaceCache:
     """Reads and writes Cspaces under a folder.
 
@@ -217,6 +294,9 @@ class CspaceCache:
         self.folder = Path(folder) if folder is not None else default_cache_dir()
         self.hits = 0
         self.misses = 0
+        #: Arm-model entries (:meth:`arm_model`) taken and made.
+        self.arm_hits = 0
+        self.arm_misses = 0
         self._counting = threading.Lock()  # (the arms of a cell are built side by side)
         self._outcome = threading.local()  # per thread: whether its last look-up was a hit
 
@@ -302,6 +382,59 @@ class CspaceCache:
 
         cs.persist_to = persist
         return cs
+
+    def arm_path(self, key: str) -> Path:
+        """File of an arm-model entry."""
+        return self.folder / f"arm-{key}.npz"
+
+    def arm_model(self, robot: Robot) -> bool | None:
+        """The arm's fitted capsules and self-collision matrix, from the cache or made and stored.
+
+        Fitting the capsules to the meshes and judging the link pairs on them
+        (:func:`planner.world.self_pairs.self_collision_matrix`) takes about a
+        second per arm description, each process anew; an entry
+        (``arm-<key>.npz``, :func:`arm_key`) keeps them, so a later process takes
+        them (:meth:`robots.Robot.adopt_fitted_capsules`,
+        :func:`planner.world.self_pairs.adopt_matrix`) instead, the same
+        capsules and pairs, bit for bit. An entry that is unreadable or does
+        not fit the arm is made again; a folder that cannot be written only
+        costs the caching (a warning on stderr). Counted in :attr:`arm_hits` and
+        :attr:`arm_misses`, not with the Cspaces.
+
+        Returns:
+            True: taken from the cache; False: made here (and stored); None:
+            nothing to keep (URDF capsules, made already in this process, or an
+            arm whose geometry cannot be fitted: the caller's own checks say why).
+        """
+        if not robot.fits_capsules or robot.capsules_fitted:
+            return None
+        key = arm_key(robot)
+        path = self.arm_path(key)
+        with self.entry_lock("arm-" + key):
+            if path.is_file():
+                try:
+                    with np.load(path, allow_pickle=False) as z:
+                        arrays = {k: z[k] for k in z.files}
+                    caps = _arm_capsules(arrays)
+                    matrix = matrix_from_json(str(arrays["matrix"]), robot)
+                    if robot.adopt_fitted_capsules(caps) and adopt_matrix(robot, matrix):
+                        self.arm_hits += 1
+                        return True
+                except Exception:  # noqa: BLE001 - any unreadable entry is made again
+                    pass
+                with contextlib.suppress(OSError):  # a read-only folder keeps it
+                    path.unlink(missing_ok=True)
+            try:
+                arrays = _arm_arrays(robot)
+            except RobotError:  # no geometry to fit: the cell's checks report it
+                return None
+            self.arm_misses += 1
+            try:
+                with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                    np.savez(fh, **arrays)
+            except OSError as exc:
+                print(f"ssvplan: warning: arm cache not written ({exc})", file=sys.stderr)
+            return False
 
     def _count(self, *, hit: bool) -> None:
         self._outcome.hit = hit

@@ -34,6 +34,7 @@ joint poses, with coal distances between two links.
 
 from __future__ import annotations
 
+import json
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -51,8 +52,11 @@ __all__ = [
     "SAMPLES",
     "LinkMeshes",
     "SelfCollisionMatrix",
+    "adopt_matrix",
     "fitted",
     "link_meshes",
+    "matrix_from_json",
+    "matrix_json",
     "self_collision_matrix",
     "self_collision_pairs",
     "self_collision_srdf",
@@ -330,6 +334,63 @@ def self_collision_matrix(robot: Robot, *, samples: int = SAMPLES) -> SelfCollis
         hit = _mesh_matrix(robot, samples) if fitted(robot) else _capsule_matrix(robot)
         _MATRICES[key] = hit
     return hit
+
+
+def matrix_json(matrix: SelfCollisionMatrix) -> str:
+    """A matrix as JSON text (for a disk cache): :func:`matrix_from_json` reads it back."""
+    return json.dumps({
+        "links": list(matrix.links), "rule": matrix.rule, "samples": matrix.samples,
+        "disabled": [[a, b, why] for (a, b), why in matrix.disabled.items()],
+        "enabled": sorted(sorted(p) for p in matrix.enabled),
+    })
+
+
+def matrix_from_json(text: str, robot: Robot) -> SelfCollisionMatrix:
+    """The matrix :func:`matrix_json` wrote, for ``robot`` (its name and URDF).
+
+    Raises:
+        ValueError: Text that is not such a matrix.
+    """
+    raw = json.loads(text)
+    links = tuple(raw["links"])
+    if not (all(isinstance(x, str) for x in links) and isinstance(raw["samples"], int)
+            and raw["rule"] in ("meshes", "capsules")):
+        raise ValueError("not a self-collision matrix")
+    names = set(links)
+    disabled = {}
+    for a, b, why in raw["disabled"]:
+        if a not in names or b not in names or why not in _REASONS:
+            raise ValueError("not a self-collision matrix")
+        disabled[(a, b)] = why
+    enabled = frozenset(frozenset(p) for p in raw["enabled"])
+    if any(len(p) != 2 or not p <= names for p in enabled):
+        raise ValueError("not a self-collision matrix")
+    return SelfCollisionMatrix(robot.name, str(robot.urdf_path), links, disabled, enabled,
+                               raw["rule"], raw["samples"])
+
+
+def adopt_matrix(robot: Robot, matrix: SelfCollisionMatrix) -> bool:
+    """Take a matrix judged earlier (a disk cache) for a fitted arm instead of judging it.
+
+    It is kept for the arm's description when it can be its matrix: judged on
+    the meshes with :data:`SAMPLES` samples, over exactly the arm's links with
+    collision geometry, and none is there yet in this process. Whether it was
+    judged on *these* meshes is the caller's key.
+
+    Returns:
+        True when it was taken; False (nothing changed) otherwise.
+    """
+    key = (*_key(robot), SAMPLES)
+    if key in _MATRICES or not fitted(robot) or matrix.rule != "meshes":
+        return False
+    if matrix.samples != SAMPLES or matrix.links != link_meshes(robot).links:
+        return False
+    _MATRICES[key] = matrix
+    return True
+
+
+#: The reasons a link pair is not checked.
+_REASONS = ("Adjacent", "Default", "Never", "Always", "SRDF")
 
 
 def _capsule_matrix(robot: Robot) -> SelfCollisionMatrix:
