@@ -66,7 +66,7 @@ def test_a_later_process_takes_the_same_capsules_and_pairs(
     assert cache.arm_model(robot) is False and cache.arm_misses == 1
     caps, matrix = robot.capsules, self_collision_matrix(robot)
     pairs = self_collision_pairs(robot)
-    assert len(list(tmp_path.glob("arm-*.npz"))) == 1
+    assert len(list(tmp_path.glob("cspace-arm-*.npz"))) == 1
     assert cache.arm_model(robot) is None  # made in this process already: nothing to do
 
     _fresh(monkeypatch)
@@ -205,3 +205,20 @@ def test_prepare_cell_takes_the_arm_models(monkeypatch: pytest.MonkeyPatch, tmp_
     for a, b in zip(res.arms, again.arms, strict=True):
         assert np.array_equal(a.path.q, b.path.q)
     assert (res.coordination, res.episodes) == (again.coordination, again.episodes)
+
+
+def test_the_sweeps_locked_cache_keeps_arm_models(monkeypatch: pytest.MonkeyPatch,
+                                                  tmp_path) -> None:
+    """A sweep's workers share the folder under per-entry locks: the arm entry is one of
+    them (a killed worker's temporary file of it is cleared), and a later worker takes it."""
+    from planner.sweeps.locked_cache import LockedCspaceCache
+
+    _fresh(monkeypatch)
+    robot = load_robot("panda")
+    cache = LockedCspaceCache(tmp_path)
+    stale = tmp_path / f".{cache.arm_path(arm_key(robot)).name}.x.tmp.npz"
+    stale.write_bytes(b"half written")
+    assert cache.arm_model(robot) is False and not stale.exists()
+    _fresh(monkeypatch)
+    _nothing_made(monkeypatch)
+    assert LockedCspaceCache(tmp_path).arm_model(load_robot("panda")) is True

@@ -9,7 +9,7 @@ configuration, the fixed orientation and every Cspace option. A changed input
 therefore never reads a stale entry. Entries are ``.npz`` files written
 atomically (temporary file + rename): ``cspace-<key>.npz`` a full build,
 ``cspace-lazy-<key>.npz`` what the lazy Cspaces of those inputs have evaluated
-so far (:meth:`CspaceCache.lazy`), and ``arm-<key>.npz`` an arm description's
+so far (:meth:`CspaceCache.lazy`), and ``cspace-arm-<key>.npz`` an arm description's
 capsules fitted to its meshes and its self-collision matrix
 (:meth:`CspaceCache.arm_model`, keyed by :func:`arm_key`), which a fresh process
 would otherwise spend about a second per arm making again.
@@ -384,8 +384,8 @@ class CspaceCache:
         return cs
 
     def arm_path(self, key: str) -> Path:
-        """File of an arm-model entry."""
-        return self.folder / f"arm-{key}.npz"
+        """File of an arm-model entry (:func:`arm_key`): the entry ``"arm-" + key``."""
+        return self.path("arm-" + key)
 
     def arm_model(self, robot: Robot) -> bool | None:
         """The arm's fitted capsules and self-collision matrix, from the cache or made and stored.
@@ -393,7 +393,7 @@ class CspaceCache:
         Fitting the capsules to the meshes and judging the link pairs on them
         (:func:`planner.world.self_pairs.self_collision_matrix`) takes about a
         second per arm description, each process anew; an entry
-        (``arm-<key>.npz``, :func:`arm_key`) keeps them, so a later process takes
+        (``cspace-arm-<key>.npz``, :func:`arm_key`) keeps them, so a later process takes
         them (:meth:`robots.Robot.adopt_fitted_capsules`,
         :func:`planner.world.self_pairs.adopt_matrix`) instead, the same
         capsules and pairs, bit for bit. An entry that is unreadable or does
