@@ -86,6 +86,7 @@ __all__ = [
     "CapsuleFit",
     "LinkGeometry",
     "capsule_volume",
+    "capsules_enclose",
     "fit_capsule",
     "fit_capsules",
     "fit_two_capsules",
@@ -878,3 +879,84 @@ def fit_capsules(
             out.append(LinkCapsule(f"{geo.link}_fit_{k}", geo.link, geo.joint, f.a, f.b,
                                    f.radius, "fit", hull))
     return tuple(out)
+
+
+#: Tolerance of :func:`capsules_enclose` [m]: a nanometre, far under the slack that the
+#: refinement's bounds already take off (:data:`SLACK` on the radii, GJK's 1e-7 m).
+ENCLOSE_TOL = 1e-9
+
+
+def _inside_hull(hull: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Which points (n, 3) lie in the convex hull of ``hull``'s corners (within the tolerance).
+
+    The hull's faces come from coal (its own Qhull, the polytope the refinement measures
+    against), so no other library is needed.
+    """
+    vec = coal.StdVec_Vec3s()
+    vec.extend(list(np.asarray(hull, dtype=float)))
+    poly = coal.Convex.convexHull(vec, False, "")
+    m = poly.num_normals_and_offsets
+    normals = np.array([poly.normal(i) for i in range(m)]).reshape(-1, 3)
+    offsets = np.array([poly.offset(i) for i in range(m)])
+    return np.all(pts @ normals.T + offsets <= ENCLOSE_TOL, axis=1)
+
+
+def capsules_enclose(model: pin.Model, geometry_model: pin.GeometryModel,
+                     caps: Sequence[LinkCapsule]) -> bool:
+    """Whether ``caps`` can be :func:`fit_capsules`' result for this geometry, soundly.
+
+    The capsules (and their hulls) must be named, ordered and carried as
+    :func:`fit_capsules` names them, one or two (meshes only) per link with
+    collision geometry, and must *enclose* it: every corner, ball and circle
+    of a link in its one capsule and its hull (a ball or circle by its centre's
+    distance plus its radius, which is enough but may refuse a tight fit), and
+    for two capsules every mesh triangle in one of them and in that one's hull.
+    What the refinement's bounds rest on is so checked, whoever made the
+    capsules; a refusal only means fitting again. Checks about 10-30 ms of work
+    for the UR5, against half a second of fitting.
+
+    Args:
+        model: The Pinocchio model.
+        geometry_model: Its collision geometry.
+        caps: Capsules, e.g. from a disk cache.
+
+    Returns:
+        True when they pass every check.
+    """
+    geos = link_geometries(model, geometry_model)
+    k = 0
+    for geo in geos:
+        mine = list(caps[k:k + 2])
+        one = [f"{geo.link}_fit"]
+        two = [f"{geo.link}_fit_0", f"{geo.link}_fit_1"]
+        if [c.name for c in mine[:1]] == one:
+            mine = mine[:1]
+        elif geo.meshes_only and [c.name for c in mine] == two:
+            pass
+        else:
+            return False
+        k += len(mine)
+        if any(c.link != geo.link or c.joint != geo.joint for c in mine):
+            return False
+        if len(mine) == 1:
+            c = mine[0]
+            lim = c.radius + ENCLOSE_TOL
+            if (np.any(_seg_dist(geo.points, c.a, c.b) > lim)
+                    or np.any(_seg_dist(geo.ball_centres, c.a, c.b) + geo.ball_radii > lim)
+                    or np.any(_seg_dist(geo.circle_centres, c.a, c.b) + geo.circle_radii > lim)):
+                return False
+            if c.hull is not None and not (geo.polytope and _inside_hull(c.hull,
+                                                                         geo.points).all()):
+                return False
+            continue
+        if any(c.hull is None for c in mine) or not len(geo.mesh_triangles):
+            return False
+        corners = geo.mesh_points[geo.mesh_triangles.reshape(-1)]  # (3 t, 3)
+        held = np.zeros(len(geo.mesh_triangles), dtype=bool)
+        for c in mine:
+            inside = ((_seg_dist(corners, c.a, c.b) <= c.radius + ENCLOSE_TOL)
+                      & _inside_hull(c.hull, corners))
+            held |= inside.reshape(-1, 3).all(axis=1)
+        if not held.all():
+            return False
+    return k == len(caps)

@@ -438,31 +438,47 @@ class Robot:
 
         They become the capsules of every instance of the description when they
         can be its fit: the arm fits its capsules (:attr:`fits_capsules`) and has
-        none yet in this process, and every capsule is a fitted one (``"fit"``)
-        on a link with collision geometry, carried by that link's joint, with
+        none yet in this process; every capsule is a fitted one (``"fit"``) with
         finite end points, a finite positive radius and hull corners ``(n, 3)``
-        (finite) or none. Whether they are the fit of *these* meshes is the
-        caller's key (the URDF's and the meshes' bytes).
+        (finite, at least four) or none; and they are named, ordered and carried
+        as :func:`robots.capsule_fit.fit_capsules` makes them and *enclose* the
+        arm's collision geometry, hulls included
+        (:func:`robots.capsule_fit.capsules_enclose`): what the collision checks
+        rest on is checked here, whoever made them. They need not be the capsules
+        a fit would give now (that is the caller's key: the URDF's and meshes'
+        bytes, the code).
 
         Returns:
             True when they were taken; False (nothing changed) otherwise.
         """
         if not self.fits_capsules or self.capsules_fitted or not caps:
             return False
-        from .capsule_fit import _link_name
-
-        joint_of = {_link_name(self.model, g): int(g.parentJoint)
-                    for g in self.geometry_model.geometryObjects}
         for c in caps:
             if not (isinstance(c, LinkCapsule) and c.source == "fit"
-                    and joint_of.get(c.link, -1) == c.joint
                     and np.all(np.isfinite(c.a)) and np.all(np.isfinite(c.b))
                     and math.isfinite(c.radius) and c.radius > 0.0
                     and (c.hull is None or (c.hull.ndim == 2 and c.hull.shape[1] == 3
+                                            and len(c.hull) >= 4
                                             and np.all(np.isfinite(c.hull))))):
                 return False
+        from .capsule_fit import capsules_enclose
+
+        try:
+            if not capsules_enclose(self.model, self.geometry_model, caps):
+                return False
+        except (RobotError, RuntimeError, ValueError):  # a degenerate hull, an odd mesh
+            return False
         self._d.fitted = tuple(caps)
         return True
+
+    def forget_fitted_capsules(self) -> None:
+        """Drop adopted (or fitted) capsules of the description: the next use fits them again.
+
+        For a cache that adopted capsules and then could not keep the rest of its
+        entry; only before anything used them (nothing else is reset).
+        """
+        if self.fits_capsules:
+            self._d.fitted = None
 
     @cached_property
     def _capsule_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -98,8 +98,9 @@ def test_an_unreadable_entry_is_made_again(monkeypatch: pytest.MonkeyPatch, tmp_
     assert CspaceCache(tmp_path).arm_model(load_robot("ur5")) is True  # written anew
 
 
-@pytest.mark.parametrize("tamper", ["joint", "link", "radius", "hull", "matrix_links",
-                                    "matrix_reason", "samples"])
+@pytest.mark.parametrize("tamper", ["joint", "link", "radius", "thin", "hull", "small_hull",
+                                    "dropped", "matrix_links", "matrix_reason",
+                                    "matrix_adjacent", "matrix_srdf", "samples"])
 def test_control_an_entry_that_does_not_fit_the_arm_is_refused(
         monkeypatch: pytest.MonkeyPatch, tmp_path, tamper: str) -> None:
     """An entry whose capsules or matrix cannot be this arm's is never used: the arm is
@@ -118,23 +119,47 @@ def test_control_an_entry_that_does_not_fit_the_arm_is_refused(
         arrays["link"] = np.array(["nowhere_link", *arrays["link"][1:]])
     elif tamper == "radius":
         arrays["radius"][0] = -0.01
+    elif tamper == "thin":  # a plausible capsule that no longer encloses its link
+        arrays["radius"][2] -= 1e-4
     elif tamper == "hull":
         arrays["hull"][0, 0] = np.nan
+    elif tamper == "small_hull":
+        lo, hi = arrays["hull_start"][3], arrays["hull_start"][4]
+        part = arrays["hull"][lo:hi]
+        arrays["hull"][lo:hi] = part.mean(axis=0) + 0.999 * (part - part.mean(axis=0))
+    elif tamper == "dropped":
+        keep = np.arange(len(arrays["name"])) != 4
+        for k in ("name", "link", "joint", "a", "b", "radius", "has_hull"):
+            arrays[k] = arrays[k][keep]
+        lo, hi = arrays["hull_start"][4], arrays["hull_start"][5]
+        arrays["hull"] = np.concatenate([arrays["hull"][:lo], arrays["hull"][hi:]])
+        start = arrays["hull_start"]
+        arrays["hull_start"] = np.concatenate([start[:4], start[5:] - (hi - lo)])
     else:
         m = matrix_from_json(str(arrays["matrix"]), robot)
         if tamper == "matrix_links":
             m = dataclasses.replace(m, links=m.links[:-1])
         elif tamper == "matrix_reason":
             m = dataclasses.replace(m, disabled={**m.disabled, (m.links[0], m.links[-1]): "Why"})
+        elif tamper in ("matrix_adjacent", "matrix_srdf"):  # a pair the arm decides, checked
+            why = "Adjacent" if tamper == "matrix_adjacent" else "SRDF"
+            pair = next(p for p, w in m.disabled.items() if w == why)
+            m = dataclasses.replace(m, disabled={p: w for p, w in m.disabled.items()
+                                                 if p != pair})
         else:
             m = dataclasses.replace(m, samples=m.samples // 2)
         arrays["matrix"] = np.array(matrix_json(m))
     np.savez(path, **arrays)
 
     _fresh(monkeypatch)
+    fits = []
+    real_fit = capsule_fit.fit_capsules
+    monkeypatch.setattr(capsule_fit, "fit_capsules",
+                        lambda *a, **k: fits.append(1) or real_fit(*a, **k))
     again = load_robot("ur5")
     later = CspaceCache(tmp_path)
-    assert later.arm_model(again) is False  # refused: made again
+    assert later.arm_model(again) is False  # refused: made again, all of it
+    assert fits == [1]
     _same_capsules(again.capsules, caps)
     _same_matrix(self_collision_matrix(again), matrix)
     _fresh(monkeypatch)
@@ -148,7 +173,11 @@ def test_adopting_keeps_nothing_it_cannot_use(monkeypatch: pytest.MonkeyPatch) -
     caps = robot.capsules
     matrix = self_collision_matrix(robot)
     assert not robot.adopt_fitted_capsules(caps)  # fitted already in this process
-    assert not adopt_matrix(robot, matrix)  # judged already
+    assert adopt_matrix(robot, matrix)  # judged already, the same: taken
+    pair = next(p for p, why in matrix.disabled.items() if why == "Never")
+    other = dataclasses.replace(matrix, disabled={
+        p: why for p, why in matrix.disabled.items() if p != pair})
+    assert not adopt_matrix(robot, other)  # judged already, another: refused
     _fresh(monkeypatch)
     fresh = load_robot("ur5")
     moved = (dataclasses.replace(caps[0], joint=caps[0].joint + 1), *caps[1:])

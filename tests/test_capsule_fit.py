@@ -17,6 +17,7 @@ from robots.capsule_fit import (
     LinkGeometry,
     _subdivide,
     capsule_volume,
+    capsules_enclose,
     fit_capsule,
     fit_capsules,
     link_geometries,
@@ -522,3 +523,31 @@ def test_flat_mesh_gets_no_hull_and_still_a_capsule():
     assert cap.hull is None
     assert np.all(seg_dist(np.array([c for c in corners]), cap.a, cap.b) <= cap.radius)
     assert _convex(np.array(corners)) is None
+
+
+def test_the_fit_encloses_its_geometry_and_a_shrunk_one_does_not(mesh_robot) -> None:
+    """capsules_enclose (what an adopted fit from a disk cache must pass) accepts the fit
+    itself, and refuses, as controls, each capsule a tenth of a millimetre thinner, each
+    hull shrunk by 0.1 % towards its centre, a capsule moved to another joint, a dropped
+    capsule and the two parts of a split link swapped (the UR10's upper arm)."""
+    import dataclasses
+
+    robot, caps = mesh_robot
+    model, geom = robot.model, robot.geometry_model
+    assert capsules_enclose(model, geom, caps)
+    for i, c in enumerate(caps):
+        thin = dataclasses.replace(c, radius=c.radius - 1e-4)
+        assert not capsules_enclose(model, geom, (*caps[:i], thin, *caps[i + 1:])), c.name
+        if c.hull is not None:
+            mid = c.hull.mean(axis=0)
+            small = dataclasses.replace(c, hull=mid + 0.999 * (c.hull - mid))
+            assert not capsules_enclose(model, geom, (*caps[:i], small, *caps[i + 1:])), c.name
+    moved = dataclasses.replace(caps[1], joint=caps[1].joint + 1)
+    assert not capsules_enclose(model, geom, (caps[0], moved, *caps[2:]))
+    assert not capsules_enclose(model, geom, caps[:-1])
+    split = [i for i, c in enumerate(caps) if c.name.endswith("_fit_0")]
+    for i in split:
+        a, b = caps[i], caps[i + 1]
+        swapped = (dataclasses.replace(a, hull=b.hull), dataclasses.replace(b, hull=a.hull))
+        assert not capsules_enclose(model, geom, (*caps[:i], *swapped, *caps[i + 2:]))
+    assert bool(split) == (robot.name == "ur10")

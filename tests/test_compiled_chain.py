@@ -643,6 +643,14 @@ def test_the_rates_arm_arrays_are_checked_once_only_when_read_only(
         with pytest.raises(GeometryError, match="index out of range"):
             fused.margin_rates(q0, q1, r0, r1, *args, loose, masks)
     assert len(fused._rate_kept) == 1
+    under = pairs.copy()  # a read-only view of a writable array: its contents can change
+    view = under[:]
+    view.setflags(write=False)
+    assert np.array_equal(fused.margin_rates(q0, q1, r0, r1, *args, view, masks), kept)
+    assert len(fused._rate_kept) == 1  # not kept
+    under[0, 0] = len(bodies) + 3
+    with pytest.raises(GeometryError, match="index out of range"):
+        fused.margin_rates(q0, q1, r0, r1, *args, view, masks)
 
 
 def test_the_box_gap_is_a_lower_bound_of_the_segments_distance() -> None:

@@ -54,11 +54,13 @@ from planner.cspace.build import ProgressFn, build_cspace
 from planner.cspace.graph import ArmCspace, cspace_from_arrays
 from planner.cspace.lazy import LazyCspace, merge_snapshots
 from planner.cspace.options import CspaceOptions
+from planner.errors import PlannerError
 from planner.files import atomic_path
 from planner.world import Obstacles, obstacle_json
 from planner.world.grid import Grid
 from planner.world.self_pairs import (
     adopt_matrix,
+    matrix_fits,
     matrix_from_json,
     matrix_json,
     self_collision_matrix,
@@ -228,20 +230,30 @@ def _mesh_bytes(robot: Robot, h: hashlib._Hash) -> None:
 def arm_key(robot: Robot) -> str:
     """The cache key of an arm description's fitted capsules and self pairs (hex SHA-256).
 
-    Everything they depend on and nothing they do not: the code and libraries
-    (as for :func:`cspace_key`), the URDF's, the SRDF's and the meshes' bytes,
-    and the end-effector frame (it decides the chain). Not the base pose: both
-    live in the joint frames. Known without fitting anything.
+    What they are made from: the code and libraries (as for :func:`cspace_key`,
+    with scipy's and trimesh's versions, which the fit may use), the URDF's, the
+    SRDF's and the meshes' bytes, and the end-effector frame (it decides the
+    chain); each part with its length. Not the base pose: the capsules live in
+    the joint frames, and the pair judgements move with the base only by
+    rounding. Known without fitting anything.
     """
     h = hashlib.sha256()
-    h.update(f"ssvplan {__version__} {ARM_FORMAT}\n".encode())
-    h.update(f"code {source_hash()}\n".encode())
-    h.update(f"libs {json.dumps(library_versions(), sort_keys=True)}\n".encode())
-    h.update(Path(robot.urdf_path).read_bytes())
+
+    def part(data: bytes) -> None:
+        h.update(len(data).to_bytes(8, "little"))
+        h.update(data)
+
+    libs = {**library_versions(), **{m: _version(m, m) for m in ("scipy", "trimesh")}}
+    part(f"ssvplan {__version__} {ARM_FORMAT}".encode())
+    part(f"code {source_hash()}".encode())
+    part(f"libs {json.dumps(libs, sort_keys=True)}".encode())
+    part(Path(robot.urdf_path).read_bytes())
     srdf = robot.srdf_path
-    h.update(b"srdf\n" + (Path(srdf).read_bytes() if srdf is not None else b""))
-    _mesh_bytes(robot, h)
-    h.update(json.dumps({"ee": robot.ee_frame}).encode())
+    part(Path(srdf).read_bytes() if srdf is not None else b"no srdf")
+    for g in robot.geometry_model.geometryObjects:
+        mesh = getattr(g, "meshPath", "")
+        part(Path(mesh).read_bytes() if mesh and Path(mesh).is_file() else b"")
+    part(json.dumps({"ee": robot.ee_frame}).encode())
     return h.hexdigest()
 
 
@@ -408,33 +420,53 @@ class CspaceCache:
         """
         if not robot.fits_capsules or robot.capsules_fitted:
             return None
-        key = arm_key(robot)
-        path = self.arm_path(key)
-        with self.entry_lock("arm-" + key):
-            if path.is_file():
-                try:
-                    with np.load(path, allow_pickle=False) as z:
-                        arrays = {k: z[k] for k in z.files}
-                    caps = _arm_capsules(arrays)
-                    matrix = matrix_from_json(str(arrays["matrix"]), robot)
-                    if robot.adopt_fitted_capsules(caps) and adopt_matrix(robot, matrix):
-                        self.arm_hits += 1
-                        return True
-                except Exception:  # noqa: BLE001 - any unreadable entry is made again
-                    pass
-                with contextlib.suppress(OSError):  # a read-only folder keeps it
-                    path.unlink(missing_ok=True)
+        try:
+            key = arm_key(robot)
+            lock = self.entry_lock("arm-" + key)
+            with lock:
+                return self._arm_model(robot, self.arm_path(key))
+        except (OSError, PlannerError):  # an unreadable mesh, no lock, bad settings: the
+            return None                  # cell's own checks report what matters
+
+    def _arm_model(self, robot: Robot, path: Path) -> bool | None:
+        """:meth:`arm_model` under the entry's lock."""
+        if path.is_file():
+            taken = False
             try:
-                arrays = _arm_arrays(robot)
-            except RobotError:  # no geometry to fit: the cell's checks report it
-                return None
-            self.arm_misses += 1
-            try:
-                with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-                    np.savez(fh, **arrays)
-            except OSError as exc:
-                print(f"ssvplan: warning: arm cache not written ({exc})", file=sys.stderr)
-            return False
+                with np.load(path, allow_pickle=False) as z:
+                    arrays = {k: z[k] for k in z.files}
+                caps = _arm_capsules(arrays)
+                matrix = matrix_from_json(str(arrays["matrix"]), robot)
+                # all or nothing: the matrix first (it needs no capsules), then the capsules
+                taken = (matrix_fits(robot, matrix) and robot.adopt_fitted_capsules(caps)
+                         and adopt_matrix(robot, matrix))
+            except Exception:  # noqa: BLE001 - any unreadable entry is made again
+                taken = False
+            if taken:
+                self._count_arm(hit=True)
+                return True
+            if robot.capsules_fitted:  # (adopted, then the matrix refused: cannot happen
+                robot.forget_fitted_capsules()  # after matrix_fits; never keep half an entry)
+            with contextlib.suppress(OSError):  # a read-only folder keeps it
+                path.unlink(missing_ok=True)
+        try:
+            arrays = _arm_arrays(robot)
+        except RobotError:  # no geometry to fit: the cell's checks report it
+            return None
+        self._count_arm(hit=False)
+        try:
+            with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+        except OSError as exc:
+            print(f"ssvplan: warning: arm cache not written ({exc})", file=sys.stderr)
+        return False
+
+    def _count_arm(self, *, hit: bool) -> None:
+        with self._counting:
+            if hit:
+                self.arm_hits += 1
+            else:
+                self.arm_misses += 1
 
     def _count(self, *, hit: bool) -> None:
         self._outcome.hit = hit

@@ -154,9 +154,11 @@ class LazyCspace:
         self._Q = np.zeros((64, robot.nq))  # kept configurations, grown by doubling
         self._M: np.ndarray | None = None  # their margins (obstacles, then self pairs)
         # their axis distances (the motion bounds' rho), computed the first time an edge
-        # at the row is certified: row -> (nq, K) [m], and which rows have them
+        # at the row is certified: row -> its slot in _R (-1: none yet), and the slots
+        # ((nq, K) [m] each), only as many as rows asked about
         self._R: np.ndarray | None = None
-        self._R_ok = np.zeros(0, dtype=bool)
+        self._R_slot = np.zeros(0, dtype=np.int64)
+        self._R_used = 0
         self._kept = 0
         self._adj: dict[Node, tuple[tuple[Node, float], ...]] = {}
         self._edges: dict[tuple[Node, Node], bool] = {}
@@ -377,25 +379,26 @@ class LazyCspace:
 
         Each row's are computed once, when first asked for (row by row, so the same
         values as for the rows alone), and kept: a node's edges are certified a few
-        at a time, as the searches reach them.
+        at a time, as the searches reach them. Only the rows asked about take room.
         """
-        if self._R is None or len(self._R_ok) < self._kept:
-            cap = len(self._Q)
-            grown = np.zeros(cap, dtype=bool)
-            grown[:len(self._R_ok)] = self._R_ok
-            self._R_ok = grown
-            if self._R is not None:
-                old = self._R
-                self._R = np.zeros((cap,) + old.shape[1:])
-                self._R[:len(old)] = old
-        todo = np.unique(rows[~self._R_ok[rows]])
+        if len(self._R_slot) < self._kept:
+            grown = np.full(len(self._Q), -1, dtype=np.int64)
+            grown[:len(self._R_slot)] = self._R_slot
+            self._R_slot = grown
+        todo = np.unique(rows[self._R_slot[rows] < 0])
         if todo.size:
             rho = motion_bounds(self.robot).axis_distances(self._Q[todo])
-            if self._R is None:
-                self._R = np.zeros((len(self._R_ok),) + rho.shape[1:])
-            self._R[todo] = rho
-            self._R_ok[todo] = True
-        return self._R[rows]
+            need = self._R_used + todo.size
+            if self._R is None or need > len(self._R):
+                cap = max(need, 2 * (0 if self._R is None else len(self._R)), 64)
+                room = np.zeros((cap,) + rho.shape[1:])
+                if self._R is not None:
+                    room[:self._R_used] = self._R[:self._R_used]
+                self._R = room
+            self._R[self._R_used:need] = rho
+            self._R_slot[todo] = np.arange(self._R_used, need)
+            self._R_used = need
+        return self._R[self._R_slot[rows]]
 
     def _config_of(self, f: int) -> np.ndarray | None:
         r = self._row[f]

@@ -216,7 +216,7 @@ def kernel_backend() -> str:
             are chosen and ``SSVPLAN_THREADS`` (:mod:`robots.parallel`) is not
             a positive integer.
     """
-    key = (*env_values(KERNELS_ENV, THREADS_ENV, "OMP_NUM_THREADS"), _compiled)
+    key = (*env_values(KERNELS_ENV, THREADS_ENV), _compiled)
     hit = _BACKENDS.get(key)  # (every batch call asks: the settings' answer, kept)
     if hit is not None:
         return hit
@@ -241,12 +241,12 @@ def kernel_backend() -> str:
         _BACKENDS.clear()
     # (only valid settings: an error is raised each time; under what the import gave, so
     # a question asked before it, or after it is undone, never finds this answer)
-    _BACKENDS[(*key[:3], _compiled)] = backend
+    _BACKENDS[(*key[:2], _compiled)] = backend
     return backend
 
 
-#: kernel_backend's answers, by the settings (env_values of KERNELS_ENV, THREADS_ENV and
-#: OMP_NUM_THREADS) and what the import of the compiled kernels gave (``_compiled``).
+#: kernel_backend's answers, by the settings (env_values of KERNELS_ENV and THREADS_ENV, the
+#: only ones that change it) and what the import of the compiled kernels gave (``_compiled``).
 _BACKENDS: dict[tuple, str] = {}
 
 

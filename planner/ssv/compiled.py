@@ -1692,14 +1692,16 @@ class ChainCapsules:
                         extra: np.ndarray, pairs: np.ndarray, masks: np.ndarray) -> list:
         """:meth:`margin_rates`' arm arrays, as the loop takes them, checked.
 
-        They are the same arrays batch after batch: read-only ones (whose contents
-        cannot change) are checked once and kept, by identity; others every time.
+        They are the same arrays batch after batch: read-only ones that own their
+        data (so their contents cannot change: no writable base under them) are
+        checked once and kept, by identity; others every time.
 
         Raises:
             GeometryError: A shape that does not fit the arm, or an index out of range.
         """
         given = (lever, after, capsule_of, extra, pairs, masks)
-        fixed = all(isinstance(x, np.ndarray) and not x.flags.writeable for x in given)
+        fixed = all(isinstance(x, np.ndarray) and not x.flags.writeable and x.base is None
+                    for x in given)
         key = tuple(map(id, given))
         if fixed:
             hit = self._rate_kept.get(key)

@@ -103,7 +103,7 @@ class ArmBodies(ABC):
         self.joints = joints
         self.capsule_of = np.array(capsule_of, dtype=int)
         self.capsule_of.setflags(write=False)
-        self.self_pairs = np.array(self_pairs, dtype=int).reshape(-1, 2)
+        self.self_pairs = np.array(np.reshape(self_pairs, (-1, 2)), dtype=int)  # (its own data)
         self.self_pairs.setflags(write=False)
 
     def __len__(self) -> int:

@@ -55,6 +55,7 @@ __all__ = [
     "adopt_matrix",
     "fitted",
     "link_meshes",
+    "matrix_fits",
     "matrix_from_json",
     "matrix_json",
     "self_collision_matrix",
@@ -369,22 +370,75 @@ def matrix_from_json(text: str, robot: Robot) -> SelfCollisionMatrix:
                                raw["rule"], raw["samples"])
 
 
+def _geometry_links(robot: Robot) -> tuple[tuple[str, ...], np.ndarray]:
+    """The links with collision objects (first appearance) and their joints.
+
+    As :class:`LinkMeshes` has them, without the capsules.
+    """
+    model = robot.model
+    joints: dict[str, int] = {}
+    for g in robot.geometry_model.geometryObjects:
+        f = g.parentFrame
+        link = model.frames[f].name if 0 <= f < model.nframes else model.names[g.parentJoint]
+        joints.setdefault(link, int(g.parentJoint))
+    return tuple(joints), np.array(list(joints.values()), dtype=int)
+
+
+def matrix_fits(robot: Robot, matrix: SelfCollisionMatrix) -> bool:
+    """Whether ``matrix`` can be the judgement of this fitted arm (without judging it).
+
+    Judged on the meshes with :data:`SAMPLES` samples, over exactly the arm's
+    links with collision geometry, and with what follows from the arm alone as
+    :func:`self_collision_matrix` makes it: every pair its SRDF disables
+    (``SRDF``) and no pair it enables, every adjacent pair (``Adjacent``), the
+    enabled pairs the SRDF's. What only the sample decides (``Default``,
+    ``Never``, ``Always``) is the entry's, under its key.
+    """
+    if matrix.rule != "meshes" or matrix.samples != SAMPLES:
+        return False
+    links, joints = _geometry_links(robot)
+    if matrix.links != links:
+        return False
+    srdf_off, srdf_on = _srdf_rules(robot.srdf_path)
+    if matrix.enabled != frozenset(srdf_on):
+        return False
+    adj = _adjacent(robot, joints)
+    listed = 0  # disabled pairs found in link order (any other key is not the judge's)
+    for a in range(len(links)):
+        for b in range(a + 1, len(links)):
+            pair = frozenset((links[a], links[b]))
+            why = matrix.disabled.get((links[a], links[b]))
+            listed += why is not None
+            if pair in srdf_on:
+                want = why is None
+            elif pair in srdf_off:
+                want = why == "SRDF"
+            elif adj[a, b]:
+                want = why == "Adjacent"
+            else:
+                want = why in (None, "Default", "Never", "Always")
+            if not want:
+                return False
+    return listed == len(matrix.disabled)
+
+
 def adopt_matrix(robot: Robot, matrix: SelfCollisionMatrix) -> bool:
     """Take a matrix judged earlier (a disk cache) for a fitted arm instead of judging it.
 
-    It is kept for the arm's description when it can be its matrix: judged on
-    the meshes with :data:`SAMPLES` samples, over exactly the arm's links with
-    collision geometry, and none is there yet in this process. Whether it was
-    judged on *these* meshes is the caller's key.
+    It is kept for the arm's description when it can be its matrix
+    (:func:`matrix_fits`) and none is there yet in this process; one that is
+    there already and equal counts as taken.
 
     Returns:
-        True when it was taken; False (nothing changed) otherwise.
+        True when it was taken (or is there already); False (nothing changed) otherwise.
     """
+    if not fitted(robot) or not matrix_fits(robot, matrix):
+        return False
     key = (*_key(robot), SAMPLES)
-    if key in _MATRICES or not fitted(robot) or matrix.rule != "meshes":
-        return False
-    if matrix.samples != SAMPLES or matrix.links != link_meshes(robot).links:
-        return False
+    kept = _MATRICES.get(key)
+    if kept is not None:
+        return (kept.links, kept.disabled, kept.enabled) == (
+            matrix.links, matrix.disabled, matrix.enabled)
     _MATRICES[key] = matrix
     return True
 
