@@ -881,39 +881,131 @@ def fit_capsules(
     return tuple(out)
 
 
-#: Tolerance of :func:`capsules_enclose` [m]: a nanometre, far under the slack that the
-#: refinement's bounds already take off (:data:`SLACK` on the radii, GJK's 1e-7 m).
+#: Tolerance of the hull test of :func:`capsules_enclose` [m]: a nanometre, under the
+#: 1e-7 m that the refinement takes off every hull distance (``GJK_SLACK``). Capsules get
+#: none: the fit leaves :data:`SLACK` of room on every radius, by the same distances.
 ENCLOSE_TOL = 1e-9
+#: Halvings of a split link's triangle, at most, to find pieces that its two capsules hold
+#: (the fit halves long triangles first, and may give the halves to different capsules).
+_PIECE_ROUNDS = 12
+#: Pieces at most in one round of that halving (beyond, the capsules are refused).
+_MAX_PIECES = 20_000
 
 
 def _inside_hull(hull: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Which points (n, 3) lie in the convex hull of ``hull``'s corners (within the tolerance).
 
     The hull's faces come from coal (its own Qhull, the polytope the refinement measures
-    against), so no other library is needed.
+    against), so no other library is needed; inside is ``normal . x + offset <= 0``.
     """
     vec = coal.StdVec_Vec3s()
     vec.extend(list(np.asarray(hull, dtype=float)))
     poly = coal.Convex.convexHull(vec, False, "")
     m = poly.num_normals_and_offsets
+    if m < 4:  # not a solid: holds nothing
+        return np.zeros(len(pts), dtype=bool)
     normals = np.array([poly.normal(i) for i in range(m)]).reshape(-1, 3)
     offsets = np.array([poly.offset(i) for i in range(m)])
     return np.all(pts @ normals.T + offsets <= ENCLOSE_TOL, axis=1)
+
+
+def _circles_inside(c: LinkCapsule, centres: np.ndarray, normals: np.ndarray,
+                    radii: np.ndarray) -> bool:
+    """Whether every circle (rim of a cylinder, base of a cone) lies in capsule ``c``.
+
+    Enough (not necessary), per circle, either: its points' distance from the axis
+    line is at most the centre's plus the circle's radius, and their place along the
+    axis is within the circle's radius times the sine of its tilt (exact for a circle
+    square to the axis, as the fit takes it); or the corners of its circumscribed
+    polygon, which the fit encloses for a tilted one, are in the capsule.
+    """
+    if not len(radii):
+        return True
+    ab = c.b - c.a
+    length = float(np.linalg.norm(ab))
+    if length > 0.0:
+        u = ab / length
+        rel = centres - c.a
+        t = rel @ u
+        off = np.linalg.norm(rel - t[:, None] * u, axis=1)
+        n = normals / np.linalg.norm(normals, axis=1)[:, None]
+        tilt = np.linalg.norm(np.cross(n, u), axis=1)  # sine of the angle to the axis
+        reach = radii * tilt
+        over = np.maximum(0.0, np.maximum(reach - t, t + reach - length))
+        square = np.hypot(off + radii, over) <= c.radius
+    else:
+        square = np.zeros(len(radii), dtype=bool)
+    ang = 2.0 * np.pi * np.arange(_CIRCLE_SIDES) / _CIRCLE_SIDES
+    grow = 1.0 / math.cos(math.pi / _CIRCLE_SIDES)
+    for i in np.flatnonzero(~square):
+        e1, e2 = _basis(normals[i] / np.linalg.norm(normals[i]))
+        ring = centres[i] + (radii[i] * grow) * (np.cos(ang)[:, None] * e1
+                                                 + np.sin(ang)[:, None] * e2)
+        if np.any(_seg_dist(ring, c.a, c.b) > c.radius):
+            return False
+    return True
+
+
+def _held(caps: Sequence[LinkCapsule], corners: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Triangles (t, 3, 3) wholly inside one capsule and its hull (if it has one).
+
+    Returns:
+        Which are held, and whether every corner lies in some capsule and its hull
+        (when one does not, no piece of its triangle can be held either).
+    """
+    flat = corners.reshape(-1, 3)
+    held = np.zeros(len(corners), dtype=bool)
+    anywhere = np.zeros(len(flat), dtype=bool)
+    for c in caps:
+        inside = _seg_dist(flat, c.a, c.b) <= c.radius
+        if c.hull is not None:
+            inside &= _inside_hull(c.hull, flat)
+        anywhere |= inside
+        held |= inside.reshape(-1, 3).all(axis=1)
+    return held, bool(anywhere.all())
+
+
+def _split_held(caps: Sequence[LinkCapsule], corners: np.ndarray) -> bool:
+    """Whether every triangle (t, 3, 3) is held by the two capsules, piece by piece.
+
+    A triangle not held whole is halved across its longest edge (as the fit's
+    ``_subdivide`` halves it), again and again (at most :data:`_PIECE_ROUNDS`
+    times, and never past a corner that no capsule holds), until every piece is
+    held by one capsule and its hull; the pieces cover it exactly.
+    """
+    held, everywhere = _held(caps, corners)
+    todo = corners[~held]
+    for _ in range(_PIECE_ROUNDS):
+        if not len(todo):
+            return True
+        if not everywhere or len(todo) > _MAX_PIECES:
+            return False
+        edge = np.linalg.norm(todo[:, [1, 2, 0]] - todo, axis=2)  # edge k: k -> k+1
+        k = np.argmax(edge, axis=1)
+        rows = np.arange(len(todo))
+        a, b, c = todo[rows, k], todo[rows, (k + 1) % 3], todo[rows, (k + 2) % 3]
+        mid = 0.5 * (a + b)
+        pieces = np.concatenate([np.stack([a, mid, c], axis=1), np.stack([mid, b, c], axis=1)])
+        held, everywhere = _held(caps, pieces)
+        todo = pieces[~held]
+    return not len(todo)
 
 
 def capsules_enclose(model: pin.Model, geometry_model: pin.GeometryModel,
                      caps: Sequence[LinkCapsule]) -> bool:
     """Whether ``caps`` can be :func:`fit_capsules`' result for this geometry, soundly.
 
-    The capsules (and their hulls) must be named, ordered and carried as
-    :func:`fit_capsules` names them, one or two (meshes only) per link with
-    collision geometry, and must *enclose* it: every corner, ball and circle
-    of a link in its one capsule and its hull (a ball or circle by its centre's
-    distance plus its radius, which is enough but may refuse a tight fit), and
-    for two capsules every mesh triangle in one of them and in that one's hull.
-    What the refinement's bounds rest on is so checked, whoever made the
-    capsules; a refusal only means fitting again. Checks about 10-30 ms of work
-    for the UR5, against half a second of fitting.
+    The capsules must be named, ordered and carried as :func:`fit_capsules`
+    names them, one or two (meshes only) per link with collision geometry,
+    and must *enclose* it. One capsule: every corner of the link in it (and in
+    its hull, which only a link of corners has), every ball and circle in it
+    (a ball by its centre's distance plus its radius; a circle as
+    :func:`_circles_inside` says, which may refuse a tight fit of a tilted
+    one). Two capsules: every mesh triangle, or every piece of its halving, in
+    one of them and in its hull (where it has one). What the refinement's
+    bounds rest on is so checked, whoever made the capsules; a refusal only
+    means fitting again. About 15-20 ms for the UR5 or the Panda, against
+    0.35-0.55 s of fitting.
 
     Args:
         model: The Pinocchio model.
@@ -940,23 +1032,16 @@ def capsules_enclose(model: pin.Model, geometry_model: pin.GeometryModel,
             return False
         if len(mine) == 1:
             c = mine[0]
-            lim = c.radius + ENCLOSE_TOL
-            if (np.any(_seg_dist(geo.points, c.a, c.b) > lim)
-                    or np.any(_seg_dist(geo.ball_centres, c.a, c.b) + geo.ball_radii > lim)
-                    or np.any(_seg_dist(geo.circle_centres, c.a, c.b) + geo.circle_radii > lim)):
+            if (np.any(_seg_dist(geo.points, c.a, c.b) > c.radius)
+                    or np.any(_seg_dist(geo.ball_centres, c.a, c.b) + geo.ball_radii > c.radius)
+                    or not _circles_inside(c, geo.circle_centres, geo.circle_normals,
+                                           geo.circle_radii)):
                 return False
             if c.hull is not None and not (geo.polytope and _inside_hull(c.hull,
                                                                          geo.points).all()):
                 return False
             continue
-        if any(c.hull is None for c in mine) or not len(geo.mesh_triangles):
-            return False
-        corners = geo.mesh_points[geo.mesh_triangles.reshape(-1)]  # (3 t, 3)
-        held = np.zeros(len(geo.mesh_triangles), dtype=bool)
-        for c in mine:
-            inside = ((_seg_dist(corners, c.a, c.b) <= c.radius + ENCLOSE_TOL)
-                      & _inside_hull(c.hull, corners))
-            held |= inside.reshape(-1, 3).all(axis=1)
-        if not held.all():
+        if not len(geo.mesh_triangles) or not _split_held(mine,
+                                                          geo.mesh_points[geo.mesh_triangles]):
             return False
     return k == len(caps)

@@ -251,3 +251,22 @@ def test_the_sweeps_locked_cache_keeps_arm_models(monkeypatch: pytest.MonkeyPatc
     _fresh(monkeypatch)
     _nothing_made(monkeypatch)
     assert LockedCspaceCache(tmp_path).arm_model(load_robot("panda")) is True
+
+
+def test_control_capsules_are_not_kept_without_their_matrix(
+        monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    """All or nothing: when the matrix cannot be kept after the capsules were (here
+    forced), the capsules are dropped again and fitted anew with the matrix."""
+    import planner.cspace.cache as cache_mod
+
+    _fresh(monkeypatch)
+    CspaceCache(tmp_path).arm_model(load_robot("panda"))
+    _fresh(monkeypatch)
+    fits = []
+    real_fit = capsule_fit.fit_capsules
+    monkeypatch.setattr(capsule_fit, "fit_capsules",
+                        lambda *a, **k: fits.append(1) or real_fit(*a, **k))
+    monkeypatch.setattr(cache_mod, "adopt_matrix", lambda robot, matrix: False)
+    robot = load_robot("panda")
+    assert CspaceCache(tmp_path).arm_model(robot) is False
+    assert fits == [1] and robot.capsules_fitted

@@ -551,3 +551,33 @@ def test_the_fit_encloses_its_geometry_and_a_shrunk_one_does_not(mesh_robot) -> 
         swapped = (dataclasses.replace(a, hull=b.hull), dataclasses.replace(b, hull=a.hull))
         assert not capsules_enclose(model, geom, (*caps[:i], *swapped, *caps[i + 2:]))
     assert bool(split) == (robot.name == "ur10")
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.3])
+def test_a_fitted_cylinder_passes_the_circle_check_and_a_thinner_one_not(tilt: float) -> None:
+    """A bare cylinder (two rims, square to the axis or tilted): its fit passes the
+    enclosure check of circles; the same capsule a micrometre thinner does not."""
+    from robots.capsule_fit import _circles_inside
+
+    n = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
+    geo = LinkGeometry("l", 1, circle_centres=np.array([[0, 0, -0.1], [0, 0, 0.1]]),
+                       circle_normals=np.array([n, n]), circle_radii=np.array([0.05, 0.05]))
+    f = fit_capsule(geo)
+    rims = (geo.circle_centres, geo.circle_normals, geo.circle_radii)
+    assert _circles_inside(LinkCapsule("l_fit", "l", 1, f.a, f.b, f.radius, "fit"), *rims)
+    assert not _circles_inside(LinkCapsule("l_fit", "l", 1, f.a, f.b, f.radius - 1e-6, "fit"),
+                               *rims)
+
+
+def test_a_triangle_shared_by_two_capsules_is_held_piece_by_piece() -> None:
+    """A long triangle across two capsules is held by neither whole, but its halves are
+    (as the fit halves long triangles); with a gap between the capsules it is not."""
+    from robots.capsule_fit import _held, _split_held
+
+    c0 = LinkCapsule("x_fit_0", "x", 1, [0, 0, 0], [0.5, 0, 0], 0.1, "fit")
+    c1 = LinkCapsule("x_fit_1", "x", 1, [0.5, 0, 0], [1, 0, 0], 0.1, "fit")
+    tri = np.array([[[0.02, 0, 0], [0.98, 0, 0], [0.5, 0.05, 0]]])
+    assert not _held([c0, c1], tri)[0].any()
+    assert _split_held([c0, c1], tri)
+    apart = LinkCapsule("x_fit_1", "x", 1, [0.75, 0, 0], [1, 0, 0], 0.1, "fit")
+    assert not _split_held([c0, apart], tri)

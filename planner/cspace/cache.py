@@ -227,11 +227,24 @@ def _mesh_bytes(robot: Robot, h: hashlib._Hash) -> None:
             h.update(Path(mesh).read_bytes())
 
 
+#: Distributions the fit may use besides :data:`KEY_LIBRARIES`: scipy's hulls, trimesh's
+#: mesh reader, and the assimp that Pinocchio and coal read the meshes with.
+_ARM_LIBRARIES = ("scipy", "trimesh", "cmeel-assimp")
+
+
+def _dist_version(dist: str) -> str:
+    """An installed distribution's version, without importing it ("none": not installed)."""
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "none"
+
+
 def arm_key(robot: Robot) -> str:
     """The cache key of an arm description's fitted capsules and self pairs (hex SHA-256).
 
     What they are made from: the code and libraries (as for :func:`cspace_key`,
-    with scipy's and trimesh's versions, which the fit may use), the URDF's, the
+    with the versions of :data:`_ARM_LIBRARIES`, read without importing them), the URDF's, the
     SRDF's and the meshes' bytes, and the end-effector frame (it decides the
     chain); each part with its length. Not the base pose: the capsules live in
     the joint frames, and the pair judgements move with the base only by
@@ -243,13 +256,15 @@ def arm_key(robot: Robot) -> str:
         h.update(len(data).to_bytes(8, "little"))
         h.update(data)
 
-    libs = {**library_versions(), **{m: _version(m, m) for m in ("scipy", "trimesh")}}
+    libs = {**library_versions(), **{d: _dist_version(d) for d in _ARM_LIBRARIES}}
     part(f"ssvplan {__version__} {ARM_FORMAT}".encode())
     part(f"code {source_hash()}".encode())
     part(f"libs {json.dumps(libs, sort_keys=True)}".encode())
     part(Path(robot.urdf_path).read_bytes())
     srdf = robot.srdf_path
-    part(Path(srdf).read_bytes() if srdf is not None else b"no srdf")
+    part(b"srdf:1" if srdf is not None else b"srdf:0")
+    if srdf is not None:
+        part(Path(srdf).read_bytes())
     for g in robot.geometry_model.geometryObjects:
         mesh = getattr(g, "meshPath", "")
         part(Path(mesh).read_bytes() if mesh and Path(mesh).is_file() else b"")
@@ -430,23 +445,25 @@ class CspaceCache:
 
     def _arm_model(self, robot: Robot, path: Path) -> bool | None:
         """:meth:`arm_model` under the entry's lock."""
+        if robot.capsules_fitted:  # (made meanwhile, by another user of the description)
+            return None
         if path.is_file():
-            taken = False
+            adopted = taken = False
             try:
                 with np.load(path, allow_pickle=False) as z:
                     arrays = {k: z[k] for k in z.files}
                 caps = _arm_capsules(arrays)
                 matrix = matrix_from_json(str(arrays["matrix"]), robot)
                 # all or nothing: the matrix first (it needs no capsules), then the capsules
-                taken = (matrix_fits(robot, matrix) and robot.adopt_fitted_capsules(caps)
-                         and adopt_matrix(robot, matrix))
+                adopted = matrix_fits(robot, matrix) and robot.adopt_fitted_capsules(caps)
+                taken = adopted and adopt_matrix(robot, matrix)
             except Exception:  # noqa: BLE001 - any unreadable entry is made again
                 taken = False
             if taken:
                 self._count_arm(hit=True)
                 return True
-            if robot.capsules_fitted:  # (adopted, then the matrix refused: cannot happen
-                robot.forget_fitted_capsules()  # after matrix_fits; never keep half an entry)
+            if adopted:  # the capsules taken, the matrix not (another one is kept): undo
+                robot.forget_fitted_capsules()
             with contextlib.suppress(OSError):  # a read-only folder keeps it
                 path.unlink(missing_ok=True)
         try:

@@ -1693,8 +1693,9 @@ class ChainCapsules:
         """:meth:`margin_rates`' arm arrays, as the loop takes them, checked.
 
         They are the same arrays batch after batch: read-only ones that own their
-        data (so their contents cannot change: no writable base under them) are
-        checked once and kept, by identity; others every time.
+        data (no writable base under them) are checked once and kept, by identity;
+        others every time. (An owner can make itself writable again; the arm's
+        arrays never do, by convention.)
 
         Raises:
             GeometryError: A shape that does not fit the arm, or an index out of range.

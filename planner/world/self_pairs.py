@@ -363,8 +363,8 @@ def matrix_from_json(text: str, robot: Robot) -> SelfCollisionMatrix:
         if a not in names or b not in names or why not in _REASONS:
             raise ValueError("not a self-collision matrix")
         disabled[(a, b)] = why
-    enabled = frozenset(frozenset(p) for p in raw["enabled"])
-    if any(len(p) != 2 or not p <= names for p in enabled):
+    enabled = frozenset(frozenset(p) for p in raw["enabled"])  # (the SRDF's, as it has them)
+    if any(not 1 <= len(p) <= 2 or not all(isinstance(x, str) for x in p) for p in enabled):
         raise ValueError("not a self-collision matrix")
     return SelfCollisionMatrix(robot.name, str(robot.urdf_path), links, disabled, enabled,
                                raw["rule"], raw["samples"])
