@@ -892,20 +892,27 @@ _PIECE_ROUNDS = 12
 _MAX_PIECES = 20_000
 
 
-def _inside_hull(hull: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Which points (n, 3) lie in the convex hull of ``hull``'s corners (within the tolerance).
+def _hull_faces(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The faces of the convex hull of ``hull``'s corners: normals (m, 3), offsets (m,).
 
-    The hull's faces come from coal (its own Qhull, the polytope the refinement measures
-    against), so no other library is needed; inside is ``normal . x + offset <= 0``.
+    From coal (its own Qhull, the polytope the refinement measures against), so no
+    other library is needed; inside is ``normal . x + offset <= 0``. None: not a solid.
     """
     vec = coal.StdVec_Vec3s()
     vec.extend(list(np.asarray(hull, dtype=float)))
     poly = coal.Convex.convexHull(vec, False, "")
     m = poly.num_normals_and_offsets
-    if m < 4:  # not a solid: holds nothing
+    if m < 4:
+        return None
+    return (np.array([poly.normal(i) for i in range(m)]).reshape(-1, 3),
+            np.array([poly.offset(i) for i in range(m)]))
+
+
+def _inside(faces: tuple[np.ndarray, np.ndarray] | None, pts: np.ndarray) -> np.ndarray:
+    """Which points (n, 3) lie in a hull of :func:`_hull_faces` (within the tolerance)."""
+    if faces is None:  # not a solid: holds nothing
         return np.zeros(len(pts), dtype=bool)
-    normals = np.array([poly.normal(i) for i in range(m)]).reshape(-1, 3)
-    offsets = np.array([poly.offset(i) for i in range(m)])
+    normals, offsets = faces
     return np.all(pts @ normals.T + offsets <= ENCLOSE_TOL, axis=1)
 
 
@@ -946,20 +953,25 @@ def _circles_inside(c: LinkCapsule, centres: np.ndarray, normals: np.ndarray,
     return True
 
 
-def _held(caps: Sequence[LinkCapsule], corners: np.ndarray) -> tuple[np.ndarray, bool]:
+def _held(caps: Sequence[LinkCapsule], corners: np.ndarray,
+          faces: Sequence | None = None) -> tuple[np.ndarray, bool]:
     """Triangles (t, 3, 3) wholly inside one capsule and its hull (if it has one).
+
+    ``faces``: each capsule's :func:`_hull_faces` (None where it has no hull), if known.
 
     Returns:
         Which are held, and whether every corner lies in some capsule and its hull
         (when one does not, no piece of its triangle can be held either).
     """
+    if faces is None:
+        faces = [None if c.hull is None else _hull_faces(c.hull) for c in caps]
     flat = corners.reshape(-1, 3)
     held = np.zeros(len(corners), dtype=bool)
     anywhere = np.zeros(len(flat), dtype=bool)
-    for c in caps:
+    for c, f in zip(caps, faces, strict=True):
         inside = _seg_dist(flat, c.a, c.b) <= c.radius
         if c.hull is not None:
-            inside &= _inside_hull(c.hull, flat)
+            inside &= _inside(f, flat)
         anywhere |= inside
         held |= inside.reshape(-1, 3).all(axis=1)
     return held, bool(anywhere.all())
@@ -973,7 +985,8 @@ def _split_held(caps: Sequence[LinkCapsule], corners: np.ndarray) -> bool:
     times, and never past a corner that no capsule holds), until every piece is
     held by one capsule and its hull; the pieces cover it exactly.
     """
-    held, everywhere = _held(caps, corners)
+    faces = [None if c.hull is None else _hull_faces(c.hull) for c in caps]  # (once)
+    held, everywhere = _held(caps, corners, faces)
     todo = corners[~held]
     for _ in range(_PIECE_ROUNDS):
         if not len(todo):
@@ -986,7 +999,7 @@ def _split_held(caps: Sequence[LinkCapsule], corners: np.ndarray) -> bool:
         a, b, c = todo[rows, k], todo[rows, (k + 1) % 3], todo[rows, (k + 2) % 3]
         mid = 0.5 * (a + b)
         pieces = np.concatenate([np.stack([a, mid, c], axis=1), np.stack([mid, b, c], axis=1)])
-        held, everywhere = _held(caps, pieces)
+        held, everywhere = _held(caps, pieces, faces)
         todo = pieces[~held]
     return not len(todo)
 
@@ -1037,8 +1050,8 @@ def capsules_enclose(model: pin.Model, geometry_model: pin.GeometryModel,
                     or not _circles_inside(c, geo.circle_centres, geo.circle_normals,
                                            geo.circle_radii)):
                 return False
-            if c.hull is not None and not (geo.polytope and _inside_hull(c.hull,
-                                                                         geo.points).all()):
+            if c.hull is not None and not (geo.polytope
+                                           and _inside(_hull_faces(c.hull), geo.points).all()):
                 return False
             continue
         if not len(geo.mesh_triangles) or not _split_held(mine,

@@ -199,7 +199,9 @@ def cspace_key(
         h.update(Path(srdf).read_bytes())
     fitted = any(c.source == "fit" for c in robot.capsules)
     if options.collision == "urdf" or fitted:  # the meshes decide (model, or exact self pairs)
-        _mesh_bytes(robot, h)
+        for data in _mesh_files(robot):
+            if data is not None:
+                h.update(data)
     caps = [(c.name, c.joint, c.a.tolist(), c.b.tolist(), c.radius) for c in robot.capsules]
     meta = {
         "ee": robot.ee_frame,
@@ -219,12 +221,13 @@ def cspace_key(
 ARM_FORMAT = "arm/1"
 
 
-def _mesh_bytes(robot: Robot, h: hashlib._Hash) -> None:
-    """Feed ``h`` the bytes of every mesh file the arm's collision objects read."""
+def _mesh_files(robot: Robot) -> list[bytes | None]:
+    """The bytes of each collision object's mesh file, in order (None: not a mesh file)."""
+    out: list[bytes | None] = []
     for g in robot.geometry_model.geometryObjects:
         mesh = getattr(g, "meshPath", "")
-        if mesh and Path(mesh).is_file():
-            h.update(Path(mesh).read_bytes())
+        out.append(Path(mesh).read_bytes() if mesh and Path(mesh).is_file() else None)
+    return out
 
 
 #: Distributions the fit may use besides :data:`KEY_LIBRARIES`: scipy's hulls, trimesh's
@@ -265,9 +268,8 @@ def arm_key(robot: Robot) -> str:
     part(b"srdf:1" if srdf is not None else b"srdf:0")
     if srdf is not None:
         part(Path(srdf).read_bytes())
-    for g in robot.geometry_model.geometryObjects:
-        mesh = getattr(g, "meshPath", "")
-        part(Path(mesh).read_bytes() if mesh and Path(mesh).is_file() else b"")
+    for data in _mesh_files(robot):
+        part(b"" if data is None else data)
     part(json.dumps({"ee": robot.ee_frame}).encode())
     return h.hexdigest()
 
