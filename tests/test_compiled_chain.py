@@ -94,6 +94,21 @@ def test_joint_cosines_agree_with_numpy() -> None:
     assert np.array_equal(c, np.cos(x)) and np.array_equal(s, np.sin(x))
 
 
+def test_joint_trig_is_numpys_per_joint_column() -> None:
+    """The placements' cosines and sines (a compiled loop) are ``np.cos`` / ``np.sin`` of each
+    joint's column, as ``Chain.joint_poses`` takes them, for a strided batch and one row."""
+    arm = load_robot("ur5")
+    fast = arm_bodies(arm, "capsules").kernels()
+    q = np.random.default_rng(4).uniform(-9.0, 9.0, (3000, 2 * arm.nq))[:, ::2]
+    for rows in (q, q[:1]):
+        cos, sin = fast._trig(rows)
+        assert cos.shape == sin.shape == (len(rows), len(fast._idx_q))
+        assert not cos[:, 0].any() and not sin[:, 0].any()
+        for j in range(1, len(fast._idx_q)):
+            col = rows[:, fast._idx_q[j]]
+            assert np.array_equal(cos[:, j], np.cos(col)) and np.array_equal(sin[:, j], np.sin(col))
+
+
 def _edges(arm, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     q0 = _configs(arm, n, seed)

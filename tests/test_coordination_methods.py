@@ -368,6 +368,70 @@ def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
 
 
 @pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),
+                                              ("table4", "lazy"), ("deadlock_between", "full")])
+def test_the_space_time_search_certifying_on_pop_plans_the_same(
+        monkeypatch: pytest.MonkeyPatch, name: str, cspace: str) -> None:
+    """Certifying a move's clearance of the other arms when its state comes off the open list
+    (``CERTIFY_ON_POP``, in batches of any size) gives every search the path, arrival and
+    states expanded of certifying it when generated, for two plans on one cell; a lazy
+    Cspace ends with the same edges certified. Control: the two modes certify different
+    numbers of motions (the comparison is not of one mode with itself)."""
+    import dataclasses
+
+    import planner.coordination.prioritised as pr
+    from planner.ssv.compiled import ChainCapsules
+
+    scn = load_scenario(SCENARIOS / f"{name}.toml")
+    scn = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace=cspace))
+    searched: list = []
+    search = pr.space_time_search
+
+    def logged(*args, **kwargs):
+        try:
+            st = search(*args, **kwargs)
+        except pr.NoSpaceTimePath as exc:
+            searched.append(str(exc))
+            raise
+        searched.append((st.nodes, st.arrival, st.expanded))
+        return st
+
+    motions = [0]
+    certify_pair = ChainCapsules.certify_pair
+
+    def counted(self, other, a0, *args, **kwargs):
+        motions[0] += len(np.atleast_2d(a0))
+        return certify_pair(self, other, a0, *args, **kwargs)
+
+    monkeypatch.setattr(pr, "space_time_search", logged)
+    monkeypatch.setattr(ChainCapsules, "certify_pair", counted)
+
+    def two_plans(on_pop: bool, batch: int):
+        monkeypatch.setattr(pr, "CERTIFY_ON_POP", on_pop)
+        monkeypatch.setattr(pr, "POP_BATCH", batch)
+        searched.clear()
+        motions[0] = 0
+        cell = prepare_cell(scn)
+        runs = [plan(scn, "lpa", cell=cell, coordination="prioritised") for _ in range(2)]
+        snaps = [a.cspace.snapshot() for a in cell.arms if getattr(a.cspace, "lazy", False)]
+        return runs, snaps, list(searched), motions[0]
+
+    old, snaps_old, searched_old, motions_old = two_plans(False, 8)
+    for batch in (1, 8, 32):
+        new, snaps_new, searched_new, motions_new = two_plans(True, batch)
+        assert searched_new == searched_old and len(searched_old) >= 2
+        assert motions_new != motions_old
+        for r_new, r_old in zip(new, old, strict=True):
+            assert r_new.status == r_old.status and r_new.makespan_ticks == r_old.makespan_ticks
+            assert r_new.dependencies == r_old.dependencies
+            for a, b in zip(r_new.arms, r_old.arms, strict=True):
+                assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
+        assert len(snaps_new) == (len(scn.robots) if cspace == "lazy" else 0)
+        for s_new, s_old in zip(snaps_new, snaps_old, strict=True):
+            assert s_new.keys() == s_old.keys()
+            assert all(np.array_equal(s_new[k], s_old[k]) for k in s_new)
+
+
+@pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),
                                               ("table4", "lazy")])
 def test_the_space_time_search_certifying_improving_moves_only_plans_the_same(
         monkeypatch: pytest.MonkeyPatch, name: str, cspace: str) -> None:

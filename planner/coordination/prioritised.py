@@ -87,8 +87,18 @@ Node = tuple[int, int, int]
 MAX_EXPANSIONS = 200_000
 
 #: Certify only the moves that would improve a state (tests set False: every move, as
-#: the search used to; the same paths).
+#: the search used to; the same paths). Only where moves are certified when generated.
 IMPROVING_ONLY = True
+
+#: Certify a move's clearance of the other arms when its state comes off the open list
+#: (lazily), not when the move is generated (tests set False: the same paths, states
+#: expanded and answers).
+CERTIFY_ON_POP = True
+
+#: Moves certified together when one comes off the open list undecided: it and the
+#: undecided entries next in line (among the first :data:`POP_SCAN` of the heap).
+POP_BATCH = 8
+POP_SCAN = 32
 
 
 def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmBodies,
@@ -174,19 +184,6 @@ class _PairChecks:
                 table[m] = row
         return np.array([table[m] for m in nodes])
 
-    def _edge_rates(self, n: Node, targets: Sequence[Node]) -> np.ndarray:
-        todo = [m for m in targets if (n, m) not in self._rates]
-        if todo:
-            cs = self.cs
-            q0 = np.repeat(cs.config(n)[None], len(todo), axis=0)
-            q1 = np.array([cs.config(m) for m in todo])
-            rho = self._node_rows(self._rho, [n, *todo],
-                                  motion_bounds(self.body.robot).axis_distances)
-            rho0 = np.repeat(rho[:1], len(todo), axis=0)
-            for m, row in zip(todo, self.body.body_rates(q0, q1, rho0, rho[1:]), strict=True):
-                self._rates[(n, m)] = row
-        return np.array([self._rates[(n, m)] for m in targets])
-
     def _node_margins(self, nodes: Sequence[Node], key: object, other: ArmBodies,
                       q: np.ndarray) -> np.ndarray:
         todo = list(dict.fromkeys(m for m in nodes if (m, key) not in self._margins))
@@ -224,21 +221,77 @@ class _PairChecks:
         ``key0`` and ``key1`` name the poses ``b0`` and ``b1`` (equal keys: at rest).
         """
         e = len(targets)
+        b0 = np.asarray(b0, dtype=float)
+        b1 = np.asarray(b1, dtype=float)
+        return self.free_rows([(n, m) for m in targets], other, [key0] * e,
+                              np.repeat(b0[None], e, axis=0), [key1] * e,
+                              np.repeat(b1[None], e, axis=0))
+
+    def free_rows(self, moves: Sequence[tuple[Node, Node]], other: ArmBodies,
+                  keys0: Sequence[object], b0: np.ndarray, keys1: Sequence[object],
+                  b1: np.ndarray) -> np.ndarray:
+        """Whether each move ``n -> m`` is clear while ``other`` moves ``b0[i] -> b1[i]``.
+
+        One batch for motions of any nodes against any poses of one other arm
+        (row i: ``moves[i]``, the poses named ``keys0[i]`` and ``keys1[i]``); each
+        row is decided as alone.
+
+        Args:
+            moves: ``(n, m)`` node pairs, E of them.
+            other: The other arm's bodies.
+            keys0: Names of the poses ``b0`` (E,).
+            b0: The other arm's start configurations (E, nq_b) [rad].
+            keys1: Names of the poses ``b1`` (E,) (equal keys: at rest).
+            b1: Its end configurations (E, nq_b) [rad].
+
+        Returns:
+            (E,) bool.
+        """
+        e = len(moves)
         if e == 0:
             return np.zeros(0, dtype=bool)
         cs = self.cs
-        a0 = np.repeat(cs.config(n)[None], e, axis=0)
-        a1 = np.array([cs.config(m) for m in targets])
+        a0 = np.array([cs.config(n) for n, _ in moves])
+        a1 = np.array([cs.config(m) for _, m in moves])
         b0 = np.asarray(b0, dtype=float)
         b1 = np.asarray(b1, dtype=float)
-        la = self._edge_rates(n, targets)
-        lb = self._motion_rates((key0, key1), other, b0, b1)
-        rate = (la[:, :, None] + lb[None, None, :]).reshape(e, -1)
-        m0 = np.repeat(self._node_margins([n], key0, other, b0), e, axis=0)
-        m1 = self._node_margins(targets, key1, other, b1)
-        return pair_motions_free(self.body, a0, a1, other, np.repeat(b0[None], e, axis=0),
-                                 np.repeat(b1[None], e, axis=0), m0, m1, rate,
+        la = self._move_rates(moves)
+        lb = np.array([self._motion_rates((k0, k1), other, b0[i], b1[i])
+                       for i, (k0, k1) in enumerate(zip(keys0, keys1, strict=True))])
+        rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
+        m0 = self._rows_margins([n for n, _ in moves], keys0, other, b0)
+        m1 = self._rows_margins([m for _, m in moves], keys1, other, b1)
+        return pair_motions_free(self.body, a0, a1, other, b0, b1, m0, m1, rate,
                                  self.clearance, self.max_depth)
+
+    def _move_rates(self, moves: Sequence[tuple[Node, Node]]) -> np.ndarray:
+        """This arm's displacement bounds over each move, each directed edge computed once."""
+        todo = list(dict.fromkeys(mv for mv in moves if mv not in self._rates))
+        if todo:
+            cs = self.cs
+            q0 = np.array([cs.config(n) for n, _ in todo])
+            q1 = np.array([cs.config(m) for _, m in todo])
+            rho = self._node_rows(self._rho, [n for n, _ in todo] + [m for _, m in todo],
+                                  motion_bounds(self.body.robot).axis_distances)
+            k = len(todo)
+            for mv, row in zip(todo, self.body.body_rates(q0, q1, rho[:k], rho[k:]),
+                               strict=True):
+                self._rates[mv] = row
+        return np.array([self._rates[mv] for mv in moves])
+
+    def _rows_margins(self, nodes: Sequence[Node], keys: Sequence[object], other: ArmBodies,
+                      q: np.ndarray) -> np.ndarray:
+        """Margins of each node against the pose named by its key (row i: ``q[i]``)."""
+        groups: dict[object, list[int]] = {}
+        for i, key in enumerate(keys):
+            groups.setdefault(key, []).append(i)
+        out = None
+        for key, rows in groups.items():
+            got = self._node_margins([nodes[i] for i in rows], key, other, q[rows[0]])
+            if out is None:
+                out = np.empty((len(nodes), got.shape[1]))
+            out[rows] = got
+        return out
 
 
 class NoSpaceTimePath(PlannerError):
@@ -300,38 +353,55 @@ def space_time_search(
     start, goal = ca.start_node, ca.goal_node
     memo = {} if memo is None else memo
     checks = _PairChecks(cs, body, clearance, max_depth)
+    lazy_cs = getattr(cs, "lazy", False)
+    tables = [memo.setdefault((arm, *key), {}) for key, _, _ in resting]
+    timed_known: dict[tuple[Node, Node, int], bool] = {}
 
-    def static_free(n: Node, targets: list[Node]) -> list[bool]:
+    def cspace_free(n: Node, targets: list[Node]) -> list[bool]:
+        """A lazy Cspace's edges, certified on demand (a full one's are all certified)."""
         ok = [True] * len(targets)
-        if getattr(cs, "lazy", False):  # a lazy Cspace's edges are certified on demand
+        if lazy_cs:
             moves = [(i, m) for i, m in enumerate(targets) if m != n]
             free = cs.certify([(n, m) for _, m in moves])
             for (i, _), v in zip(moves, free, strict=True):
                 ok[i] = bool(v)
-        for key, other, q in resting:
-            table = memo.setdefault((arm, *key), {})
-            todo = [m for m in targets if (n, m) not in table]
-            if todo:
-                free = checks.free(n, todo, other, key, q, key, q)
-                for m, v in zip(todo, free, strict=True):
-                    table[(n, m)] = table[(m, n)] = bool(v)
-            ok = [o and table[(n, m)] for o, m in zip(ok, targets, strict=True)]
         return ok
 
-    def timed_free(n: Node, targets: list[Node], t: int) -> np.ndarray:
-        ok = np.ones(len(targets), dtype=bool)
-        if t >= horizon:
-            return ok
+    def rest_free(moves: list[tuple[Node, Node]]) -> list[bool]:
+        """Each move clear of every reserved pose.
+
+        An edge is certified once per pose, from its lesser end: the same answer
+        whichever way round and whenever it is asked.
+        """
+        edges = [(n, m) if n <= m else (m, n) for n, m in moves]
+        for (key, other, q), table in zip(resting, tables, strict=True):
+            todo = list(dict.fromkeys(ed for ed in edges if ed not in table))
+            if todo:
+                k = len(todo)
+                qb = np.repeat(np.asarray(q, dtype=float)[None], k, axis=0)
+                free = checks.free_rows(todo, other, [key] * k, qb, [key] * k, qb)
+                for ed, v in zip(todo, free, strict=True):
+                    table[ed] = bool(v)
+        return [all(table[ed] for table in tables) for ed in edges]
+
+    def timed_free(moves: list[tuple[Node, Node, int]]) -> list[bool]:
+        """Each move ``n -> m`` from tick s to s + 1 clear of the earlier arms moving then."""
+        todo = [mv for mv in dict.fromkeys(moves) if mv not in timed_known]
+        ok = dict.fromkeys(todo, True)
         for i, mv in enumerate(movers):
             last = len(mv.q) - 1
-            if t >= last:  # at rest at its goal: the reservation covers it
+            rows = [x for x in todo if ok[x] and x[2] < last]  # (at rest at its goal after
+            if not rows:                                    # last: the reservation covers it)
                 continue
-            idx = np.flatnonzero(ok)
-            if not idx.size:
-                break
-            ok[idx] = checks.free(n, [targets[k] for k in idx], mv.body, ("tick", i, t),
-                                  mv.q[t], ("tick", i, t + 1), mv.q[t + 1])
-        return ok
+            ticks = [s for _, _, s in rows]
+            free = checks.free_rows([(n, m) for n, m, _ in rows], mv.body,
+                                    [("tick", i, s) for s in ticks], mv.q[ticks],
+                                    [("tick", i, s + 1) for s in ticks],
+                                    mv.q[[s + 1 for s in ticks]])
+            for x, v in zip(rows, free, strict=True):
+                ok[x] = bool(v)
+        timed_known.update(ok)
+        return [timed_known[mv] for mv in moves]
 
     # resting at the goal from tick t on: clear of every earlier arm's remaining motion
     goal_rest = timed_free_rest(cs.config(goal), body, movers, horizon, clearance, max_depth)
@@ -342,27 +412,70 @@ def space_time_search(
     def h_len(n: Node) -> float:
         return cs.heuristic(n, goal)
 
-    if not static_free(start, [start])[0] or not timed_free(start, [start], 0).all():
+    def decided(mv: tuple[Node, Node, int]) -> bool:
+        """Whether a move's clearance of the other arms is known already."""
+        n, m, s = mv
+        edge = (n, m) if n <= m else (m, n)
+        if not all(edge in table for table in tables):
+            return False
+        return s >= horizon or mv in timed_known or not all(table[edge] for table in tables)
+
+    def pop_free(entry: tuple) -> bool:
+        """Whether the move of a heap entry, just taken off, is clear of the other arms.
+
+        When it is not decided yet, the undecided entries next in line (up to
+        :data:`POP_BATCH`, of states still open, among the first :data:`POP_SCAN`
+        of the heap) are certified with it in one batch: most of them come off
+        soon. Every answer is each move's own (an edge against a reserved pose
+        from its lesser end, a timed move at its tick), so which moves share a
+        batch changes no decision.
+        """
+        def move(e: tuple) -> tuple[Node, Node, int]:
+            return e[6], e[3], e[4] - 1  # from e[6] at tick e[4] - 1 to e[3] at tick e[4]
+
+        batch = [move(entry)]
+        if not decided(batch[0]):
+            for e in heapq.nsmallest(POP_SCAN, open_):
+                if len(batch) >= POP_BATCH:
+                    break
+                if (e[6] is not None and (e[3], min(e[4], horizon)) not in closed
+                        and not decided(move(e))):
+                    batch.append(move(e))
+        rest = rest_free([(n, m) for n, m, _ in batch])
+        if not rest[0]:
+            return False
+        if batch[0][2] >= horizon:
+            return True
+        return timed_free([mv for mv, ok in zip(batch, rest, strict=True)
+                           if ok and mv[2] < horizon])[0]
+
+    if not rest_free([(start, start)])[0] or (horizon > 0
+                                              and not timed_free([(start, start, 0)])[0]):
         raise NoSpaceTimePath(f"{ca.spec.name} collides at its start with the arms planned before")
-    lazy_cs = getattr(cs, "lazy", False)
 
     def improves(k1: tuple[Node, int], g: tuple[int, float]) -> bool:
         """Whether reaching state ``k1`` at cost ``g`` would change the search."""
         return k1 not in closed and not (k1 in best and best[k1] <= g)
 
     tie = itertools.count()
-    # heap entries carry the real tick; states are keyed by (node, tick capped at the horizon)
-    open_: list = [(h(start), h_len(start), next(tie), start, 0, 0.0)]
-    parent: dict[tuple[Node, int], tuple[Node, int] | None] = {(start, 0): None}
+    # heap entries carry the real tick and the state they come from; states are keyed by
+    # (node, tick capped at the horizon)
+    open_: list = [(h(start), h_len(start), next(tie), start, 0, 0.0, None)]
+    parent: dict[tuple[Node, int], tuple[Node, int] | None] = {}
     best: dict[tuple[Node, int], tuple[int, float]] = {(start, 0): (0, 0.0)}
     closed: set[tuple[Node, int]] = set()
     expanded = 0
+    on_pop = CERTIFY_ON_POP
     while open_:
-        _, _, _, n, t, g_len = heapq.heappop(open_)
+        entry = heapq.heappop(open_)
+        _, _, _, n, t, g_len, came = entry
         key = (n, min(t, horizon))
         if key in closed:
             continue
+        if on_pop and came is not None and not pop_free(entry):
+            continue
         closed.add(key)
+        parent[key] = None if came is None else (came, min(t - 1, horizon))
         expanded += 1
         if n == goal and goal_rest[min(t, horizon)]:
             nodes: list[Node] = []
@@ -374,12 +487,23 @@ def space_time_search(
             return SpaceTimePath(tuple(nodes), t, expanded)
         if expanded > max_expansions:
             break
-        # only the moves that would improve a state are certified: the others' answers
-        # would not be used, and each move's state is its own, so the answers are the
-        # same. (A lazy Cspace certifies its static edges as before: what it certifies
-        # stays in it, and later searches on the cell see it.)
         moves = [(n, 0.0), *cs.neighbors(n)]
-        useful = [improves((m, min(t + 1, horizon)), (t + 1, g_len + c)) for m, c in moves]
+        nxt = min(t + 1, horizon)
+        if on_pop:
+            # every move whose state is still open goes on the open list; its clearance of the
+            # other arms is certified when it comes off (a lazy Cspace certifies its static
+            # edges here, as it always did: what it certifies stays in it)
+            ok = cspace_free(n, [m for m, _ in moves])
+            for (m, c), o in zip(moves, ok, strict=True):
+                if o and (m, nxt) not in closed:
+                    heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m,
+                                           t + 1, g_len + c, n))
+            continue
+        # (tests: certified when generated, as the search used to.) Only the moves that would
+        # improve a state are certified: the others' answers would not be used, and each
+        # move's state is its own, so the answers are the same. (A lazy Cspace certifies its
+        # static edges as before.)
+        useful = [improves((m, nxt), (t + 1, g_len + c)) for m, c in moves]
         nbrs = moves if lazy_cs else [mc for mc, u in zip(moves, useful, strict=True) if u]
         if IMPROVING_ONLY:
             keep = useful if lazy_cs else [True] * len(nbrs)
@@ -387,20 +511,21 @@ def space_time_search(
             nbrs, keep = moves, [True] * len(moves)
         if not nbrs:
             continue
-        ok_static = static_free(n, [m for m, _ in nbrs])
-        cand = [mc for mc, ok, k in zip(nbrs, ok_static, keep, strict=True) if ok and k]
+        ok_cs = cspace_free(n, [m for m, _ in nbrs])
+        cand = [mc for mc, ok, k in zip(nbrs, ok_cs, keep, strict=True) if ok and k]
         if not cand:
             continue
-        ok_t = timed_free(n, [m for m, _ in cand], t)
+        ok_rest = rest_free([(n, m) for m, _ in cand])
+        cand = [mc for mc, ok in zip(cand, ok_rest, strict=True) if ok]
+        ok_t = timed_free([(n, m, t) for m, _ in cand]) if t < horizon else [True] * len(cand)
         for (m, c), ok in zip(cand, ok_t, strict=True):
-            k1 = (m, min(t + 1, horizon))
+            k1 = (m, nxt)
             g = (t + 1, g_len + c)
             if not ok or not improves(k1, g):
                 continue
             best[k1] = g
-            parent[k1] = key
             heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m, t + 1,
-                                   g_len + c))
+                                   g_len + c, n))
     raise NoSpaceTimePath(
         f"{ca.spec.name}: no space-time path clear of the arms planned before it (moving) "
         "and of the reserved poses (earlier arms at their goals, later arms at their starts); "

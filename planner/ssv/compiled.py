@@ -1461,6 +1461,19 @@ _F2 = types.Array(types.float64, 2, "C", readonly=True)
 _F3 = types.Array(types.float64, 3, "C", readonly=True)
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
 _I2 = types.Array(types.int64, 2, "C", readonly=True)
+_TRIG_SIG = types.void(types.Array(types.float64, 2, "C"), types.Array(types.float64, 2, "C"),
+                       _F2, _I1)
+
+
+def _chain_trig(cos: Any, sin: Any, q: Any, idx_q: Any) -> None:
+    """Row i, joint j >= 1: ``cos[i, j]``, ``sin[i, j]`` of ``q[i, idx_q[j]]`` (C library)."""
+    for i in range(q.shape[0]):
+        for j in range(1, idx_q.shape[0]):
+            theta = q[i, idx_q[j]]
+            cos[i, j] = math.cos(theta)
+            sin[i, j] = math.sin(theta)
+
+
 _CHAIN_SIG = types.void(
     types.Array(types.float64, 2, "C"), _F2, _F2, _I1, _I1, _F3, _F2, _F2, _F1,
     _I1, _F2, _F2, _F1, _F2, _F2, _F2, _I2,
@@ -1620,15 +1633,21 @@ class ChainCapsules:
                                 "together (shapes or indices out of range)")
 
     def _trig(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each joint's cosine and sine ``(N, nj)``, taken as ``Chain.joint_poses`` takes them."""
+        """Each joint's cosine and sine ``(N, nj)`` (column 0, the root's, zero).
+
+        From the C library's ``cos`` / ``sin`` in a compiled loop: the values of
+        ``np.cos`` / ``np.sin`` that ``Chain.joint_poses`` takes (see the module
+        docstring), without a NumPy call per joint and function.
+        """
+        q = np.ascontiguousarray(q, dtype=np.float64)
         _expect("placement", "q", q, (q.shape[0], self.nq))
         n, nj = q.shape[0], len(self._idx_q)
         cos = np.zeros((n, nj))
         sin = np.zeros((n, nj))
-        for j in range(1, nj):
-            theta = q[:, self._idx_q[j]]
-            cos[:, j] = np.cos(theta)
-            sin[:, j] = np.sin(theta)
+        if n:
+            disp = _loop(_chain_trig, _TRIG_SIG)
+            for_row_chunks(n, lambda lo, hi: disp(cos[lo:hi], sin[lo:hi], q[lo:hi],
+                                                  self._idx_q_ro))
         return cos, sin
 
     def place(self, q: np.ndarray) -> np.ndarray:
