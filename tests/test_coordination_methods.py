@@ -374,8 +374,9 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
     """Certifying a move's clearance of the other arms when its state comes off the open list
     (``CERTIFY_ON_POP``, in batches of any size) gives every search the path, arrival and
     states expanded of certifying it when generated, for two plans on one cell; a lazy
-    Cspace ends with the same edges certified. Control: the two modes certify different
-    numbers of motions (the comparison is not of one mode with itself)."""
+    Cspace ends with the same nodes evaluated and a share of the same edges certified,
+    fewer. Control: the two modes certify different numbers of motions (the comparison is
+    not of one mode with itself)."""
     import dataclasses
 
     import planner.coordination.prioritised as pr
@@ -416,6 +417,7 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
         return runs, snaps, list(searched), motions[0]
 
     old, snaps_old, searched_old, motions_old = two_plans(False, 8)
+    certified_fewer = False
     for batch in (1, 8, 32):
         new, snaps_new, searched_new, motions_new = two_plans(True, batch)
         assert searched_new == searched_old and len(searched_old) >= 2
@@ -427,8 +429,18 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
                 assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
         assert len(snaps_new) == (len(scn.robots) if cspace == "lazy" else 0)
         for s_new, s_old in zip(snaps_new, snaps_old, strict=True):
+            # the same nodes evaluated; of the edges, a share of those certified when generated
+            # (the moves whose states came off the open list, and the next in line), with the
+            # same certificates
             assert s_new.keys() == s_old.keys()
-            assert all(np.array_equal(s_new[k], s_old[k]) for k in s_new)
+            assert all(np.array_equal(s_new[k], s_old[k]) for k in s_new if "edge" not in k)
+            old_edges = dict(zip(zip(s_old["edge_a"].tolist(), s_old["edge_b"].tolist()),
+                                 s_old["edge_free"].tolist()))
+            new_edges = dict(zip(zip(s_new["edge_a"].tolist(), s_new["edge_b"].tolist()),
+                                 s_new["edge_free"].tolist()))
+            assert new_edges.items() <= old_edges.items()
+            certified_fewer |= len(new_edges) < len(old_edges)
+    assert certified_fewer == (cspace == "lazy")
 
 
 @pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),
@@ -446,6 +458,7 @@ def test_the_space_time_search_certifying_improving_moves_only_plans_the_same(
     scn = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace=cspace))
 
     def two_plans(improving: bool):
+        monkeypatch.setattr(pr, "CERTIFY_ON_POP", False)  # (the rule of certifying when generated)
         monkeypatch.setattr(pr, "IMPROVING_ONLY", improving)
         cell = prepare_cell(scn)
         runs = [plan(scn, "lpa", cell=cell, coordination="prioritised") for _ in range(2)]

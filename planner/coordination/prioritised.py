@@ -90,9 +90,9 @@ MAX_EXPANSIONS = 200_000
 #: the search used to; the same paths). Only where moves are certified when generated.
 IMPROVING_ONLY = True
 
-#: Certify a move's clearance of the other arms when its state comes off the open list
-#: (lazily), not when the move is generated (tests set False: the same paths, states
-#: expanded and answers).
+#: Certify a move's clearance (a lazy Cspace's edge, the other arms) when its state comes
+#: off the open list, not when the move is generated (tests set False: the same paths,
+#: states expanded and answers; a lazy Cspace then certifies every edge it generates).
 CERTIFY_ON_POP = True
 
 #: Moves certified together when one comes off the open list undecided: it and the
@@ -184,35 +184,52 @@ class _PairChecks:
                 table[m] = row
         return np.array([table[m] for m in nodes])
 
-    def _node_margins(self, nodes: Sequence[Node], key: object, other: ArmBodies,
-                      q: np.ndarray) -> np.ndarray:
-        todo = list(dict.fromkeys(m for m in nodes if (m, key) not in self._margins))
+    def _margins_of(self, nodes: Sequence[Node], keys: Sequence[object], other: ArmBodies,
+                    q: np.ndarray) -> np.ndarray:
+        """Margins of each node against the pose its key names (row i: ``q[i]``), (E, Ba * Bb).
+
+        Each (node, pose) row is computed once, all missing rows in one batch.
+        """
+        todo: dict[tuple[Node, object], int] = {}
+        for i, nk in enumerate(zip(nodes, keys, strict=True)):
+            if nk not in self._margins and nk not in todo:
+                todo[nk] = i
         if todo:
-            qb = np.repeat(np.asarray(q, dtype=float)[None], len(todo), axis=0)
+            pairs, rows = list(todo), list(todo.values())
             if isinstance(self.body, CapsuleBodies) and isinstance(other, CapsuleBodies):
                 # bodies_distances from placements kept per node and per pose (row by row)
-                sa = self._node_rows(self._seg, todo, lambda x: self.body.place(x)[0])
-                sb = self._other_seg.get(key)
-                if sb is None:
-                    sb = self._other_seg[key] = other.place(qb[:1])[0]
-                d = pair_distances(sa, self.body.robot.capsule_radii,
-                                   np.repeat(sb, len(todo), axis=0), other.robot.capsule_radii)
+                sa = self._node_rows(self._seg, [m for m, _ in pairs],
+                                     lambda x: self.body.place(x)[0])
+                new = {k: i for (_, k), i in zip(pairs, rows, strict=True)
+                       if k not in self._other_seg}
+                if new:
+                    placed = other.place(np.asarray(q, dtype=float)[list(new.values())])[0]
+                    self._other_seg.update(zip(new, placed, strict=True))
+                sb = np.array([self._other_seg[k] for _, k in pairs])
+                d = pair_distances(sa, self.body.robot.capsule_radii, sb,
+                                   other.robot.capsule_radii)
             else:
-                qa = np.array([self.cs.config(m) for m in todo])
-                d = bodies_distances(self.body, qa, other, qb)
-            for m, row in zip(todo, d - self.clearance, strict=True):
-                self._margins[(m, key)] = row
-        return np.array([self._margins[(m, key)] for m in nodes])
+                qa = np.array([self.cs.config(m) for m, _ in pairs])
+                d = bodies_distances(self.body, qa, other, np.asarray(q, dtype=float)[rows])
+            for nk, row in zip(pairs, d - self.clearance, strict=True):
+                self._margins[nk] = row
+        return np.array([self._margins[nk] for nk in zip(nodes, keys, strict=True)])
 
-    def _motion_rates(self, key: object, other: ArmBodies, b0: np.ndarray,
-                      b1: np.ndarray) -> np.ndarray:
-        hit = self._other_rates.get(key)
-        if hit is None:
-            mb = motion_bounds(other.robot)
-            q0, q1 = b0[None], b1[None]
-            hit = self._other_rates[key] = other.body_rates(q0, q1, mb.axis_distances(q0),
-                                                            mb.axis_distances(q1))[0]
-        return hit
+    def _motion_rates(self, keys: Sequence[tuple[object, object]], other: ArmBodies,
+                      b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+        """The other arm's displacement bounds over each of its motions (row i: its keys)."""
+        todo: dict[tuple[object, object], int] = {}
+        for i, key in enumerate(keys):
+            if key not in self._other_rates and key not in todo:
+                todo[key] = i
+        if todo:
+            rows = list(todo.values())
+            q0, q1 = b0[rows], b1[rows]
+            rho = motion_bounds(other.robot).axis_distances(np.concatenate([q0, q1]))
+            k = len(rows)
+            self._other_rates.update(zip(todo, other.body_rates(q0, q1, rho[:k], rho[k:]),
+                                         strict=True))
+        return np.array([self._other_rates[key] for key in keys])
 
     def free(self, n: Node, targets: Sequence[Node], other: ArmBodies, key0: object,
              b0: np.ndarray, key1: object, b1: np.ndarray) -> np.ndarray:
@@ -256,11 +273,11 @@ class _PairChecks:
         b0 = np.asarray(b0, dtype=float)
         b1 = np.asarray(b1, dtype=float)
         la = self._move_rates(moves)
-        lb = np.array([self._motion_rates((k0, k1), other, b0[i], b1[i])
-                       for i, (k0, k1) in enumerate(zip(keys0, keys1, strict=True))])
+        lb = self._motion_rates(list(zip(keys0, keys1, strict=True)), other, b0, b1)
         rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
-        m0 = self._rows_margins([n for n, _ in moves], keys0, other, b0)
-        m1 = self._rows_margins([m for _, m in moves], keys1, other, b1)
+        m = self._margins_of([n for n, _ in moves] + [m for _, m in moves],
+                             [*keys0, *keys1], other, np.concatenate([b0, b1]))
+        m0, m1 = m[:e], m[e:]
         return pair_motions_free(self.body, a0, a1, other, b0, b1, m0, m1, rate,
                                  self.clearance, self.max_depth)
 
@@ -278,20 +295,6 @@ class _PairChecks:
                                strict=True):
                 self._rates[mv] = row
         return np.array([self._rates[mv] for mv in moves])
-
-    def _rows_margins(self, nodes: Sequence[Node], keys: Sequence[object], other: ArmBodies,
-                      q: np.ndarray) -> np.ndarray:
-        """Margins of each node against the pose named by its key (row i: ``q[i]``)."""
-        groups: dict[object, list[int]] = {}
-        for i, key in enumerate(keys):
-            groups.setdefault(key, []).append(i)
-        out = None
-        for key, rows in groups.items():
-            got = self._node_margins([nodes[i] for i in rows], key, other, q[rows[0]])
-            if out is None:
-                out = np.empty((len(nodes), got.shape[1]))
-            out[rows] = got
-        return out
 
 
 class NoSpaceTimePath(PlannerError):
@@ -412,42 +415,99 @@ def space_time_search(
     def h_len(n: Node) -> float:
         return cs.heuristic(n, goal)
 
+    def static_known(n: Node, m: Node) -> bool | None:
+        """A lazy Cspace's certificate of the edge n-m if it has run (a full one's: True)."""
+        return True if not lazy_cs or n == m else cs.known(n, m)
+
     def decided(mv: tuple[Node, Node, int]) -> bool:
-        """Whether a move's clearance of the other arms is known already."""
+        """Whether a move's clearance (of the obstacles and the other arms) is known already."""
         n, m, s = mv
+        st = static_known(n, m)
+        if st is None:
+            return False
+        if not st:
+            return True
         edge = (n, m) if n <= m else (m, n)
         if not all(edge in table for table in tables):
             return False
         return s >= horizon or mv in timed_known or not all(table[edge] for table in tables)
+
+    def settle(moves: list[tuple[Node, Node, int]]) -> None:
+        """Certify what these moves' clearance still needs, in one batch per other arm.
+
+        A lazy Cspace's edges not certified yet (one batch); then, for the moves
+        along free ones, the reserved poses' edges not known yet and the moves at
+        their ticks against every earlier arm still moving (but for a move
+        already known to meet a reserved pose): each other arm's rows, poses at
+        rest and timed ones, in one call.
+        """
+        if lazy_cs:  # the static edges first: a move along a blocked one needs nothing else
+            todo = list(dict.fromkeys((n, m) for n, m, _ in moves if static_known(n, m) is None))
+            if todo:
+                cs.certify(todo)
+            moves = [mv for mv in moves if static_known(mv[0], mv[1])]
+        groups: dict[int, tuple[ArmBodies, list]] = {}
+        edges = list(dict.fromkeys((n, m) if n <= m else (m, n) for n, m, _ in moves))
+        for (key, other, q), table in zip(resting, tables, strict=True):
+            for ed in edges:
+                if ed not in table:
+                    groups.setdefault(id(other), (other, []))[1].append(
+                        (ed, key, q, key, q, table, ed))
+        timed = []
+        for mv in dict.fromkeys(moves):
+            n, m, s = mv
+            ed = (n, m) if n <= m else (m, n)
+            if s < horizon and mv not in timed_known and all(
+                    table.get(ed, True) for table in tables):
+                timed.append(mv)
+        for i, mover in enumerate(movers):
+            last = len(mover.q) - 1  # (at rest at its goal after last: the reservation)
+            for mv in timed:
+                s = mv[2]
+                if s < last:
+                    groups.setdefault(id(mover.body), (mover.body, []))[1].append(
+                        (mv[:2], ("tick", i, s), mover.q[s], ("tick", i, s + 1),
+                         mover.q[s + 1], None, mv))
+        clear = dict.fromkeys(timed, True)
+        for other, rows in groups.values():
+            free = checks.free_rows([r[0] for r in rows], other, [r[1] for r in rows],
+                                    np.array([r[2] for r in rows]), [r[3] for r in rows],
+                                    np.array([r[4] for r in rows]))
+            for r, v in zip(rows, free, strict=True):
+                if r[5] is not None:
+                    r[5][r[6]] = bool(v)
+                else:
+                    clear[r[6]] = clear[r[6]] and bool(v)
+        timed_known.update(clear)
 
     def pop_free(entry: tuple) -> bool:
         """Whether the move of a heap entry, just taken off, is clear of the other arms.
 
         When it is not decided yet, the undecided entries next in line (up to
         :data:`POP_BATCH`, of states still open, among the first :data:`POP_SCAN`
-        of the heap) are certified with it in one batch: most of them come off
-        soon. Every answer is each move's own (an edge against a reserved pose
-        from its lesser end, a timed move at its tick), so which moves share a
-        batch changes no decision.
+        of the heap) are certified with it (:func:`settle`): most of them come
+        off soon. Every answer is each move's own (an edge against a reserved
+        pose from its lesser end, a timed move at its tick), so which moves
+        share a batch changes no decision.
         """
         def move(e: tuple) -> tuple[Node, Node, int]:
             return e[6], e[3], e[4] - 1  # from e[6] at tick e[4] - 1 to e[3] at tick e[4]
 
-        batch = [move(entry)]
-        if not decided(batch[0]):
+        mv = move(entry)
+        if not decided(mv):
+            batch = [mv]
             for e in heapq.nsmallest(POP_SCAN, open_):
                 if len(batch) >= POP_BATCH:
                     break
                 if (e[6] is not None and (e[3], min(e[4], horizon)) not in closed
                         and not decided(move(e))):
                     batch.append(move(e))
-        rest = rest_free([(n, m) for n, m, _ in batch])
-        if not rest[0]:
+            settle(batch)
+        n, m, s = mv
+        if not static_known(n, m):
             return False
-        if batch[0][2] >= horizon:
-            return True
-        return timed_free([mv for mv, ok in zip(batch, rest, strict=True)
-                           if ok and mv[2] < horizon])[0]
+        ed = (n, m) if n <= m else (m, n)
+        return all(table[ed] for table in tables) and (s >= horizon or timed_known[mv])
 
     if not rest_free([(start, start)])[0] or (horizon > 0
                                               and not timed_free([(start, start, 0)])[0]):
@@ -490,12 +550,10 @@ def space_time_search(
         moves = [(n, 0.0), *cs.neighbors(n)]
         nxt = min(t + 1, horizon)
         if on_pop:
-            # every move whose state is still open goes on the open list; its clearance of the
-            # other arms is certified when it comes off (a lazy Cspace certifies its static
-            # edges here, as it always did: what it certifies stays in it)
-            ok = cspace_free(n, [m for m, _ in moves])
-            for (m, c), o in zip(moves, ok, strict=True):
-                if o and (m, nxt) not in closed:
+            # every move whose state is still open goes on the open list; its clearance (a
+            # lazy Cspace's edge, the other arms) is certified when it comes off
+            for m, c in moves:
+                if (m, nxt) not in closed and static_known(n, m) is not False:
                     heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m,
                                            t + 1, g_len + c, n))
             continue
