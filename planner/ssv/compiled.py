@@ -1124,6 +1124,14 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
         a[0] = m0[e0]
         b[0] = m1[e1]
         depth = 0
+        # the second arm at rest (its two ends equal): each sample's pose is q0b + mid * 0,
+        # the same bits whatever mid, so it is placed at the first sample and kept
+        b_still = pair
+        if pair:
+            for t in range(q0b.shape[1]):
+                if not q1b[e1, t] == q0b[e0, t]:
+                    b_still = False
+        b_placed = False
         while n:
             # drop the certified intervals
             k = 0
@@ -1173,16 +1181,18 @@ def _certify_chain(free: Any, hit: Any, counts: Any, m0: Any, m1: Any, rate: Any
                     cs[j] = math.cos(q[idx_q[j]])
                     sn[j] = math.sin(q[idx_q[j]])
                 if pair:
-                    for t in range(qb.shape[0]):
-                        qb[t] = q0b[e0, t] + mid * (q1b[e1, t] - q0b[e0, t])
-                    for j in range(1, njb):
-                        cs_b[j] = math.cos(qb[idx_qb[j]])
-                        sn_b[j] = math.sin(qb[idx_qb[j]])
+                    if not (b_still and b_placed):  # (at rest: every sample's pose is the same)
+                        for t in range(qb.shape[0]):
+                            qb[t] = q0b[e0, t] + mid * (q1b[e1, t] - q0b[e0, t])
+                        for j in range(1, njb):
+                            cs_b[j] = math.cos(qb[idx_qb[j]])
+                            sn_b[j] = math.sin(qb[idx_qb[j]])
+                        _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b,
+                                     base_r_b, base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b,
+                                     pos_b, seg_b)
+                        b_placed = True
                     _place_chain(cs, sn, parents, aligned, place_r, place_p, base_r, base_p,
                                  cap_joint, cap_a, cap_b, rot, pos, seg)
-                    _place_chain(cs_b, sn_b, parents_b, aligned_b, place_r_b, place_p_b,
-                                 base_r_b, base_p_b, cap_joint_b, cap_a_b, cap_b_b, rot_b,
-                                 pos_b, seg_b)
                     nbk = seg_b.shape[0]
                     for c in range(nc):
                         skip2[c] = skip[c]
