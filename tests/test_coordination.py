@@ -677,15 +677,19 @@ def test_connector_certificates_are_kept_per_arm_and_obstacle_set(
     assert len(calls) > n_calls and arm.joins[id(blocker)][0] is blocker
 
 
+@pytest.mark.parametrize("cspace", ["full", "lazy"])
 def test_connectors_certified_in_a_batch_are_decided_as_alone(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+        monkeypatch: pytest.MonkeyPatch, cspace: str) -> None:
     """ur5_panda's episodes ask about each end's connectors again and again: from the second
-    one on, arm_path certifies all of an end's motions to its node's neighbours at once.
-    Every batched decision is the single motion's certificate, and the plan is the one
-    without batches (``BATCH_AT`` out of reach); a flipped entry fails the comparison."""
+    one on, arm_path certifies all of an end's motions to its node's neighbours at once
+    (lazy: the arms' nodes are all evaluated at once, so asking for the neighbours
+    evaluates nothing). Every batched decision is the single motion's certificate, and
+    the plan is the one without batches (``BATCH_AT`` out of reach), a lazy Cspace
+    evaluated and certified the same; a flipped entry fails the comparison."""
     from planner.coordination import paths as paths_mod
 
     scn = load_scenario(SCENARIOS / "ur5_panda.toml")
+    scn = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace=cspace))
     real = paths_mod.check_motions
 
     def run(batch_at: int):
@@ -699,10 +703,15 @@ def test_connectors_certified_in_a_batch_are_decided_as_alone(
         return cell, res, calls
 
     cell, res, calls = run(2)
-    _, alone, single = run(10**9)
+    cell_alone, alone, single = run(10**9)
     assert max(calls) > 1 and max(single) == 1 and len(calls) < len(single)
     for a, b in zip(res.arms, alone.arms, strict=True):
         assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
+    for a, b in zip(cell.arms, cell_alone.arms, strict=True):
+        assert getattr(a.cspace, "at_once", True)
+        if cspace == "lazy":
+            sa, sb = a.cspace.snapshot(), b.cspace.snapshot()
+            assert sa.keys() == sb.keys() and all(np.array_equal(sa[k], sb[k]) for k in sa)
 
     def mismatches(arm, table) -> int:
         opts = arm.cspace.options

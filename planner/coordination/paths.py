@@ -67,7 +67,7 @@ def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> Arm
         between that end and all of its node's neighbours (those not decided yet) are
         certified in one batch: the episodes go on to ask about them, and each motion
         of a batch is decided on its own, as alone. A lazy Cspace is not asked for
-        neighbours it has not evaluated.
+        neighbours it has not evaluated (one whose nodes were all evaluated at once is).
         """
         key = (a.tobytes(), b.tobytes())
         hit = table.get(key)
@@ -77,7 +77,8 @@ def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> Arm
         side = (end.tobytes(), at_start)
         asked[side] = asked.get(side, 0) + 1
         pairs = {key: (a, b)}
-        if asked[side] >= BATCH_AT and not getattr(cs, "lazy", False):
+        if asked[side] >= BATCH_AT and (not getattr(cs, "lazy", False)
+                                        or getattr(cs, "at_once", False)):
             for m, _ in cs.neighbors(node):
                 c = cs.config(m)
                 pair = (end, c) if at_start else (c, end)
