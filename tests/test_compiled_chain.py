@@ -437,7 +437,8 @@ def test_placement_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> No
                                                 ("ur5", "panda")])
 def test_arm_pair_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, name_a: str,
                                            name_b: str) -> None:
-    """motions_free compiled (two arms moving, or one at rest) decides as in NumPy."""
+    """motions_free compiled (two arms moving, or one at rest, or both kinds of row in one
+    batch: the loop places an arm at rest once per motion) decides as in NumPy."""
     from planner.coordination.prioritised import motions_free
 
     arm_a = load_robot(name_a, base=pose_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
@@ -445,8 +446,9 @@ def test_arm_pair_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, name
     ba, bb = arm_bodies(arm_a, "capsules"), arm_bodies(arm_b, "capsules")
     a0, a1 = _edges(arm_a, 1500, 9)
     b0, b1 = _edges(arm_b, 1500, 10)
-    for rest in (False, True):
-        bend = b0 if rest else b1
+    still = np.random.default_rng(11).random(len(b0)) < 0.5
+    for rest in (False, True, "mixed"):
+        bend = np.where(still[:, None], b0, b1) if rest == "mixed" else b0 if rest else b1
         monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
         ref = motions_free(ba, a0, a1, bb, b0, bend, 0.005)
         calls = []

@@ -321,48 +321,59 @@ def test_auto_starts_each_method_from_a_copy_of_phase_1(monkeypatch: pytest.Monk
 
 
 def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
-    """``_PairChecks.free`` (rates, axis distances, placements and margins kept per edge,
-    node and pose) decides every motion as :func:`motions_free` does from scratch, over
-    a sequence that revisits nodes and poses; a kept margin of the wrong pose does not."""
+    """``_PairChecks.free_rows`` (rates, axis distances, placements and margins kept per
+    edge, node and pose) decides every motion as :func:`motions_free` does from scratch,
+    over batches that mix origins, targets and poses row by row (at rest and moving) and
+    revisit nodes and poses; a kept margin of the wrong pose does not."""
     from planner.coordination.prioritised import _PairChecks, motions_free
 
     scn = load_scenario(Path(__file__).parent / "scenarios" / "ur5_panda.toml")
     cell = prepare_cell(scn)
     arm, other = cell.arms
     cs = arm.cspace
-    checks = _PairChecks(cs, arm.bodies, scn.planner.clearance, scn.planner.max_depth)
+    clearance, depth = scn.planner.clearance, scn.planner.max_depth
+    checks = _PairChecks(cs, arm.bodies, clearance, depth)
     rng = np.random.default_rng(5)
     nodes = [arm.start_node, arm.goal_node]
     poses = [other.start_q, other.goal_q,
              0.5 * (other.start_q + other.goal_q), 0.8 * other.start_q + 0.2 * other.goal_q]
+
+    def want(moves, k0, k1):
+        a0 = np.array([cs.config(n) for n, _ in moves])
+        a1 = np.array([cs.config(m) for _, m in moves])
+        b0 = np.array([poses[k] for k in k0])
+        b1 = np.array([poses[k] for k in k1])
+        return motions_free(arm.bodies, a0, a1, other.bodies, b0, b1, clearance,
+                            max_depth=depth)
+
     decided = []
     for _ in range(40):
-        n = nodes[rng.integers(len(nodes))]
-        targets = [n] + [m for m, _ in cs.neighbors(n)]
-        nodes.extend(targets[1:3])
-        k0, k1 = rng.integers(len(poses), size=2)
-        got = checks.free(n, targets, other.bodies, k0, poses[k0], k1, poses[k1])
-        a0 = np.repeat(cs.config(n)[None], len(targets), axis=0)
-        a1 = np.array([cs.config(m) for m in targets])
-        want = motions_free(arm.bodies, a0, a1, other.bodies,
-                            np.repeat(poses[k0][None], len(targets), axis=0),
-                            np.repeat(poses[k1][None], len(targets), axis=0),
-                            scn.planner.clearance, max_depth=scn.planner.max_depth)
-        assert np.array_equal(got, want)
-        decided.append(want)
+        moves = []
+        for n in (nodes[i] for i in rng.integers(len(nodes), size=3)):
+            targets = [n] + [m for m, _ in cs.neighbors(n)]
+            moves += [(n, m) for m in targets]
+            nodes.extend(targets[1:3])
+        k0 = rng.integers(len(poses), size=len(moves)).tolist()
+        k1 = [k if rng.random() < 0.5 else int(rng.integers(len(poses))) for k in k0]
+        got = checks.free_rows(moves, other.bodies, k0, np.array([poses[k] for k in k0]), k1,
+                               np.array([poses[k] for k in k1]))
+        ref = want(moves, k0, k1)
+        assert np.array_equal(got, ref)
+        decided.append(ref)
     both = np.concatenate(decided)
-    assert both.any() and not both.all()  # the sequence decides both ways
+    assert both.any() and not both.all()  # the batches decide both ways
     # control: margins kept under another pose's key change some decision (the
     # comparison above would catch a table keyed by less than the pose)
     differ = 0
     for n in nodes[:20]:
-        targets = [n] + [m for m, _ in cs.neighbors(n)]
-        right = [checks.free(n, targets, other.bodies, k, poses[k], k, poses[k])
-                 for k in range(len(poses))]
+        moves = [(n, n)] + [(n, m) for m, _ in cs.neighbors(n)]
+        e = len(moves)
+        right = [want(moves, [k] * e, [k] * e) for k in range(len(poses))]
         for i, k in itertools.permutations(range(len(poses)), 2):
-            wrong = _PairChecks(cs, arm.bodies, scn.planner.clearance, scn.planner.max_depth)
-            wrong.free(n, targets, other.bodies, i, poses[i], i, poses[i])
-            got = wrong.free(n, targets, other.bodies, i, poses[k], i, poses[k])
+            wrong = _PairChecks(cs, arm.bodies, clearance, depth)
+            q_i, q_k = np.repeat(poses[i][None], e, 0), np.repeat(poses[k][None], e, 0)
+            wrong.free_rows(moves, other.bodies, [i] * e, q_i, [i] * e, q_i)
+            got = wrong.free_rows(moves, other.bodies, [i] * e, q_k, [i] * e, q_k)
             differ += not np.array_equal(got, right[k])
     assert differ > 0
 
@@ -396,11 +407,12 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
         searched.append((st.nodes, st.arrival, st.expanded))
         return st
 
-    motions = [0]
+    motions = [0, 0]  # motions certified, calls
     certify_pair = ChainCapsules.certify_pair
 
     def counted(self, other, a0, *args, **kwargs):
         motions[0] += len(np.atleast_2d(a0))
+        motions[1] += 1
         return certify_pair(self, other, a0, *args, **kwargs)
 
     monkeypatch.setattr(pr, "space_time_search", logged)
@@ -410,18 +422,23 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
         monkeypatch.setattr(pr, "CERTIFY_ON_POP", on_pop)
         monkeypatch.setattr(pr, "POP_BATCH", batch)
         searched.clear()
-        motions[0] = 0
+        motions[:] = [0, 0]
         cell = prepare_cell(scn)
-        runs = [plan(scn, "lpa", cell=cell, coordination="prioritised") for _ in range(2)]
+        # (two plans on one cell, the second by A*: what the first left in a lazy Cspace
+        # is the second's start)
+        runs = [plan(scn, algorithm, cell=cell, coordination="prioritised")
+                for algorithm in ("lpa", "astar")]
         snaps = [a.cspace.snapshot() for a in cell.arms if getattr(a.cspace, "lazy", False)]
-        return runs, snaps, list(searched), motions[0]
+        return runs, snaps, list(searched), tuple(motions)
 
     old, snaps_old, searched_old, motions_old = two_plans(False, 8)
     certified_fewer = False
+    calls = {}
     for batch in (1, 8, 32):
         new, snaps_new, searched_new, motions_new = two_plans(True, batch)
         assert searched_new == searched_old and len(searched_old) >= 2
-        assert motions_new != motions_old
+        assert motions_new[0] != motions_old[0]
+        calls[batch] = motions_new[1]
         for r_new, r_old in zip(new, old, strict=True):
             assert r_new.status == r_old.status and r_new.makespan_ticks == r_old.makespan_ticks
             assert r_new.dependencies == r_old.dependencies
@@ -441,6 +458,40 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
             assert new_edges.items() <= old_edges.items()
             certified_fewer |= len(new_edges) < len(old_edges)
     assert certified_fewer == (cspace == "lazy")
+    assert calls[1] > calls[8]  # the batches are taken (fewer, larger calls)
+
+
+def test_the_space_time_search_on_pop_spends_its_budget_as_when_generated(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A search cut short by its budget of expanded states fails after the same states
+    whichever way its moves are certified (the second arm of ur5_panda against the
+    first's timed path, budgets below and at its need)."""
+    import planner.coordination.prioritised as pr
+
+    scn = load_scenario(SCENARIOS / "ur5_panda.toml")
+    cell = prepare_cell(scn)
+    c, depth = scn.planner.clearance, scn.planner.max_depth
+    first = pr.space_time_search(cell, 0, [], [((1, "start"), cell.bodies[1],
+                                                cell.arms[1].start_q)], c, max_depth=depth)
+    mover = pr._Mover(cell.bodies[0], np.array([cell.arms[0].cspace.config(n)
+                                                for n in first.nodes]))
+    rest = [((0, "goal"), cell.bodies[0], cell.arms[0].goal_q)]
+
+    def outcome(on_pop: bool, budget: int):
+        monkeypatch.setattr(pr, "CERTIFY_ON_POP", on_pop)
+        try:
+            st = pr.space_time_search(cell, 1, [mover], rest, c, max_depth=depth,
+                                      max_expansions=budget)
+        except pr.NoSpaceTimePath as exc:
+            return str(exc)
+        return st.nodes, st.arrival, st.expanded
+
+    full = outcome(False, pr.MAX_EXPANSIONS)
+    need = full[2]
+    for budget in (3, need // 2, need - 1, need):
+        want = outcome(False, budget)
+        assert outcome(True, budget) == want
+        assert isinstance(want, str) == (budget < need - 1)
 
 
 @pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),

@@ -29,6 +29,19 @@ resting there is clear of the earlier arms from t on. Costs: the arrival tick,
 then the end-effector path length; the heuristic, the grid's Chebyshev
 distance (one neighbour per tick), is consistent for the ticks.
 
+**When a step is certified**: when its state comes off the open list, not
+when it is generated (:data:`CERTIFY_ON_POP`). Every move to a state not yet
+expanded goes on the list (but along an edge already known blocked); the first
+entry of a state whose move is certified clear expands it, the others are
+dropped. A move undecided when it comes off is certified together with the
+undecided entries next in line (:data:`POP_BATCH`, :data:`POP_SCAN`; one batch
+per other arm: its reserved poses and its timed moves). Every answer is the move's
+own (an edge against a reserved pose from its lesser end, a timed move at its
+tick), the entries a search certifying when generating would push are pushed
+in the same order, and of a state's clear entries the first to come off is the
+one that search keeps: so the states expanded, in their order, and the path
+are that search's, for a fraction of the certificates (tests compare both).
+
 **Why the reservations**: they make the priority order itself a delay-robust
 ordering. For arms i before j, i's whole path is clear of j at its start and
 j's whole path of i at its goal, so "i first" in every critical section of the
@@ -186,9 +199,12 @@ class _PairChecks:
 
     def _margins_of(self, nodes: Sequence[Node], keys: Sequence[object], other: ArmBodies,
                     q: np.ndarray) -> np.ndarray:
-        """Margins of each node against the pose its key names (row i: ``q[i]``), (E, Ba * Bb).
+        """Margins of each node against the pose its key names (row i: ``q[i]``).
 
         Each (node, pose) row is computed once, all missing rows in one batch.
+
+        Returns:
+            Every body pair's distance minus the clearance, (E, Ba * Bb) [m].
         """
         todo: dict[tuple[Node, object], int] = {}
         for i, nk in enumerate(zip(nodes, keys, strict=True)):
@@ -230,19 +246,6 @@ class _PairChecks:
             self._other_rates.update(zip(todo, other.body_rates(q0, q1, rho[:k], rho[k:]),
                                          strict=True))
         return np.array([self._other_rates[key] for key in keys])
-
-    def free(self, n: Node, targets: Sequence[Node], other: ArmBodies, key0: object,
-             b0: np.ndarray, key1: object, b1: np.ndarray) -> np.ndarray:
-        """Whether moving ``n -> m`` (each target m) while ``other`` moves ``b0 -> b1`` is clear.
-
-        ``key0`` and ``key1`` name the poses ``b0`` and ``b1`` (equal keys: at rest).
-        """
-        e = len(targets)
-        b0 = np.asarray(b0, dtype=float)
-        b1 = np.asarray(b1, dtype=float)
-        return self.free_rows([(n, m) for m in targets], other, [key0] * e,
-                              np.repeat(b0[None], e, axis=0), [key1] * e,
-                              np.repeat(b1[None], e, axis=0))
 
     def free_rows(self, moves: Sequence[tuple[Node, Node]], other: ArmBodies,
                   keys0: Sequence[object], b0: np.ndarray, keys1: Sequence[object],
@@ -480,34 +483,59 @@ def space_time_search(
                     clear[r[6]] = clear[r[6]] and bool(v)
         timed_known.update(clear)
 
-    def pop_free(entry: tuple) -> bool:
-        """Whether the move of a heap entry, just taken off, is clear of the other arms.
+    def move(e: tuple) -> tuple[Node, Node, int]:
+        """A heap entry's move: from e[6] at tick e[4] - 1 to e[3] at tick e[4]."""
+        return e[6], e[3], e[4] - 1
 
-        When it is not decided yet, the undecided entries next in line (up to
-        :data:`POP_BATCH`, of states still open, among the first :data:`POP_SCAN`
-        of the heap) are certified with it (:func:`settle`): most of them come
-        off soon. Every answer is each move's own (an edge against a reserved
-        pose from its lesser end, a timed move at its tick), so which moves
-        share a batch changes no decision.
-        """
-        def move(e: tuple) -> tuple[Node, Node, int]:
-            return e[6], e[3], e[4] - 1  # from e[6] at tick e[4] - 1 to e[3] at tick e[4]
-
-        mv = move(entry)
+    def clear(mv: tuple[Node, Node, int]) -> bool | None:
+        """A move's clearance (a lazy Cspace's edge, the other arms) if known, else None."""
         if not decided(mv):
-            batch = [mv]
-            for e in heapq.nsmallest(POP_SCAN, open_):
-                if len(batch) >= POP_BATCH:
-                    break
-                if (e[6] is not None and (e[3], min(e[4], horizon)) not in closed
-                        and not decided(move(e))):
-                    batch.append(move(e))
-            settle(batch)
+            return None
         n, m, s = mv
         if not static_known(n, m):
             return False
         ed = (n, m) if n <= m else (m, n)
         return all(table[ed] for table in tables) and (s >= horizon or timed_known[mv])
+
+    def next_in_line() -> list[tuple]:
+        """The undecided entries of open states next in line, in the heap's order.
+
+        At most :data:`POP_BATCH` - 1 of them, among its first :data:`POP_SCAN`
+        entries (a walk down the heap's tree: no scan of the whole heap).
+        """
+        out: list[tuple] = []
+        if POP_BATCH <= 1 or not open_:
+            return out
+        frontier = [(open_[0], 0)]
+        seen = 0
+        while frontier and seen < POP_SCAN and len(out) < POP_BATCH - 1:
+            e, i = heapq.heappop(frontier)
+            seen += 1
+            if (e[6] is not None and (e[3], min(e[4], horizon)) not in closed
+                    and not decided(move(e))):
+                out.append(e)
+            for c in (2 * i + 1, 2 * i + 2):
+                if c < len(open_):
+                    heapq.heappush(frontier, (open_[c], c))
+        return out
+
+    def pop_free(entry: tuple) -> bool:
+        """Whether the move of an entry just taken off is clear (Cspace edge, other arms).
+
+        When it is not decided yet, the undecided entries next in line (up to
+        :data:`POP_BATCH` with it, of states still open, among the first
+        :data:`POP_SCAN` of the heap) are certified with it (:func:`settle`): most of
+        them come off soon. Every answer is each move's own (an edge against a
+        reserved pose from its lesser end, a timed move at its tick), so which
+        moves share a batch changes no decision.
+        """
+        mv = move(entry)
+        if not decided(mv):
+            settle([mv, *(move(e) for e in next_in_line())])
+        ok = clear(mv)
+        if ok is None:  # (settle decides every move it is given)
+            raise PlannerError(f"space-time search: the move {mv} was left undecided")
+        return ok
 
     if not rest_free([(start, start)])[0] or (horizon > 0
                                               and not timed_free([(start, start, 0)])[0]):
@@ -550,8 +578,9 @@ def space_time_search(
         moves = [(n, 0.0), *cs.neighbors(n)]
         nxt = min(t + 1, horizon)
         if on_pop:
-            # every move whose state is still open goes on the open list; its clearance (a
-            # lazy Cspace's edge, the other arms) is certified when it comes off
+            # every move to an open state (but along an edge known blocked) goes on the open
+            # list; its clearance (a lazy Cspace's edge, the other arms) is certified when it
+            # comes off
             for m, c in moves:
                 if (m, nxt) not in closed and static_known(n, m) is not False:
                     heapq.heappush(open_, (t + 1 + h(m), g_len + c + h_len(m), next(tie), m,
