@@ -1276,7 +1276,8 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
     time (its cells never share anything): the same rectangles, centres,
     halvings and budget, so the same decisions. A cell stops at its first
     colliding centre or when its budget is spent (then it is not free whatever
-    else its level holds, as there).
+    else its level holds, as there): before a level whose centres would take
+    it past the budget, which are not measured.
 
     **Settled channels are not measured**, as in ``_certify_chain``. A
     channel's margin moves by at most ``need = rate_a ds / 2 + rate_b du / 2``
@@ -1373,6 +1374,9 @@ def _certify_cells(free: Any, ci: Any, cj: Any, qa: Any, qb: Any, m: Any, la: An
             lown = _grow(lown, 2 * n)
             k = 0
             evaluations += n
+            if evaluations > max_evaluations:  # the budget is spent whatever this level
+                dead = True                    # finds: not free (as at its end), unmeasured
+                break
             for r in range(n):
                 sc = s0[r] + 0.5 * ds[r]
                 uc = u0[r] + 0.5 * du[r]
