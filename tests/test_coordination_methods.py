@@ -379,7 +379,8 @@ def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
 
 
 @pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),
-                                              ("table4", "lazy"), ("deadlock_between", "full")])
+                                              ("table4", "lazy"), ("deadlock_between", "full"),
+                                              ("cross_wait", "lazy, node by node")])
 def test_the_space_time_search_certifying_on_pop_plans_the_same(
         monkeypatch: pytest.MonkeyPatch, name: str, cspace: str) -> None:
     """Certifying a move's clearance of the other arms when its state comes off the open list
@@ -393,6 +394,12 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
     import planner.coordination.prioritised as pr
     from planner.ssv.compiled import ChainCapsules
 
+    node_by_node = cspace == "lazy, node by node"
+    if node_by_node:  # (the grid is small: its nodes would all come at once)
+        import planner.cspace.lazy as lazy_mod
+
+        monkeypatch.setattr(lazy_mod, "WHOLE_AT", 0)
+        cspace = "lazy"
     scn = load_scenario(SCENARIOS / f"{name}.toml")
     scn = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace=cspace))
     searched: list = []
@@ -429,6 +436,7 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
         runs = [plan(scn, algorithm, cell=cell, coordination="prioritised")
                 for algorithm in ("lpa", "astar")]
         snaps = [a.cspace.snapshot() for a in cell.arms if getattr(a.cspace, "lazy", False)]
+        assert not node_by_node or not any(a.cspace.at_once for a in cell.arms)
         return runs, snaps, list(searched), tuple(motions)
 
     old, snaps_old, searched_old, motions_old = two_plans(False, 8)
