@@ -61,7 +61,8 @@ would not earn that back in a short process; with the arm's whole pipeline
 compiled (:class:`ChainCapsules`, :mod:`robots.compiled_ik`) a planning run
 does: Example 1 end to end takes 4.5-5.9 s against 8.3 s with NumPy.
 
-**The cosines.** The kernels that interpolate configurations take the joints'
+**The cosines.** The kernels that interpolate configurations, and the loop
+that gives every placement its joints' cosines (``_chain_trig``), take the
 cosines and sines from ``math.cos`` / ``math.sin``, i.e. the C library, which
 NumPy's float64 ``np.cos`` / ``np.sin`` also call on this platform (a test
 checks that they agree). numba would replace them with Intel's SVML, which is
@@ -1578,8 +1579,9 @@ class ChainCapsules:
     :meth:`robots.Robot.capsules_in_world`, then :meth:`planner.world.Obstacles.distances`
     and :func:`planner.world.capsule_distances.pair_distances` on the self pairs,
     each operation in the same order; the joints' cosines and sines come from
-    NumPy (``np.cos`` / ``np.sin`` of each joint's column, as ``joint_poses``
-    takes them), so the loop has no transcendental function of its own.
+    the C library's ``cos`` / ``sin`` in a compiled loop (:meth:`_trig`), the
+    functions NumPy's float64 ``np.cos`` / ``np.sin``, which ``joint_poses``
+    takes, call on this platform (see the module docstring; a test compares them).
 
     Args:
         parents: Parent of each joint ``(nj,)`` (joint 0: the root).
