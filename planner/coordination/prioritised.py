@@ -471,7 +471,7 @@ def space_time_search(
                     groups.setdefault(id(mover.body), (mover.body, []))[1].append(
                         (mv[:2], ("tick", i, s), mover.q[s], ("tick", i, s + 1),
                          mover.q[s + 1], None, mv))
-        clear = dict.fromkeys(timed, True)
+        timed_clear = dict.fromkeys(timed, True)
         for other, rows in groups.values():
             free = checks.free_rows([r[0] for r in rows], other, [r[1] for r in rows],
                                     np.array([r[2] for r in rows]), [r[3] for r in rows],
@@ -480,8 +480,8 @@ def space_time_search(
                 if r[5] is not None:
                     r[5][r[6]] = bool(v)
                 else:
-                    clear[r[6]] = clear[r[6]] and bool(v)
-        timed_known.update(clear)
+                    timed_clear[r[6]] = timed_clear[r[6]] and bool(v)
+        timed_known.update(timed_clear)
 
     def move(e: tuple) -> tuple[Node, Node, int]:
         """A heap entry's move: from e[6] at tick e[4] - 1 to e[3] at tick e[4]."""
