@@ -155,6 +155,11 @@ def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmB
                              max_depth)
 
 
+def _edge(n: Node, m: Node) -> tuple[Node, Node]:
+    """The edge n-m as certified against a pose at rest: from its lesser end."""
+    return (n, m) if n <= m else (m, n)
+
+
 def _same_rows(fn: Callable[..., np.ndarray], *arrays: np.ndarray) -> np.ndarray:
     """``fn(*arrays)``, computed once when every array repeats its first row (a pose at rest).
 
@@ -373,42 +378,6 @@ def space_time_search(
                 ok[i] = bool(v)
         return ok
 
-    def rest_free(moves: list[tuple[Node, Node]]) -> list[bool]:
-        """Each move clear of every reserved pose.
-
-        An edge is certified once per pose, from its lesser end: the same answer
-        whichever way round and whenever it is asked.
-        """
-        edges = [(n, m) if n <= m else (m, n) for n, m in moves]
-        for (key, other, q), table in zip(resting, tables, strict=True):
-            todo = list(dict.fromkeys(ed for ed in edges if ed not in table))
-            if todo:
-                k = len(todo)
-                qb = np.repeat(np.asarray(q, dtype=float)[None], k, axis=0)
-                free = checks.free_rows(todo, other, [key] * k, qb, [key] * k, qb)
-                for ed, v in zip(todo, free, strict=True):
-                    table[ed] = bool(v)
-        return [all(table[ed] for table in tables) for ed in edges]
-
-    def timed_free(moves: list[tuple[Node, Node, int]]) -> list[bool]:
-        """Each move ``n -> m`` from tick s to s + 1 clear of the earlier arms moving then."""
-        todo = [mv for mv in dict.fromkeys(moves) if mv not in timed_known]
-        ok = dict.fromkeys(todo, True)
-        for i, mv in enumerate(movers):
-            last = len(mv.q) - 1
-            rows = [x for x in todo if ok[x] and x[2] < last]  # (at rest at its goal after
-            if not rows:                                    # last: the reservation covers it)
-                continue
-            ticks = [s for _, _, s in rows]
-            free = checks.free_rows([(n, m) for n, m, _ in rows], mv.body,
-                                    [("tick", i, s) for s in ticks], mv.q[ticks],
-                                    [("tick", i, s + 1) for s in ticks],
-                                    mv.q[[s + 1 for s in ticks]])
-            for x, v in zip(rows, free, strict=True):
-                ok[x] = bool(v)
-        timed_known.update(ok)
-        return [timed_known[mv] for mv in moves]
-
     # resting at the goal from tick t on: clear of every earlier arm's remaining motion
     goal_rest = timed_free_rest(cs.config(goal), body, movers, horizon, clearance, max_depth)
 
@@ -422,18 +391,18 @@ def space_time_search(
         """A lazy Cspace's certificate of the edge n-m if it has run (a full one's: True)."""
         return True if not lazy_cs or n == m else cs.known(n, m)
 
-    def decided(mv: tuple[Node, Node, int]) -> bool:
-        """Whether a move's clearance (of the obstacles and the other arms) is known already."""
+    def known_clear(mv: tuple[Node, Node, int]) -> bool | None:
+        """A move's clearance (a lazy Cspace's edge, the other arms) if known, else None."""
         n, m, s = mv
         st = static_known(n, m)
-        if st is None:
-            return False
         if not st:
-            return True
-        edge = (n, m) if n <= m else (m, n)
+            return st
+        edge = _edge(n, m)
         if not all(edge in table for table in tables):
+            return None
+        if not all(table[edge] for table in tables):
             return False
-        return s >= horizon or mv in timed_known or not all(table[edge] for table in tables)
+        return True if s >= horizon else timed_known.get(mv)
 
     def settle(moves: list[tuple[Node, Node, int]]) -> None:
         """Certify what these moves' clearance still needs, in one batch per other arm.
@@ -450,7 +419,7 @@ def space_time_search(
                 cs.certify(todo)
             moves = [mv for mv in moves if static_known(mv[0], mv[1])]
         groups: dict[int, tuple[ArmBodies, list]] = {}
-        edges = list(dict.fromkeys((n, m) if n <= m else (m, n) for n, m, _ in moves))
+        edges = list(dict.fromkeys(_edge(n, m) for n, m, _ in moves))
         for (key, other, q), table in zip(resting, tables, strict=True):
             for ed in edges:
                 if ed not in table:
@@ -459,7 +428,7 @@ def space_time_search(
         timed = []
         for mv in dict.fromkeys(moves):
             n, m, s = mv
-            ed = (n, m) if n <= m else (m, n)
+            ed = _edge(n, m)
             if s < horizon and mv not in timed_known and all(
                     table.get(ed, True) for table in tables):
                 timed.append(mv)
@@ -487,16 +456,6 @@ def space_time_search(
         """A heap entry's move: from e[6] at tick e[4] - 1 to e[3] at tick e[4]."""
         return e[6], e[3], e[4] - 1
 
-    def clear(mv: tuple[Node, Node, int]) -> bool | None:
-        """A move's clearance (a lazy Cspace's edge, the other arms) if known, else None."""
-        if not decided(mv):
-            return None
-        n, m, s = mv
-        if not static_known(n, m):
-            return False
-        ed = (n, m) if n <= m else (m, n)
-        return all(table[ed] for table in tables) and (s >= horizon or timed_known[mv])
-
     def next_in_line() -> list[tuple]:
         """The undecided entries of open states next in line, in the heap's order.
 
@@ -512,7 +471,7 @@ def space_time_search(
             e, i = heapq.heappop(frontier)
             seen += 1
             if (e[6] is not None and (e[3], min(e[4], horizon)) not in closed
-                    and not decided(move(e))):
+                    and known_clear(move(e)) is None):
                 out.append(e)
             for c in (2 * i + 1, 2 * i + 2):
                 if c < len(open_):
@@ -530,15 +489,15 @@ def space_time_search(
         moves share a batch changes no decision.
         """
         mv = move(entry)
-        if not decided(mv):
+        if known_clear(mv) is None:
             settle([mv, *(move(e) for e in next_in_line())])
-        ok = clear(mv)
+        ok = known_clear(mv)
         if ok is None:  # (settle decides every move it is given)
             raise PlannerError(f"space-time search: the move {mv} was left undecided")
         return ok
 
-    if not rest_free([(start, start)])[0] or (horizon > 0
-                                              and not timed_free([(start, start, 0)])[0]):
+    settle([(start, start, 0)])
+    if not known_clear((start, start, 0)):
         raise NoSpaceTimePath(f"{ca.spec.name} collides at its start with the arms planned before")
 
     def improves(k1: tuple[Node, int], g: tuple[int, float]) -> bool:
@@ -602,9 +561,8 @@ def space_time_search(
         cand = [mc for mc, ok, k in zip(nbrs, ok_cs, keep, strict=True) if ok and k]
         if not cand:
             continue
-        ok_rest = rest_free([(n, m) for m, _ in cand])
-        cand = [mc for mc, ok in zip(cand, ok_rest, strict=True) if ok]
-        ok_t = timed_free([(n, m, t) for m, _ in cand]) if t < horizon else [True] * len(cand)
+        settle([(n, m, t) for m, _ in cand])
+        ok_t = [known_clear((n, m, t)) for m, _ in cand]
         for (m, c), ok in zip(cand, ok_t, strict=True):
             k1 = (m, nxt)
             g = (t + 1, g_len + c)
