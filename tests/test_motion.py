@@ -133,6 +133,64 @@ def test_urdf_model_certificate_sound_on_ur5():
     assert free.sum() > 0
 
 
+def test_refined_arms_add_the_mesh_term_to_self_pairs_only():
+    """UR5 (capsules fitted, self pairs refined on the meshes): the obstacle and arm-arm
+    channels are capsule distances, so their rate is the cores' bound, as for an arm with
+    nothing refined; the self pairs' rate adds ``|dq_j| r``. Oracles: the capsule distances'
+    change over each motion (obstacles: exact SSV; another arm's capsule) stays within the
+    cores' rate; the link meshes' distance stays within the self pairs' rate. Negative
+    control: the cores' rate alone does not bound the meshes (the term is needed there)."""
+    from planner.world import arm_bodies, self_pair_masks
+    from planner.world.self_pairs import link_meshes
+
+    arm = load_robot("ur5")
+    bodies = arm_bodies(arm, "capsules")
+    assert bodies.refined
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(arm.lower, arm.upper, size=(150, arm.nq))
+    q1 = q0 + rng.normal(0.0, 0.3, size=q0.shape)
+    mb = motion_bounds(arm)
+    core = mb.motion_levers(mb.axis_distances(q0), mb.axis_distances(q1), q1 - q0)
+    core_rate = core[:, :, bodies.capsule_of].sum(axis=1)
+    eps = 64 * np.finfo(float).eps  # sums of a few lever terms of a metre or less
+    np.testing.assert_allclose(bodies.body_rates(q0, q1), core_rate, rtol=0, atol=eps)
+    rates = margin_rates(bodies, q0, q1)
+    k = len(bodies)
+    np.testing.assert_allclose(rates[:, :k], core_rate, rtol=0, atol=eps)
+    pairs = bodies.self_pairs
+    masks = self_pair_masks(arm, bodies.capsule_of[pairs])
+    c = core[:, :, bodies.capsule_of]
+    core_pairs = (np.einsum("ejp,jp->ep", c[:, :, pairs[:, 0]], masks[0])
+                  + np.einsum("ejp,jp->ep", c[:, :, pairs[:, 1]], masks[1]))
+    assert np.all(rates[:, k:] >= core_pairs - eps) and np.any(rates[:, k:] > core_pairs + 1e-3)
+    # capsule channels: obstacle distances and another arm's capsules change within the rate
+    ball = Obstacles([Sphere([0.3, 0.2, 0.4], 0.05)])
+    other = load_robot("ur5", base=pose_from_xyz_rpy([0.6, 0.0, 0.0], [0.0, 0.0, math.pi]))
+    qo = rng.uniform(other.lower, other.upper, size=(len(q0), other.nq))
+    seg_o, rad_o = other.capsules_in_world(qo)
+    seg0, radii = arm.capsules_in_world(q0)
+    seg1, _ = arm.capsules_in_world(q1)
+    d_obs = [ball.distances(s, radii) for s in (seg0, seg1)]
+    assert np.all(np.abs(d_obs[1] - d_obs[0]) <= core_rate + 1e-12)
+    from planner.world.capsule_distances import pair_distances
+
+    every = np.array([(a, b) for a in range(k) for b in range(len(rad_o))])
+    d_arm = [np.stack([pair_distances(s[n:n + 1], radii, seg_o[n:n + 1], rad_o, every)[0]
+                       for n in range(len(q0))]) for s in (seg0, seg1)]
+    assert np.all(np.abs(d_arm[1] - d_arm[0]) <= core_rate[:, every[:, 0]] + 1e-12)
+    assert np.any(np.abs(d_arm[1] - d_arm[0]) > 0.5 * core_rate[:, every[:, 0]])  # it bites
+    # self pairs: the link meshes' distance changes within the self pairs' rate, not the cores'
+    meshes = link_meshes(arm)
+    links = meshes.capsule_link[pairs]
+    rot0, pos0 = arm.chain.joint_poses(q0)
+    rot1, pos1 = arm.chain.joint_poses(q1)
+    change = np.array([[abs(meshes.mesh_distance(rot1[e], pos1[e], a, b)
+                            - meshes.mesh_distance(rot0[e], pos0[e], a, b)) for a, b in links]
+                       for e in range(len(q0))])
+    assert np.all(change <= rates[:, k:] + 1e-9)  # (coal's distances: to about 1e-10 m)
+    assert np.any(change > 1.5 * core_pairs)  # the control: the cores' rate would not do
+
+
 def test_manipulability_of_an_arm_with_fewer_than_six_joints():
     robot = load_robot(SCENARIOS / "post_arm.urdf", ee_frame="ee")
     q = np.array([0.3, 0.7])

@@ -432,7 +432,7 @@ def test_capsule_arms_keep_the_capsule_rule() -> None:
     bodies = arm_bodies(arm, "capsules")
     assert not bodies.refined
     levers = np.ones((2, arm.nq, len(bodies)))
-    assert bodies._extra_levers(levers, np.ones((2, arm.nq))) is levers
+    assert bodies.self_pair_levers(levers, np.ones((2, arm.nq))) is levers
     cand = arm.self_pair_candidates
     rng = np.random.default_rng(12345)
     seg, radii = arm.capsules_in_world(rng.uniform(arm.lower, arm.upper, size=(400, arm.nq)))

@@ -70,7 +70,10 @@ def margin_rates(
     Body channels: every joint's bound from
     :meth:`planner.world.bodies.ArmBodies.joint_levers` (the actual distances of
     the enclosing capsules from the joint axes at both ends). Self-collision
-    pairs: only the joints between the two bodies count
+    pairs: those levers with
+    :meth:`planner.world.bodies.ArmBodies.self_pair_levers` (the parts of a
+    pair refined on the meshes reach past the capsules' cores), and only the
+    joints between the two bodies count
     (:func:`planner.world.bodies.self_pair_masks` explains why).
 
     With ``index0`` and ``index1`` (E,), motion e runs from row ``index0[e]`` of
@@ -96,6 +99,7 @@ def margin_rates(
         caps = c[:, 0].copy()
         for j in range(1, c.shape[1]):
             caps += c[:, j]
+        c = bodies.self_pair_levers(c, q1[sl] - q0[sl])
         pa = np.zeros((c.shape[0], len(pairs)))
         pb = np.zeros((c.shape[0], len(pairs)))
         for j in range(c.shape[1]):

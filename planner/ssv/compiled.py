@@ -980,16 +980,17 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1:
                     x = x + adq[jp] * lever[jp, k]
                 c[j, k] = adq[j] * _min(0.5 * (rho0[e0, j, k] + rho1[e1, j, k]) + 0.5 * x,
                                         lever[j, k])
-        # ArmBodies.joint_levers: each body its capsule's, plus the refined parts' |dq| r
+        # margin_rates: the bodies' sums over the joints (ArmBodies.joint_levers: each
+        # body its capsule's), then the self pairs' (self_pair_levers: plus the refined
+        # parts' |dq| r)
+        for b in range(nb):
+            acc = c[0, capsule_of[b]]
+            for j in range(1, nq):
+                acc = acc + c[j, capsule_of[b]]
+            out[e, b] = acc
         for j in range(nq):
             for b in range(nb):
                 cb[j, b] = c[j, capsule_of[b]] + adq[j] * extra[j, b]
-        # margin_rates: the bodies' sums over the joints, then the self pairs'
-        for b in range(nb):
-            acc = cb[0, b]
-            for j in range(1, nq):
-                acc = acc + cb[j, b]
-            out[e, b] = acc
         for p in range(npairs):
             pa = 0.0
             pb = 0.0
@@ -1698,7 +1699,8 @@ class ChainCapsules:
             lever: Configuration-free lever arms ``(nq, K)`` [m].
             after: ``after[j, j']``: joint j' lies between joint j and the tip ``(nq, nq)``.
             capsule_of: The capsule enclosing each body ``(B,)``.
-            extra: Per joint and body, the refined parts' radius lever ``(nq, B)`` [m].
+            extra: Per joint and body, the refined parts' radius lever ``(nq, B)`` [m],
+                added to the self pairs' levers only (the bodies' channels are capsules').
             pairs: Self pairs of bodies ``(P, 2)``.
             masks: Joints acting on each pair's first and second body ``(2, nq, P)``.
             index0: Motion e starts at row ``index0[e]`` of ``q0`` and ``rho0``

@@ -121,16 +121,21 @@ class ArmBodies(ABC):
 
         :meth:`planner.world.motion_bound.MotionBounds.motion_levers` bounds
         the motion of each capsule's core segment; a body gets the bound of the
-        capsule that encloses it, plus :meth:`_extra_levers`.
+        capsule that encloses it. That is the rate of every distance measured on
+        the capsule (to an obstacle, to another arm's capsules); a self pair's
+        channel adds :meth:`self_pair_levers`.
         """
         bounds = motion_bounds(self.robot)
         r0 = bounds.axis_distances(q0) if rho0 is None else rho0
         r1 = bounds.axis_distances(q1) if rho1 is None else rho1
-        c = bounds.motion_levers(r0, r1, q1 - q0)[:, :, self.capsule_of]
-        return self._extra_levers(c, q1 - q0)
+        return bounds.motion_levers(r0, r1, q1 - q0)[:, :, self.capsule_of]
 
-    def _extra_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Bodies that are their capsule move as its core does: nothing to add."""
+    def self_pair_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The levers (E, nq, B) [m] of the self-pair channels, from :meth:`joint_levers`'.
+
+        Bodies whose self-pair distances are their capsules' move as their cores
+        do: nothing to add (see :class:`CapsuleBodies` for the refined ones).
+        """
         return levers
 
     def body_rates(self, q0: np.ndarray, q1: np.ndarray, rho0: np.ndarray | None = None,
@@ -182,8 +187,11 @@ class CapsuleBodies(ArmBodies):
     channels is its mesh distance whenever that is below ``refine_below``. Such
     a part stays within the capsule's radius of its core, so its displacement
     bound is the capsule's plus ``|dq_j| r`` for each revolute joint moving it
-    (:meth:`_extra_levers`, as for :class:`MeshBodies`); the certified motion
-    check stays sound. Arms with URDF capsules have nothing refined.
+    (:meth:`self_pair_levers`, as for :class:`MeshBodies`); the certified motion
+    check stays sound. Only the self pairs are refined: the distances to the
+    obstacles and to other arms are the capsules', whose rate is their
+    cores' (:meth:`joint_levers`, :meth:`body_rates`), so only the self-pair
+    channels take the extra term. Arms with URDF capsules have nothing refined.
 
     Attributes:
         refine_below: Threshold of the refinement [m] (:data:`REFINE_BELOW`);
@@ -219,8 +227,17 @@ class CapsuleBodies(ArmBodies):
         """True when the self pairs are checked on the meshes below :attr:`refine_below`."""
         return self._meshes is not None
 
-    def _extra_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Refined capsules stand for mesh parts up to their radius off the core: add |dq_j| r."""
+    def self_pair_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Refined capsules stand for mesh parts up to their radius off the core: add |dq_j| r.
+
+        Args:
+            levers: :meth:`joint_levers` (E, nq, B) [m].
+            dq: The motions' joint changes (E, nq) [rad].
+
+        Returns:
+            The self-pair channels' levers (E, nq, B) [m]: ``levers`` itself when
+            nothing is refined.
+        """
         if self._extra is None:
             return levers
         return levers + np.abs(dq)[:, :, None] * self._extra[None]
