@@ -259,21 +259,29 @@ def test_floors_keep_every_decision_and_save_refinements(monkeypatch):
 
 
 def test_removal_only_margins_are_exact_where_kept(monkeypatch):
-    """node_margins(removal_only=True): kept rows exact, removed rows still removed, cheaper."""
+    """node_margins(removal_only=True): kept rows exact, removed rows still removed, cheaper.
+
+    Link pairs closer than the clearance are found by coal's contact test alone
+    (``LinkMeshes.within``), not measured."""
     from planner.world import arm_bodies
     from planner.world import self_pairs as sp
 
     arm, q, _ = _ur5_motions(800, 9)
     bodies = arm_bodies(arm, "capsules")
-    meshes = []
+    meshes, tests = [], []
     real = sp.LinkMeshes.mesh_distance
     monkeypatch.setattr(sp.LinkMeshes, "mesh_distance",
                         lambda self, *a: meshes.append(1) or real(self, *a))
+    real_within = sp.LinkMeshes.within
+    monkeypatch.setattr(sp.LinkMeshes, "within",
+                        lambda self, *a: tests.append(real_within(self, *a)) or tests[-1])
     for backend in ("numba", "numpy"):
         monkeypatch.setenv("SSVPLAN_KERNELS", backend)
         meshes.clear()
+        tests.clear()
         ref = node_margins(bodies, q, OBS, 0.005)
         n_ref = len(meshes)
+        assert not tests  # (exact rows: measured)
         got = node_margins(bodies, q, OBS, 0.005, removal_only=True)
         n_got = len(meshes) - n_ref
         removed = ref.min(axis=1) < 0
@@ -282,3 +290,33 @@ def test_removal_only_margins_are_exact_where_kept(monkeypatch):
         assert np.array_equal(got[~removed], ref[~removed])
         assert np.all(got <= ref)  # removed rows: lower bounds
         assert n_got < n_ref
+        assert any(tests) and n_got + sum(tests) == len(tests)  # contacts: tested only
+    # negative control: a contact test that finds contact everywhere is caught
+    monkeypatch.setattr(sp.LinkMeshes, "within", lambda self, *a: True)
+    bad = node_margins(bodies, q, OBS, 0.005, removal_only=True)
+    assert not (np.array_equal(bad.min(axis=1) < 0, removed)
+                and np.array_equal(bad[~removed], ref[~removed]))
+
+
+def test_link_contact_test_agrees_with_the_mesh_distance():
+    """LinkMeshes.within(a, b, m) is True exactly where the measured mesh distance is below m
+    (random UR5 poses, every checked link pair, m = 5 and 20 mm); both answers occur."""
+    from planner.world import arm_bodies
+    from planner.world.self_pairs import link_meshes
+
+    arm, q, _ = _ur5_motions(300, 4)
+    bodies = arm_bodies(arm, "capsules")
+    meshes = link_meshes(arm)
+    links = sorted({(int(a), int(b)) for a, b in meshes.capsule_link[bodies.self_pairs]})
+    rot, pos = arm.chain.joint_poses(q)
+    seen = set()
+    for n in range(len(q)):
+        for a, b in links:
+            d = meshes.mesh_distance(rot[n], pos[n], a, b)
+            for m in (0.005, 0.02):
+                if abs(d - m) < 1e-6:
+                    continue  # (coal's contact test and distance agree to its tolerance)
+                inside = meshes.within(rot[n], pos[n], a, b, m)
+                assert inside == (d < m), (n, a, b, m, d)
+                seen.add(inside)
+    assert seen == {True, False}

@@ -413,7 +413,11 @@ class CapsuleBodies(ArmBodies):
 
         Rows marked in ``skip`` are left as they are; with ``stop_below`` [m], a
         row's link pairs are refined closest first and no further once a refined
-        value is below it; with ``limit`` (N, P) [m], a pair is refined only
+        value is below it, and a link pair that coal's contact test finds closer
+        than ``stop_below`` (:meth:`LinkMeshes.within`) is not measured: its
+        channels keep their capsule and hull values (lower bounds; the channel
+        whose parts are that close is below ``stop_below`` on them too, so the
+        row is thrown away as when measured). With ``limit`` (N, P) [m], a pair is refined only
         while below its entry (see :meth:`all_distances`).
         """
         below = self.refine_below
@@ -445,7 +449,16 @@ class CapsuleBodies(ArmBodies):
             for p in cols:
                 key = (int(links[p, 0]), int(links[p, 1]))
                 if key not in done:
-                    done[key] = self._mesh_distance(rot[r], pos[r], key, below, reach[key])
+                    if stop_below is not None and meshes.within(rot[r], pos[r], *key,
+                                                                stop_below):
+                        # closer than stop_below: not measured. The pair's channels keep
+                        # their capsule and hull bounds, and the one whose parts are that
+                        # close is below stop_below (its capsule and hull hold them): the
+                        # row is thrown away, as when measured
+                        done[key] = -np.inf
+                    else:
+                        done[key] = self._mesh_distance(rot[r], pos[r], key, below,
+                                                        reach[key])
                 row[p] = max(row[p], done[key])
                 if stop_below is not None and row[p] < stop_below:
                     break  # in contact: the row is thrown away, the rest does not matter

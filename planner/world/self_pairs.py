@@ -175,6 +175,25 @@ class LinkMeshes:
                 best = min(best, d)
         return best
 
+    def within(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int, margin: float) -> bool:
+        """Whether links ``a`` and ``b`` come closer than ``margin`` [m] (coal's contact test).
+
+        The test of :meth:`mesh_distance` with ``below=margin``, without measuring:
+        True when any two of their objects are in contact with that security margin
+        (to coal's tolerance), that is, when their distance is below ``margin``.
+        Several times cheaper than the distance where they are in contact: the
+        test stops at the first pair of triangles it finds.
+        """
+        req = coal.CollisionRequest()
+        req.security_margin = margin
+        placed_b = [(g, _placed(rot[j], pos[j], m)) for g, m, j in self._objects[b]]
+        for ga, ma, ja in self._objects[a]:
+            ta = _placed(rot[ja], pos[ja], ma)
+            for gb, tb in placed_b:
+                if coal.collide(ga, ta, gb, tb, req, coal.CollisionResult()):
+                    return True
+        return False
+
     def hull_distance(self, rot: np.ndarray, pos: np.ndarray, i: int, k: int) -> float:
         """A lower bound [m] on the distance of capsules ``i`` and ``k``'s parts (their hulls).
 
