@@ -171,13 +171,24 @@ def test_refined_arms_add_the_mesh_term_to_self_pairs_only():
     seg0, radii = arm.capsules_in_world(q0)
     seg1, _ = arm.capsules_in_world(q1)
     d_obs = [ball.distances(s, radii) for s in (seg0, seg1)]
-    assert np.all(np.abs(d_obs[1] - d_obs[0]) <= core_rate + 1e-12)
+    # (the planner's obstacle channels are these capsule distances, not refined ones)
+    np.testing.assert_allclose(node_margins(bodies, q0, ball, 0.0)[:, :k], d_obs[0], rtol=0,
+                               atol=eps)
+    assert np.all(np.abs(d_obs[1] - d_obs[0]) <= core_rate + eps)
+    for t in (0.25, 0.5, 0.75):  # inside the motion: the certificate's bound from the ends
+        mid, _ = arm.capsules_in_world(q0 + t * (q1 - q0))
+        assert np.all(ball.distances(mid, radii)
+                      >= np.minimum(d_obs[0], d_obs[1]) - 0.5 * core_rate - eps)
+    from planner.world import bodies_distances
     from planner.world.capsule_distances import pair_distances
 
     every = np.array([(a, b) for a in range(k) for b in range(len(rad_o))])
     d_arm = [np.stack([pair_distances(s[n:n + 1], radii, seg_o[n:n + 1], rad_o, every)[0]
                        for n in range(len(q0))]) for s in (seg0, seg1)]
-    assert np.all(np.abs(d_arm[1] - d_arm[0]) <= core_rate[:, every[:, 0]] + 1e-12)
+    # (the planner's arm-arm channels are these capsule distances)
+    np.testing.assert_allclose(bodies_distances(bodies, q0, arm_bodies(other, "capsules"), qo),
+                               d_arm[0], rtol=0, atol=eps)
+    assert np.all(np.abs(d_arm[1] - d_arm[0]) <= core_rate[:, every[:, 0]] + eps)
     assert np.any(np.abs(d_arm[1] - d_arm[0]) > 0.5 * core_rate[:, every[:, 0]])  # it bites
     # self pairs: the link meshes' distance changes within the self pairs' rate, not the cores'
     meshes = link_meshes(arm)
@@ -187,7 +198,8 @@ def test_refined_arms_add_the_mesh_term_to_self_pairs_only():
     change = np.array([[abs(meshes.mesh_distance(rot1[e], pos1[e], a, b)
                             - meshes.mesh_distance(rot0[e], pos0[e], a, b)) for a, b in links]
                        for e in range(len(q0))])
-    assert np.all(change <= rates[:, k:] + 1e-9)  # (coal's distances: to about 1e-10 m)
+    coal_tol = 1e-9  # two coal distances, each to its GJK tolerance (1e-10 m), with room
+    assert np.all(change <= rates[:, k:] + coal_tol)
     assert np.any(change > 1.5 * core_pairs)  # the control: the cores' rate would not do
 
 
@@ -298,6 +310,35 @@ def test_removal_only_margins_are_exact_where_kept(monkeypatch):
                 and np.array_equal(bad[~removed], ref[~removed]))
 
 
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_node_margins_of_a_row_do_not_depend_on_the_batch(monkeypatch, backend):
+    """The margins of a configuration are the same bits alone, repeated or among others (the
+    path connectors measure their shared exact end once and repeat it): the UR5, whose self
+    pairs are refined on the meshes in many of these rows, and the Table I arm."""
+    from planner.world import arm_bodies
+    from planner.world import self_pairs as sp
+
+    monkeypatch.setenv("SSVPLAN_KERNELS", backend)
+    hulls = []
+    real = sp.LinkMeshes.hull_distance
+    monkeypatch.setattr(sp.LinkMeshes, "hull_distance",
+                        lambda self, *a: hulls.append(1) or real(self, *a))
+    arm, q, _ = _ur5_motions(60, 21)
+    for robot, qs in ((arm, q), (load_robot("six_axis_arm_tool"), q)):
+        bodies = arm_bodies(robot, "capsules")
+        whole = node_margins(bodies, qs, OBS, 0.005)
+        alone = np.concatenate([node_margins(bodies, x[None], OBS, 0.005) for x in qs])
+        assert np.array_equal(whole, alone)
+        again = node_margins(bodies, np.repeat(qs[:1], 7, axis=0), OBS, 0.005)
+        assert np.array_equal(again, np.repeat(alone[:1], 7, axis=0))
+    assert arm_bodies(arm, "capsules").refined and hulls  # (the refinement ran)
+
+
+#: coal's contact test (its default request: GJK tolerance 1e-6, relative) against its
+#: distance (1e-10): poses this close to a margin are not compared [m]
+CONTACT_TOL = 1e-6
+
+
 def test_link_contact_test_agrees_with_the_mesh_distance():
     """LinkMeshes.within(a, b, m) is True exactly where the measured mesh distance is below m
     (random UR5 poses, every checked link pair, m = 5 and 20 mm); both answers occur."""
@@ -314,8 +355,8 @@ def test_link_contact_test_agrees_with_the_mesh_distance():
         for a, b in links:
             d = meshes.mesh_distance(rot[n], pos[n], a, b)
             for m in (0.005, 0.02):
-                if abs(d - m) < 1e-6:
-                    continue  # (coal's contact test and distance agree to its tolerance)
+                if abs(d - m) < CONTACT_TOL:
+                    continue  # (the contact test and the distance agree to its tolerance)
                 inside = meshes.within(rot[n], pos[n], a, b, m)
                 assert inside == (d < m), (n, a, b, m, d)
                 seen.add(inside)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.coordination.cell import CellArm
-from planner.cspace import check_motions
+from planner.cspace import check_motions, node_margins
 from planner.results import ArmPath
 from planner.world import Obstacles
 
@@ -87,8 +87,15 @@ def arm_path(arm: CellArm, obstacles: Obstacles, nodes: tuple[Node, ...]) -> Arm
                     pairs.setdefault(k, pair)
         q0 = np.array([x for x, _ in pairs.values()])
         q1 = np.array([y for _, y in pairs.values()])
-        free = check_motions(arm.bodies, q0, q1, obstacles, opts.clearance,
-                             max_depth=opts.max_depth)
+        # every motion shares the exact end: its margins (the same row each time, and
+        # the costliest: its self pairs may be refined on the meshes) are measured once
+        m_end = node_margins(arm.bodies, end[None], obstacles, opts.clearance)
+        others = q1 if at_start else q0
+        m_others = node_margins(arm.bodies, others, obstacles, opts.clearance)
+        m_ends = np.repeat(m_end, len(others), axis=0)
+        m0, m1 = (m_ends, m_others) if at_start else (m_others, m_ends)
+        free = check_motions(arm.bodies, q0, q1, obstacles, opts.clearance, margin0=m0,
+                             margin1=m1, max_depth=opts.max_depth)
         for k, v in zip(pairs, free, strict=True):
             table[k] = bool(v)
         return table[key]

@@ -131,10 +131,12 @@ class ArmBodies(ABC):
         return bounds.motion_levers(r0, r1, q1 - q0)[:, :, self.capsule_of]
 
     def self_pair_levers(self, levers: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """The levers (E, nq, B) [m] of the self-pair channels, from :meth:`joint_levers`'.
+        """The levers (E, nq, B) [m] of the self-pair channels, from :meth:`joint_levers`.
 
-        Bodies whose self-pair distances are their capsules' move as their cores
-        do: nothing to add (see :class:`CapsuleBodies` for the refined ones).
+        Nothing to add here: bodies whose self-pair distances are their capsules'
+        move as their cores do, and :class:`MeshBodies`' own :meth:`joint_levers`
+        already hold its meshes' radius term (see :class:`CapsuleBodies` for the
+        capsules refined on the meshes).
         """
         return levers
 
@@ -268,8 +270,10 @@ class CapsuleBodies(ArmBodies):
             settle_below: For rows with a distance below this [m] (a configuration
                 that will be thrown away), only that fact is kept: such a row's
                 self pairs are refined no further once one of them is below it,
-                and not at all when an obstacle distance is. Every other row is
-                exact, as without it.
+                and not at all when an obstacle distance is; a link pair coal's
+                contact test finds closer than this keeps its capsule and hull
+                values (see :meth:`_refine`). Every other row is exact, as
+                without it.
             exact_below: (N, B + P) [m]: a self pair at or above its entry may
                 keep a lower bound of its distance (the capsules', or the hulls')
                 that is at least that entry, in place of the refined distance
@@ -311,7 +315,8 @@ class CapsuleBodies(ArmBodies):
     def compiled_rates(self) -> object | None:
         """``margin_rates`` compiled for this arm (``(q0, q1, rho0, rho1, masks) -> rates``).
 
-        ``pairs=`` (keyword) takes other body pairs than the self pairs (with their masks);
+        ``pairs=`` (keyword) takes other body pairs than the self pairs (with their masks;
+        their levers are the self pairs', with the mesh term of refined capsules);
         ``index0=`` and ``index1=`` make motion e run from row ``index0[e]`` of ``q0``
         (and ``rho0``) to row ``index1[e]`` of ``q1`` (see ``ChainCapsules.margin_rates``).
 
@@ -415,10 +420,12 @@ class CapsuleBodies(ArmBodies):
         row's link pairs are refined closest first and no further once a refined
         value is below it, and a link pair that coal's contact test finds closer
         than ``stop_below`` (:meth:`LinkMeshes.within`) is not measured: its
-        channels keep their capsule and hull values (lower bounds; the channel
-        whose parts are that close is below ``stop_below`` on them too, so the
-        row is thrown away as when measured). With ``limit`` (N, P) [m], a pair is refined only
-        while below its entry (see :meth:`all_distances`).
+        channels keep their capsule and hull values b, lower bounds. Measured, a
+        channel would get ``max(b, d)`` with the pair's distance ``d <
+        stop_below``, which is below ``stop_below`` exactly where b is: the same
+        comparisons, the same row thrown away at the same channel. With
+        ``limit`` (N, P) [m], a pair is refined only while below its entry (see
+        :meth:`all_distances`).
         """
         below = self.refine_below
         upto = np.broadcast_to(below, d.shape) if limit is None else np.minimum(below, limit)
@@ -451,10 +458,10 @@ class CapsuleBodies(ArmBodies):
                 if key not in done:
                     if stop_below is not None and meshes.within(rot[r], pos[r], *key,
                                                                 stop_below):
-                        # closer than stop_below: not measured. The pair's channels keep
-                        # their capsule and hull bounds, and the one whose parts are that
-                        # close is below stop_below (its capsule and hull hold them): the
-                        # row is thrown away, as when measured
+                        # closer than stop_below: not measured. Each channel keeps its
+                        # bound b; max(b, d) with d < stop_below would be below
+                        # stop_below exactly where b is, so the same row is thrown away
+                        # at the same channel as when measured
                         done[key] = -np.inf
                     else:
                         done[key] = self._mesh_distance(rot[r], pos[r], key, below,

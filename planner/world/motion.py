@@ -6,10 +6,12 @@ the clearance: a capsule against the static obstacles, a pair of capsules of
 one arm (self-collision), or a pair of capsules of two arms. Its *margin* is
 that distance minus the clearance [m].
 
-While the joints move by ``dq``, no point of capsule k moves farther than
-``|dq| @ lever_arms[:, k]`` (see
+While the joints move by ``dq``, no point of capsule k's core segment moves
+farther than ``|dq| @ lever_arms[:, k]`` (see
 :attr:`planner.world.motion_bound.MotionBounds.lever_arms`), and an SSV
-distance changes no faster than the points of its two shapes move. So on a
+distance (its cores' distance minus the radii) changes no faster than the
+points of its two cores move. (A distance measured on meshes that a capsule
+encloses adds ``|dq_j| r`` per revolute joint: :class:`planner.world.CapsuleBodies`.) So on a
 sub-interval ``[s0, s1]`` of the motion, with ``rate_c`` the sum of the two
 shapes' displacement bounds over the whole motion, every intermediate
 configuration is within ``(s1 - s0) / 2`` of an end, and

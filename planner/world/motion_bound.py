@@ -1,7 +1,7 @@
 """How far an arm's capsules can move during a linear joint motion (the certificate's bounds).
 
 The certified motion check (:mod:`planner.world.motion`) needs, for every
-capsule, a bound on how far any point of it moves while the joints move
+capsule, a bound on how far any point of its core segment moves while the joints move
 linearly from q0 to q1. :class:`MotionBounds` gives three, each tighter than
 the last: :attr:`MotionBounds.lever_arms` (configuration-free),
 :meth:`MotionBounds.axis_distances` (the actual distances from the joint axes
@@ -44,7 +44,7 @@ class MotionBounds:
         joint (prismatic travel included at its largest), plus the farther end
         point. It is 0 where joint j does not move capsule k, and 1 for a
         prismatic joint j. So while q moves linearly by ``dq``, no point of
-        capsule k moves farther than ``|dq| @ lever_arms[:, k]`` [m]: the
+        capsule k's core moves farther than ``|dq| @ lever_arms[:, k]`` [m]: the
         certificate behind every interpolated motion check (``planner.world.motion``).
         """
         robot = self.robot

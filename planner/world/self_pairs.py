@@ -178,9 +178,11 @@ class LinkMeshes:
     def within(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int, margin: float) -> bool:
         """Whether links ``a`` and ``b`` come closer than ``margin`` [m] (coal's contact test).
 
-        The test of :meth:`mesh_distance` with ``below=margin``, without measuring:
-        True when any two of their objects are in contact with that security margin
-        (to coal's tolerance), that is, when their distance is below ``margin``.
+        The contact test of :meth:`mesh_distance` with ``below=margin`` (the same
+        request), without measuring: True when any two of their objects are in
+        contact with that security margin, that is, when their distance is below
+        ``margin`` (to the test's tolerance: :meth:`mesh_distance` measures a pair
+        that passes it, so the two agree there).
         Several times cheaper than the distance where they are in contact: the
         test stops at the first pair of triangles it finds.
         """
