@@ -37,6 +37,7 @@ from __future__ import annotations
 import json
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -107,6 +108,13 @@ def _convex(points: np.ndarray | None) -> coal.ConvexBase | None:
     return coal.Convex.convexHull(vec, False, "")
 
 
+def _contact_request(margin: float) -> coal.CollisionRequest:
+    """The request of coal's contact test: ``margin`` [m] as its security margin, else defaults."""
+    req = coal.CollisionRequest()
+    req.security_margin = margin
+    return req
+
+
 def _placed(rot: np.ndarray, pos: np.ndarray, m: np.ndarray | None) -> coal.Transform3s:
     if m is None:
         return coal.Transform3s(rot, pos)
@@ -159,20 +167,13 @@ class LinkMeshes:
             least ``below``.
         """
         best = math.inf
-        req = None
-        if math.isfinite(below):
-            req = coal.CollisionRequest()
-            req.security_margin = below
-        placed_b = [(g, _placed(rot[j], pos[j], m)) for g, m, j in self._objects[b]]
-        for ga, ma, ja in self._objects[a]:
-            ta = _placed(rot[ja], pos[ja], ma)
-            for gb, tb in placed_b:
-                if req is not None and not coal.collide(ga, ta, gb, tb, req,
-                                                        coal.CollisionResult()):
-                    best = min(best, below)
-                    continue
-                d = float(coal.distance(ga, ta, gb, tb, _REQ, coal.DistanceResult()))
-                best = min(best, d)
+        req = _contact_request(below) if math.isfinite(below) else None
+        for ga, ta, gb, tb in self._object_pairs(rot, pos, a, b):
+            if req is not None and not coal.collide(ga, ta, gb, tb, req, coal.CollisionResult()):
+                best = min(best, below)
+                continue
+            d = float(coal.distance(ga, ta, gb, tb, _REQ, coal.DistanceResult()))
+            best = min(best, d)
         return best
 
     def within(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int, margin: float) -> bool:
@@ -186,15 +187,17 @@ class LinkMeshes:
         Several times cheaper than the distance where they are in contact: the
         test stops at the first pair of triangles it finds.
         """
-        req = coal.CollisionRequest()
-        req.security_margin = margin
+        req = _contact_request(margin)
+        return any(coal.collide(ga, ta, gb, tb, req, coal.CollisionResult())
+                   for ga, ta, gb, tb in self._object_pairs(rot, pos, a, b))
+
+    def _object_pairs(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int) -> Iterator[tuple]:
+        """Every (object of ``a``, its placement, object of ``b``, its placement), placed."""
         placed_b = [(g, _placed(rot[j], pos[j], m)) for g, m, j in self._objects[b]]
         for ga, ma, ja in self._objects[a]:
             ta = _placed(rot[ja], pos[ja], ma)
             for gb, tb in placed_b:
-                if coal.collide(ga, ta, gb, tb, req, coal.CollisionResult()):
-                    return True
-        return False
+                yield ga, ta, gb, tb
 
     def hull_distance(self, rot: np.ndarray, pos: np.ndarray, i: int, k: int) -> float:
         """A lower bound [m] on the distance of capsules ``i`` and ``k``'s parts (their hulls).
