@@ -339,16 +339,21 @@ def test_node_margins_of_a_row_do_not_depend_on_the_batch(monkeypatch, backend):
 CONTACT_TOL = 1e-6
 
 
-def test_link_contact_test_agrees_with_the_mesh_distance():
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_link_contact_test_agrees_with_the_mesh_distance(name):
     """LinkMeshes.within(a, b, m) is True exactly where the measured mesh distance is below m
-    (random UR5 poses, every checked link pair, m = 5 and 20 mm); both answers occur."""
+    (random poses, every checked link pair, m = 5 and 20 mm); both answers occur. The
+    Panda's hand links hold four collision objects each (every pair of objects is tested)."""
     from planner.world import arm_bodies
     from planner.world.self_pairs import link_meshes
 
-    arm, q, _ = _ur5_motions(300, 4)
+    arm = load_robot(name)
+    q = np.random.default_rng(4).uniform(arm.lower, arm.upper, size=(300, arm.nq))
     bodies = arm_bodies(arm, "capsules")
     meshes = link_meshes(arm)
     links = sorted({(int(a), int(b)) for a, b in meshes.capsule_link[bodies.self_pairs]})
+    if name == "panda":
+        assert max(len(meshes._objects[i]) for pair in links for i in pair) > 1
     rot, pos = arm.chain.joint_poses(q)
     seen = set()
     for n in range(len(q)):
