@@ -988,6 +988,8 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1:
             for j in range(1, nq):
                 acc = acc + c[j, capsule_of[b]]
             out[e, b] = acc
+        if npairs == 0:  # (the bodies' rates alone: body_rates)
+            continue
         for j in range(nq):
             for b in range(nb):
                 cb[j, b] = c[j, capsule_of[b]] + adq[j] * extra[j, b]
