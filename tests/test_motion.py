@@ -320,8 +320,8 @@ def test_node_margins_of_a_row_do_not_depend_on_the_batch(monkeypatch, backend):
 
     monkeypatch.setenv("SSVPLAN_KERNELS", backend)
     hulls = []
-    real = sp.LinkMeshes.hull_distance
-    monkeypatch.setattr(sp.LinkMeshes, "hull_distance",
+    real = sp.LinkMeshes.hull_bounds
+    monkeypatch.setattr(sp.LinkMeshes, "hull_bounds",
                         lambda self, *a: hulls.append(1) or real(self, *a))
     arm, q, _ = _ur5_motions(60, 21)
     for robot, qs in ((arm, q), (load_robot("six_axis_arm_tool"), q)):
@@ -366,3 +366,39 @@ def test_link_contact_test_agrees_with_the_mesh_distance(name):
                 assert inside == (d < m), (n, a, b, m, d)
                 seen.add(inside)
     assert seen == {True, False}
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_hull_bounds_of_a_batch_are_coal_distances_each_alone(name):
+    """LinkMeshes.hull_bounds (one placement per joint and configuration, one result object
+    cleared before each call) gives each entry the bits of a call of its own: coal's distance
+    of the two hulls, fresh placements and result, minus GJK_SLACK (random poses, every pair
+    of capsules with hulls, in a shuffled order). Negative control: the result object reused
+    without clearing (coal keeps the least distance seen) changes many entries."""
+    import coal
+
+    from planner.world import self_pairs as sp
+
+    arm = load_robot(name)
+    meshes = sp.link_meshes(arm)
+    q = np.random.default_rng(8).uniform(arm.lower, arm.upper, size=(40, arm.nq))
+    rot, pos = arm.chain.joint_poses(q)
+    caps = [i for i, h in enumerate(meshes.hulls) if h is not None]
+    entries = np.array([(r, i, k) for r in range(len(q)) for i in caps for k in caps if i < k])
+    entries = entries[np.random.default_rng(9).permutation(len(entries))]
+    rows, i, k = entries.T
+    got = meshes.hull_bounds(rot, pos, rows, i, k)
+
+    def alone(r, a, b, res):
+        ja, jb = meshes._cap_joint[a], meshes._cap_joint[b]
+        return float(coal.distance(
+            meshes.hulls[a], coal.Transform3s(rot[r, ja], pos[r, ja]), meshes.hulls[b],
+            coal.Transform3s(rot[r, jb], pos[r, jb]), sp._REQ, res)) - sp.GJK_SLACK
+
+    ref = np.array([alone(r, a, b, coal.DistanceResult()) for r, a, b in entries])
+    assert np.array_equal(got, ref)
+    assert float(meshes.hull_distance(rot[3], pos[3], caps[0], caps[-1])) == alone(
+        3, caps[0], caps[-1], coal.DistanceResult())
+    kept = coal.DistanceResult()
+    stale = np.array([alone(r, a, b, kept) for r, a, b in entries])
+    assert (stale != ref).sum() > len(ref) // 4

@@ -429,7 +429,8 @@ class CapsuleBodies(ArmBodies):
         """
         below = self.refine_below
         upto = np.broadcast_to(below, d.shape) if limit is None else np.minimum(below, limit)
-        need = (d < upto).any(axis=1)
+        low = d < upto
+        need = low.any(axis=1)
         if skip is not None:
             need &= ~skip
         rows = np.flatnonzero(need)
@@ -437,13 +438,17 @@ class CapsuleBodies(ArmBodies):
             return
         meshes, pairs, links, hulls = self._meshes, self.self_pairs, self._links, self._hulls
         rot, pos = self.robot.chain.joint_poses(q[rows])
-        for r, n in enumerate(rows):
+        # the hulls first, every row's at once (each value is its row's and pair's alone)
+        r_h, p_h = np.nonzero(low[rows] & hulls[None])
+        if r_h.size:
+            n_h = rows[r_h]
+            d[n_h, p_h] = np.fmax(d[n_h, p_h], meshes.hull_bounds(
+                rot, pos, r_h, pairs[p_h, 0], pairs[p_h, 1]))
+        # then the meshes, in the rows that still need them
+        still = (d[rows] < upto[rows]).any(axis=1)
+        for r, n in zip(np.flatnonzero(still).tolist(), rows[still].tolist(), strict=True):
             row = d[n]
             cols = np.flatnonzero(row < upto[n])
-            for p in cols[hulls[cols]]:
-                i, k = pairs[p]
-                row[p] = max(row[p], meshes.hull_distance(rot[r], pos[r], i, k))
-            cols = cols[row[cols] < upto[n, cols]]
             if stop_below is not None:  # the likeliest contact first
                 cols = cols[np.argsort(row[cols], kind="stable")]
             # a link pair is measured exactly up to the largest limit of its channels here

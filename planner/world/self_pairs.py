@@ -204,11 +204,41 @@ class LinkMeshes:
 
         Only for capsules with hulls (:attr:`hulls`).
         """
-        ji, jk = self._cap_joint[i], self._cap_joint[k]
-        d = coal.distance(self.hulls[i], _placed(rot[ji], pos[ji], None),
-                          self.hulls[k], _placed(rot[jk], pos[jk], None), _REQ,
-                          coal.DistanceResult())
-        return float(d) - GJK_SLACK
+        return float(self.hull_bounds(rot[None], pos[None], np.zeros(1, dtype=int),
+                                      np.array([i]), np.array([k]))[0])
+
+    def hull_bounds(self, rot: np.ndarray, pos: np.ndarray, rows: np.ndarray, i: np.ndarray,
+                    k: np.ndarray) -> np.ndarray:
+        """:meth:`hull_distance` of many capsule pairs in many configurations, (E,) [m].
+
+        Entry e is capsules ``i[e]`` and ``k[e]`` at configuration ``rows[e]`` (the
+        same bits as :meth:`hull_distance` alone: each joint's placement is made once
+        per configuration, and one result object serves every call, cleared before each,
+        which coal's distance does not do itself).
+
+        Args:
+            rot: Joint rotations (N, J, 3, 3).
+            pos: Joint positions (N, J, 3) [m].
+            rows: Configuration of each entry (E,), into ``rot``.
+            i: First capsule of each entry (E,) (with a hull).
+            k: Second capsule (E,) (with a hull).
+        """
+        out = np.empty(len(rows))
+        res = coal.DistanceResult()
+        placed: dict[tuple[int, int], coal.Transform3s] = {}
+        joint, hulls = self._cap_joint, self.hulls
+        for e, (r, a, b) in enumerate(zip(np.asarray(rows).tolist(), np.asarray(i).tolist(),
+                                          np.asarray(k).tolist(), strict=True)):
+            ja, jb = int(joint[a]), int(joint[b])
+            ta = placed.get((r, ja))
+            if ta is None:
+                ta = placed[r, ja] = _placed(rot[r, ja], pos[r, ja], None)
+            tb = placed.get((r, jb))
+            if tb is None:
+                tb = placed[r, jb] = _placed(rot[r, jb], pos[r, jb], None)
+            res.clear()
+            out[e] = float(coal.distance(hulls[a], ta, hulls[b], tb, _REQ, res)) - GJK_SLACK
+        return out
 
 
 _MESHES: dict[tuple, LinkMeshes] = {}
