@@ -566,21 +566,33 @@ def test_body_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> N
     """The bodies' displacement bounds (the arm-arm checks' rates), compiled, equal NumPy's.
 
     The reference is the sum of ``joint_levers`` over the joints, as the coordination
-    code took it before; the rows are independent (threads, one row, no row).
+    code took it before (NumPy's ``sum``, which adds in joint order here: every arm
+    has more than one body), and the same sum term by term; the rows are independent
+    (threads, one row, no row). The Panda (nine joints) runs the compiled rates too.
     """
+    from planner.world.bodies import ArmBodies
+
     arm = _arm(name)
     bodies = arm_bodies(arm, "capsules")
     q0, q1 = _edges(arm, 700, 14)
     monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
-    ref = bodies.joint_levers(q0, q1).sum(axis=1)
+    levers = bodies.joint_levers(q0, q1)
+    ref = levers.sum(axis=1)
+    in_order = levers[:, 0].copy()
+    for j in range(1, levers.shape[1]):
+        in_order += levers[:, j]
+    assert np.array_equal(ref, in_order)
     assert np.array_equal(bodies.body_rates(q0, q1), ref)
     monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
     monkeypatch.setenv("SSVPLAN_THREADS", "3")
-    calls = []
+    calls, numpy_calls = [], []
     real = bodies.compiled_rates
     monkeypatch.setattr(bodies, "compiled_rates", lambda: calls.append(1) or real())
+    real_numpy = ArmBodies.body_rates
+    monkeypatch.setattr(ArmBodies, "body_rates",
+                        lambda self, *a: numpy_calls.append(1) or real_numpy(self, *a))
     got = bodies.body_rates(q0, q1)
-    assert calls and real() is not None
+    assert calls and real() is not None and not numpy_calls
     assert got.shape == ref.shape == (len(q0), len(bodies))
     assert np.array_equal(got.view(np.uint64), ref.view(np.uint64))
     assert np.array_equal(bodies.body_rates(q0[3], q1[3]), ref[3:4])

@@ -146,9 +146,15 @@ class ArmBodies(ABC):
 
         :meth:`joint_levers` summed over the joints, in joint order: the rate
         of a body's channels against anything at rest (add the other body's
-        when both move).
+        when both move). (One addition after the other, as the compiled rates
+        add: NumPy's ``sum`` would add eight or more terms pairwise where the
+        bodies are one.)
         """
-        return self.joint_levers(q0, q1, rho0, rho1).sum(axis=1)
+        c = self.joint_levers(q0, q1, rho0, rho1)
+        out = c[:, 0].copy()
+        for j in range(1, c.shape[1]):
+            out += c[:, j]
+        return out
 
     def all_distances(self, q: np.ndarray, obstacles: Obstacles, *,
                       settle_below: float | None = None,
@@ -306,7 +312,7 @@ class CapsuleBodies(ArmBodies):
                    rho1: np.ndarray | None = None) -> np.ndarray:
         """:meth:`ArmBodies.body_rates`, compiled where :meth:`compiled_rates` is (bit for bit)."""
         fast = self.compiled_rates()
-        if fast is None or self.robot.nq >= 8:  # (NumPy sums 8 or more terms pairwise)
+        if fast is None:
             return super().body_rates(q0, q1, rho0, rho1)
         q0 = np.atleast_2d(np.asarray(q0, dtype=float))
         q1 = np.atleast_2d(np.asarray(q1, dtype=float))
