@@ -192,10 +192,17 @@ class Chain:
         Args:
             q: Configurations, shape (N, nq).
 
+        Compiled where :meth:`frame_jacobians` is (the same values bit for bit).
+
         Returns:
             Rotations (N, njoints, 3, 3) and positions (N, njoints, 3) [m];
             index 0 is the model root (the base).
         """
+        fast = _compiled_ik()
+        if fast is not None:
+            got = fast.joint_poses(self, q)
+            if got is not None:
+                return got
         q = np.atleast_2d(np.asarray(q, dtype=float))
         n = q.shape[0]
         nj = len(self.parents)

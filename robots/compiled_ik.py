@@ -47,7 +47,7 @@ import numpy as np
 
 from robots.parallel import for_row_chunks
 
-__all__ = ["frame_jacobians", "solve"]
+__all__ = ["frame_jacobians", "joint_poses", "solve"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -346,6 +346,44 @@ def _jacobian_rows(r_out: Any, p_out: Any, jac_out: Any, qs: Any, parents: Any, 
     for t in range(qs.shape[0]):
         _pose_jacobian(qs[t], parents, idx_q, aligned, place_r, place_p, base_r, base_p,
                        joint, chain_joints, f_r, f_p, rot, pos, r_out[t], p_out[t], jac_out[t])
+
+
+@_jit
+def _pose_rows(r_out: Any, p_out: Any, qs: Any, parents: Any, idx_q: Any, aligned: Any,
+               place_r: Any, place_p: Any, base_r: Any, base_p: Any, joint: int,
+               chain_joints: Any, f_r: Any, f_p: Any) -> None:
+    """The loop of :func:`joint_poses`: every joint's pose, one configuration per row."""
+    rf = np.empty((3, 3))
+    pf = np.empty(3)
+    jac = np.empty((6, qs.shape[1]))
+    for t in range(qs.shape[0]):
+        _pose_jacobian(qs[t], parents, idx_q, aligned, place_r, place_p, base_r, base_p,
+                       joint, chain_joints, f_r, f_p, r_out[t], p_out[t], rf, pf, jac)
+
+
+def joint_poses(chain: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:meth:`Chain.joint_poses <robots.chain.Chain.joint_poses>` compiled, or None.
+
+    The joint poses of :func:`frame_jacobians` (the same operations in the same
+    order as the NumPy version, so the same values bit for bit), without a frame or
+    Jacobian. None where :func:`frame_jacobians` is, and for input of the wrong shape.
+
+    Returns:
+        Rotations ``(N, J, 3, 3)`` and positions ``(N, J, 3)`` [m].
+    """
+    if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
+        return None
+    qs = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+    if qs.ndim != 2 or qs.shape[1] != chain.nq:
+        return None
+    n, nj = qs.shape[0], len(chain.parents)
+    rot = np.empty((n, nj, 3, 3))
+    pos = np.empty((n, nj, 3))
+    if n:
+        fixed = list(_chain_arrays(chain, 0, np.eye(4)))
+        fixed[8] = np.zeros(0, dtype=np.int64)  # (no Jacobian columns)
+        for_row_chunks(n, lambda lo, hi: _pose_rows(rot[lo:hi], pos[lo:hi], qs[lo:hi], *fixed))
+    return rot, pos
 
 
 def frame_jacobians(chain: Any, q: np.ndarray, joint: int,

@@ -152,3 +152,35 @@ def test_frame_jacobians_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str)
     _, _, jac = arm.chain.frame_jacobians(q[::300], arm.ee_joint, arm.ee_placement)
     for qi, ji in zip(q[::300], jac, strict=True):
         np.testing.assert_allclose(ji, arm.jacobian(qi), rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_joint_poses_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The compiled joint poses (the mesh refinement places the links with them) equal the
+    NumPy ones exactly (threads, one row, no row); against Pinocchio, an independent oracle,
+    through the end-effector frame. Input of the wrong shape takes the NumPy version, which
+    reports it."""
+    arm = load_robot(name, base=BASE)
+    rng = np.random.default_rng(11)
+    q = rng.uniform(arm.chain.lower, arm.chain.upper, size=(900, arm.nq))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    ref = arm.chain.joint_poses(q)
+    calls = []
+    real = compiled_ik.joint_poses
+    monkeypatch.setattr(compiled_ik, "joint_poses", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "auto")
+    monkeypatch.setenv("SSVPLAN_THREADS", "3")
+    got = arm.chain.joint_poses(q)
+    assert calls and real(arm.chain, q) is not None
+    for a, b in zip(got, ref, strict=True):  # as bits: signed zeros count too
+        assert a.shape == b.shape and np.array_equal(a.view(np.uint64), b.view(np.uint64))
+    one = arm.chain.joint_poses(q[5])
+    assert np.array_equal(one[0], ref[0][5:6]) and np.array_equal(one[1], ref[1][5:6])
+    assert arm.chain.joint_poses(q[:0])[0].shape == (0, len(arm.chain.parents), 3, 3)
+    j, m = arm.ee_joint, arm.ee_placement
+    for n in range(0, len(q), 150):
+        ee = got[1][n, j] + got[0][n, j] @ m[:3, 3]
+        np.testing.assert_allclose(ee, arm.ee_position(q[n]), rtol=0.0, atol=1e-12)
+    assert real(arm.chain, q[:, :-1]) is None
+    with pytest.raises(IndexError):  # (NumPy's own error: a joint's angle is missing)
+        arm.chain.joint_poses(q[:, :-1])
