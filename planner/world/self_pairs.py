@@ -40,13 +40,18 @@ import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
 import coal
 import numpy as np
 
+from planner.ssv.batch import kernel_backend
 from planner.world.capsule_distances import pair_distances
 from robots import Robot, URDFError
+
+if TYPE_CHECKING:
+    from planner.ssv.convex import MeshPieces
 
 __all__ = [
     "NEVER_MARGIN",
@@ -78,6 +83,10 @@ SEED = 12345
 _TOUCH = 1e-9
 #: GJK's tolerance on a convex hull distance, taken off it to keep a lower bound [m].
 GJK_SLACK = 1e-7
+#: Two meshes are left out of coal's contact test with margin m when their convex pieces
+#: are certified farther apart than m plus this [m]: a hundred times the test's tolerance
+#: (its GJK's, 1e-6 m), so the test would surely find them apart.
+PIECES_SLACK = 1e-4
 
 _REQ = coal.DistanceRequest()
 _REQ.gjk_tolerance = 1e-10
@@ -115,6 +124,34 @@ def _contact_request(margin: float) -> coal.CollisionRequest:
     return req
 
 
+def _object_pieces(geometry: object, placement: np.ndarray) -> MeshPieces | None:
+    """A collision object's convex pieces in its joint's frame, or None when it is no mesh."""
+    if not hasattr(geometry, "num_tris") or not geometry.num_tris:
+        return None
+    from planner.ssv.convex import mesh_pieces
+
+    vertices = np.asarray(geometry.vertices(), dtype=float)
+    tris = np.array([[t[0], t[1], t[2]] for t in
+                     (geometry.tri_indices(i) for i in range(geometry.num_tris))],
+                    dtype=np.int64)
+    return mesh_pieces(vertices @ placement[:3, :3].T + placement[:3, 3], tris)
+
+
+def _apart(pa: MeshPieces | None, pb: MeshPieces | None, rot_a: np.ndarray, pos_a: np.ndarray,
+           rot_b: np.ndarray, pos_b: np.ndarray, threshold: float) -> bool:
+    """Whether two objects' pieces are certified ``threshold`` [m] apart (False: no pieces)."""
+    if pa is None or pb is None:
+        return False
+    from planner.ssv.convex import pieces_apart  # (compiled: numba loads on first use)
+
+    return pieces_apart(rot_a, pos_a, pa, rot_b, pos_b, pb, threshold)
+
+
+def _compiled() -> bool:
+    """True where the compiled kernels run (the pieces' test is compiled)."""
+    return kernel_backend() == "numba"
+
+
 def _placed(rot: np.ndarray, pos: np.ndarray, m: np.ndarray | None) -> coal.Transform3s:
     if m is None:
         return coal.Transform3s(rot, pos)
@@ -148,6 +185,7 @@ class LinkMeshes:
         self.capsule_link = np.array([self.links.index(c.link) for c in caps], dtype=int)
         self._cap_joint = np.array([c.joint for c in caps], dtype=int)
         self.hulls = [_convex(c.hull) for c in caps]
+        self._mesh_pieces: list[list[MeshPieces | None]] | None = None
 
     def mesh_distance(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int,
                       below: float = math.inf) -> float:
@@ -160,7 +198,10 @@ class LinkMeshes:
             b: Link index.
             below: Exact only below this [m]: two objects that coal's collision
                 test (with this security margin) finds farther apart count as
-                ``below``, a lower bound, and are not measured.
+                ``below``, a lower bound, and are not measured. Two meshes whose
+                convex pieces are certified :data:`PIECES_SLACK` farther apart
+                than that are not even tested: the test would find them apart, so
+                the value is the same (see :meth:`_object_pairs`).
 
         Returns:
             The distance when it is below ``below``, else a lower bound of at
@@ -168,8 +209,9 @@ class LinkMeshes:
         """
         best = math.inf
         req = _contact_request(below) if math.isfinite(below) else None
-        for ga, ta, gb, tb in self._object_pairs(rot, pos, a, b):
-            if req is not None and not coal.collide(ga, ta, gb, tb, req, coal.CollisionResult()):
+        for ga, ta, gb, tb in self._object_pairs(rot, pos, a, b, below):
+            if ga is None or (req is not None
+                              and not coal.collide(ga, ta, gb, tb, req, coal.CollisionResult())):
                 best = min(best, below)
                 continue
             d = float(coal.distance(ga, ta, gb, tb, _REQ, coal.DistanceResult()))
@@ -188,16 +230,41 @@ class LinkMeshes:
         test stops at the first pair of triangles it finds.
         """
         req = _contact_request(margin)
-        return any(coal.collide(ga, ta, gb, tb, req, coal.CollisionResult())
-                   for ga, ta, gb, tb in self._object_pairs(rot, pos, a, b))
+        return any(ga is not None and coal.collide(ga, ta, gb, tb, req, coal.CollisionResult())
+                   for ga, ta, gb, tb in self._object_pairs(rot, pos, a, b, margin))
 
-    def _object_pairs(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int) -> Iterator[tuple]:
-        """Every (object of ``a``, its placement, object of ``b``, its placement), placed."""
-        placed_b = [(g, _placed(rot[j], pos[j], m)) for g, m, j in self._objects[b]]
-        for ga, ma, ja in self._objects[a]:
-            ta = _placed(rot[ja], pos[ja], ma)
-            for gb, tb in placed_b:
-                yield ga, ta, gb, tb
+    def _object_pairs(self, rot: np.ndarray, pos: np.ndarray, a: int, b: int,
+                      apart: float = math.inf) -> Iterator[tuple]:
+        """Every (object of ``a``, its placement, object of ``b``, its placement), placed.
+
+        With a finite ``apart`` [m] and the compiled kernels, a pair of meshes whose
+        convex pieces (:mod:`planner.ssv.convex`, slabs of each mesh) are certified
+        farther apart than ``apart`` + :data:`PIECES_SLACK` comes as ``(None, None,
+        None, None)``, unplaced: coal's contact test with margin ``apart`` would find
+        them apart (it is good to its GJK tolerance, 1e-6 m).
+        """
+        objects_a, objects_b = self._objects[a], self._objects[b]
+        pieces = self._pieces() if math.isfinite(apart) and _compiled() else None
+        placed_b: list = [None] * len(objects_b)
+        for ia, (ga, ma, ja) in enumerate(objects_a):
+            ta = None
+            for ib, (gb, mb, jb) in enumerate(objects_b):
+                if pieces is not None and _apart(pieces[a][ia], pieces[b][ib], rot[ja], pos[ja],
+                                                 rot[jb], pos[jb], apart + PIECES_SLACK):
+                    yield None, None, None, None
+                    continue
+                if ta is None:
+                    ta = _placed(rot[ja], pos[ja], ma)
+                if placed_b[ib] is None:
+                    placed_b[ib] = _placed(rot[jb], pos[jb], mb)
+                yield ga, ta, gb, placed_b[ib]
+
+    def _pieces(self) -> list[list[MeshPieces | None]]:
+        """Each object's convex pieces in its joint's frame (None: no mesh), made on first use."""
+        if self._mesh_pieces is None:
+            self._mesh_pieces = [[_object_pieces(g, m) for g, m, _ in objs]
+                                 for objs in self._objects]
+        return self._mesh_pieces
 
     def hull_distance(self, rot: np.ndarray, pos: np.ndarray, i: int, k: int) -> float:
         """A lower bound [m] on the distance of capsules ``i`` and ``k``'s parts (their hulls).
