@@ -148,9 +148,14 @@ def test_an_interrupt_stops_new_chunks_and_reaches_the_caller(
     fake = types.SimpleNamespace(Lock=InterruptedLock, current_thread=threading.current_thread)
     monkeypatch.setattr(par, "threading", fake)
     started = []
+    helper_in = threading.Event()
 
     def run(lo: int, hi: int) -> None:
         started.append(lo)
+        if threading.current_thread() is caller:
+            helper_in.wait(5.0)  # (a loaded machine may start the helper late)
+        else:
+            helper_in.set()
         time.sleep(0.002)
 
     with pytest.raises(KeyboardInterrupt):
