@@ -278,10 +278,11 @@ class LinkMeshes:
                     k: np.ndarray) -> np.ndarray:
         """:meth:`hull_distance` of many capsule pairs in many configurations, (E,) [m].
 
-        Entry e is capsules ``i[e]`` and ``k[e]`` at configuration ``rows[e]`` (the
-        same bits as :meth:`hull_distance` alone: each joint's placement is made once
-        per configuration, and one result object serves every call, cleared before each,
-        which coal's distance does not do itself).
+        Entry e is capsules ``i[e]`` and ``k[e]`` at configuration ``rows[e]``, with the
+        same bits as :meth:`hull_distance` alone: one placement object per joint, set
+        to a configuration's pose when an entry first needs it there (entries of one
+        configuration best come together), and one result object, cleared before each
+        call (coal's distance does not clear it: it keeps the least distance seen).
 
         Args:
             rot: Joint rotations (N, J, 3, 3).
@@ -292,19 +293,20 @@ class LinkMeshes:
         """
         out = np.empty(len(rows))
         res = coal.DistanceResult()
-        placed: dict[tuple[int, int], coal.Transform3s] = {}
-        joint, hulls = self._cap_joint, self.hulls
+        placed = [coal.Transform3s() for _ in range(rot.shape[1])]
+        at = [-1] * rot.shape[1]  # the configuration each placement holds
+        joint, hulls, distance = self._cap_joint.tolist(), self.hulls, coal.distance
         for e, (r, a, b) in enumerate(zip(np.asarray(rows).tolist(), np.asarray(i).tolist(),
                                           np.asarray(k).tolist(), strict=True)):
-            ja, jb = int(joint[a]), int(joint[b])
-            ta = placed.get((r, ja))
-            if ta is None:
-                ta = placed[r, ja] = _placed(rot[r, ja], pos[r, ja], None)
-            tb = placed.get((r, jb))
-            if tb is None:
-                tb = placed[r, jb] = _placed(rot[r, jb], pos[r, jb], None)
+            ja, jb = joint[a], joint[b]
+            for j in (ja, jb):
+                if at[j] != r:
+                    placed[j].setRotation(rot[r, j])
+                    placed[j].setTranslation(pos[r, j])
+                    at[j] = r
             res.clear()
-            out[e] = float(coal.distance(hulls[a], ta, hulls[b], tb, _REQ, res)) - GJK_SLACK
+            out[e] = float(distance(hulls[a], placed[ja], hulls[b], placed[jb], _REQ,
+                                    res)) - GJK_SLACK
         return out
 
 
