@@ -189,10 +189,10 @@ class Chain:
     def joint_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World poses of every joint frame.
 
+        Compiled where :meth:`frame_jacobians` is (the same values bit for bit).
+
         Args:
             q: Configurations, shape (N, nq).
-
-        Compiled where :meth:`frame_jacobians` is (the same values bit for bit).
 
         Returns:
             Rotations (N, njoints, 3, 3) and positions (N, njoints, 3) [m];

@@ -368,6 +368,10 @@ def joint_poses(chain: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | No
     order as the NumPy version, so the same values bit for bit), without a frame or
     Jacobian. None where :func:`frame_jacobians` is, and for input of the wrong shape.
 
+    Args:
+        chain: The arm's :class:`robots.chain.Chain`.
+        q: Configurations (N, nq) or (nq,) [rad].
+
     Returns:
         Rotations ``(N, J, 3, 3)`` and positions ``(N, J, 3)`` [m].
     """
@@ -380,8 +384,7 @@ def joint_poses(chain: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | No
     rot = np.empty((n, nj, 3, 3))
     pos = np.empty((n, nj, 3))
     if n:
-        fixed = list(_chain_arrays(chain, 0, np.eye(4)))
-        fixed[8] = np.zeros(0, dtype=np.int64)  # (no Jacobian columns)
+        fixed = _chain_arrays(chain, 0, np.eye(4))  # (joint 0, the root: no Jacobian columns)
         for_row_chunks(n, lambda lo, hi: _pose_rows(rot[lo:hi], pos[lo:hi], qs[lo:hi], *fixed))
     return rot, pos
 

@@ -18,9 +18,11 @@ from planner.world import arm_bodies
 from planner.world import self_pairs as sp
 from robots import load_robot
 
-#: Bounds and distances agree to this [m]: some thousands of ulps of coordinates of a metre
-#: (the points are placed, projected and differenced in double precision).
-TOL = 1e4 * np.finfo(float).eps
+#: Bounds and coal's distances agree to this [m]: twice the GJK tolerance coal is asked for
+#: (``self_pairs._REQ``, 1e-10 m), which is far above both GJK's stopping rule here (1e-12
+#: of the distance) and the rounding of points placed, projected and differenced in double
+#: precision (some hundreds of ulps of coordinates of a metre, ~1e-13 m).
+TOL = 2.0 * sp._REQ.gjk_tolerance
 
 
 def _rotation(rng: np.random.Generator) -> np.ndarray:
@@ -154,11 +156,16 @@ def test_pieces_bound_the_mesh_distance(name):
                                                rot[n, jb], pos[n, jb], pb.piece(k))
                              for i in range(len(pa)) for k in range(len(pb)))
                     assert lb <= d + TOL
-                    for t in (0.005, 0.02):
+                    # fixed margins, and margins at the pair's own distance: just above it
+                    # the pieces can never be certified that far apart
+                    for t in (0.005, 0.02, d - 5e-5, d - 1e-6, d + 1e-6, d + 5e-5):
                         ok = convex.pieces_apart(rot[n, ja], pos[n, ja], pa, rot[n, jb],
                                                  pos[n, jb], pb, t)
                         assert not ok or d >= t - TOL
-                        answers.add(ok)
+                        if t <= 0.02:
+                            answers.add(ok)
+                    assert not convex.pieces_apart(rot[n, ja], pos[n, ja], pa, rot[n, jb],
+                                                   pos[n, jb], pb, 0.0)
     assert answers == {True, False}
 
 
@@ -192,3 +199,65 @@ def test_mesh_distance_and_contact_test_keep_their_values(monkeypatch, name):
     assert any(math.isfinite(d) and d < m for (d, _), m in
                zip(without, [0.005, 0.01, 0.02] * (len(without) // 3), strict=True))
     assert n_with < (0.5 if name == "ur5" else 0.85) * n_without, (n_with, n_without)
+
+
+def _points_on(v: np.ndarray, t: np.ndarray, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    tri = t[rng.integers(0, len(t), size=n)]
+    w = rng.dirichlet([1.0, 1.0, 1.0], size=n)
+    return np.concatenate([v[np.unique(t)], np.einsum("nk,nkd->nd", w, v[tri])])
+
+
+def test_pieces_of_awkward_meshes():
+    """The cover holds on synthetic meshes: one long triangle across every slab beside small
+    ones, vertices exactly on the slabs' planes, a flat mesh, one slab; vertices no triangle
+    uses are left out; bad input is an error."""
+    rng = np.random.default_rng(12)
+    small = rng.normal(size=(30, 3)) * 0.01
+    long = np.array([[-0.5, 0.0, 0.0], [0.5, 0.02, 0.0], [0.5, -0.02, 0.01]])
+    v = np.concatenate([long, small + [0.4, 0.0, 0.0], small - [0.4, 0.0, 0.0]])
+    t = np.concatenate([[[0, 1, 2]], rng.integers(3, 33, size=(20, 3)),
+                        rng.integers(33, 63, size=(20, 3))])
+    xs = np.linspace(0.0, 1.0, convex.SLABS + 1)  # a ladder: every vertex on a plane
+    ladder = np.array([[x, y, 0.0] for x in xs for y in (0.0, 0.05)])
+    rungs = np.array([[2 * i + a, 2 * i + b, 2 * i + c] for i in range(convex.SLABS)
+                      for a, b, c in ((0, 1, 2), (1, 3, 2))])
+    flat = np.column_stack([rng.uniform(-0.1, 0.1, (40, 2)), np.zeros(40)])
+    flat_t = rng.integers(0, 40, size=(30, 3))
+    for verts, tris, slabs in ((v, t, convex.SLABS), (ladder, rungs, convex.SLABS),
+                               (flat, flat_t, 5), (v, t, 1)):
+        pieces = convex.mesh_pieces(verts, tris, slabs)
+        assert 1 <= len(pieces) <= slabs
+        assert _covered(_points_on(verts, tris, 200, 13), pieces).all()
+    far = np.concatenate([v, [[50.0, 50.0, 50.0]]])  # used by no triangle
+    assert convex.mesh_pieces(far, t).radii.max() == convex.mesh_pieces(v, t).radii.max()
+    assert convex.mesh_pieces(v, np.zeros((0, 3), dtype=int)) is None
+    with pytest.raises(ValueError, match="slabs"):
+        convex.mesh_pieces(v, t, 0)
+    with pytest.raises(ValueError, match="shape"):
+        convex.pair_bound(np.eye(3), np.zeros(3), np.zeros((0, 3)), np.eye(3), np.zeros(3), v)
+
+
+def test_negative_margins_never_skip_the_contact_test(monkeypatch):
+    """A margin below zero asks about penetration, which the pieces do not bound (a bound of
+    the pieces' overlap says nothing of the whole triangles'): the contact test then always
+    runs, with the pieces' kernels as without. At zero the pieces still serve (they are then
+    certified 0.1 mm apart), with the same values."""
+    arm = load_robot("ur5")
+    meshes = sp.link_meshes(arm)
+    q = np.random.default_rng(14).uniform(arm.lower, arm.upper, size=(20, arm.nq))
+    rot, pos = arm.chain.joint_poses(q)
+    a, b = 2, 4  # upper arm, wrist 1
+    tests = []
+    real = coal.collide
+    monkeypatch.setattr(sp.coal, "collide", lambda *x: tests.append(1) or real(*x))
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    for m in (-1e-5, -0.01, 0.0):
+        tests.clear()
+        got = [(meshes.mesh_distance(rot[n], pos[n], a, b, m),
+                meshes.within(rot[n], pos[n], a, b, m)) for n in range(len(q))]
+        assert (len(tests) == 2 * len(q)) == (m < 0)
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+        assert got == [(meshes.mesh_distance(rot[n], pos[n], a, b, m),
+                        meshes.within(rot[n], pos[n], a, b, m)) for n in range(len(q))]
+        monkeypatch.setenv("SSVPLAN_KERNELS", "numba")

@@ -31,6 +31,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from planner.errors import GeometryError
+
 __all__ = ["SLABS", "MeshPieces", "mesh_pieces", "pair_bound", "pieces_apart"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -56,7 +58,14 @@ class MeshPieces:
 
     def __init__(self, vertices: np.ndarray, offsets: np.ndarray, centres: np.ndarray,
                  radii: np.ndarray) -> None:
-        """Keep the arrays (contiguous, read-only)."""
+        """Keep the arrays (contiguous, read-only).
+
+        Args:
+            vertices: The pieces' points (V, 3) [m].
+            offsets: Where each piece's points start, and the end (P + 1,).
+            centres: A centre per piece (P, 3) [m].
+            radii: The radius about it that holds the piece (P,) [m].
+        """
         self.vertices = _frozen(vertices, np.float64)
         self.offsets = _frozen(offsets, np.int64)
         self.centres = _frozen(centres, np.float64)
@@ -67,7 +76,14 @@ class MeshPieces:
         return len(self.radii)
 
     def piece(self, p: int) -> np.ndarray:
-        """The points of piece ``p``, (n, 3) [m]."""
+        """The points of one piece.
+
+        Args:
+            p: The piece, in ``0 .. len(self) - 1``.
+
+        Returns:
+            Its points (n, 3) [m].
+        """
         return self.vertices[self.offsets[p]:self.offsets[p + 1]]
 
 
@@ -98,10 +114,15 @@ def mesh_pieces(vertices: np.ndarray, triangles: np.ndarray, slabs: int = SLABS
 
     Returns:
         The pieces (empty slabs left out), or None for a mesh without triangles.
+
+    Raises:
+        GeometryError: If ``slabs`` is not positive.
     """
+    if int(slabs) < 1:
+        raise GeometryError(f"mesh_pieces: slabs must be a positive integer, got {slabs!r}")
     v = np.asarray(vertices, dtype=float)
     t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    if not len(t) or not len(v) or slabs < 1:
+    if not len(t) or not len(v):
         return None
     used = np.unique(t)
     axis = np.linalg.svd(v[used] - v[used].mean(axis=0), full_matrices=False)[2][0]
@@ -112,7 +133,7 @@ def mesh_pieces(vertices: np.ndarray, triangles: np.ndarray, slabs: int = SLABS
     xa, xb = x[edges[:, 0]], x[edges[:, 1]]
     crossing = []
     for p in planes:  # where the edges cross each plane
-        hit = (xa - p) * (xb - p) < 0.0
+        hit = ((xa < p) & (xb > p)) | ((xa > p) & (xb < p))
         a, b = v[edges[hit, 0]], v[edges[hit, 1]]
         s = (p - xa[hit]) / (xb[hit] - xa[hit])
         crossing.append(a + s[:, None] * (b - a))
@@ -150,8 +171,11 @@ def pieces_apart(rot_a: np.ndarray, pos_a: np.ndarray, a: MeshPieces, rot_b: np.
     Returns:
         True when a lower bound of every pair's distance is at least ``threshold``
         (the meshes are that far apart); False when some pair's is not (the meshes
-        may still be).
+        may still be), and always for a threshold that is not positive (a bound of
+        the pieces' penetration says nothing of the whole triangles').
     """
+    if not threshold > 0.0:
+        return False
     return bool(_apart(_c(rot_a), _c(pos_a), a.vertices, a.offsets, a.centres, a.radii,
                        _c(rot_b), _c(pos_b), b.vertices, b.offsets, b.centres, b.radii,
                        float(threshold)))
@@ -175,7 +199,15 @@ def pair_bound(rot_a: np.ndarray, pos_a: np.ndarray, va: np.ndarray, rot_b: np.n
 
     Returns:
         A lower bound of the distance of the hulls (``-inf`` where they meet).
+
+    Raises:
+        GeometryError: If a set has no points or points of other than 3 coordinates.
     """
+    for what, pts in (("va", va), ("vb", vb)):
+        shape = np.shape(pts)
+        if len(shape) != 2 or shape[0] < 1 or shape[1] != 3:
+            raise GeometryError(f"pair_bound: {what} must hold points of shape (n >= 1, 3), "
+                                f"got {shape}")
     return float(_bound(_c(rot_a), _c(pos_a), _c(va), _c(rot_b), _c(pos_b), _c(vb),
                         float(threshold)))
 

@@ -448,8 +448,9 @@ class CapsuleBodies(ArmBodies):
         r_h, p_h = np.nonzero(low[rows] & hulls[None])
         if r_h.size:
             n_h = rows[r_h]
-            d[n_h, p_h] = np.fmax(d[n_h, p_h], meshes.hull_bounds(
-                rot, pos, r_h, pairs[p_h, 0], pairs[p_h, 1]))
+            h = meshes.hull_bounds(rot, pos, r_h, pairs[p_h, 0], pairs[p_h, 1])
+            was = d[n_h, p_h]
+            d[n_h, p_h] = np.where(h > was, h, was)  # (max(was, h), as the row loop took it)
         # then the meshes, in the rows that still need them
         still = (d[rows] < upto[rows]).any(axis=1)
         for r, n in zip(np.flatnonzero(still).tolist(), rows[still].tolist(), strict=True):

@@ -237,14 +237,14 @@ class LinkMeshes:
                       apart: float = math.inf) -> Iterator[tuple]:
         """Every (object of ``a``, its placement, object of ``b``, its placement), placed.
 
-        With a finite ``apart`` [m] and the compiled kernels, a pair of meshes whose
+        With a finite ``apart`` >= 0 [m] and the compiled kernels, a pair of meshes whose
         convex pieces (:mod:`planner.ssv.convex`, slabs of each mesh) are certified
         farther apart than ``apart`` + :data:`PIECES_SLACK` comes as ``(None, None,
         None, None)``, unplaced: coal's contact test with margin ``apart`` would find
         them apart (it is good to its GJK tolerance, 1e-6 m).
         """
         objects_a, objects_b = self._objects[a], self._objects[b]
-        pieces = self._pieces() if math.isfinite(apart) and _compiled() else None
+        pieces = self._pieces() if 0.0 <= apart < math.inf and _compiled() else None
         placed_b: list = [None] * len(objects_b)
         for ia, (ga, ma, ja) in enumerate(objects_a):
             ta = None
@@ -290,6 +290,9 @@ class LinkMeshes:
             rows: Configuration of each entry (E,), into ``rot``.
             i: First capsule of each entry (E,) (with a hull).
             k: Second capsule (E,) (with a hull).
+
+        Returns:
+            Each entry's lower bound on the distance of the two capsules' parts (E,) [m].
         """
         out = np.empty(len(rows))
         res = coal.DistanceResult()
