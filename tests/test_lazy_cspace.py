@@ -181,6 +181,42 @@ def test_node_configurations_do_not_depend_on_the_order() -> None:
     np.testing.assert_allclose(pose[:3, :3], a.rotation, atol=1e3 * np.finfo(float).eps)
 
 
+@pytest.mark.parametrize("arm", ["six_axis", "ur5"])
+def test_compiled_neighbours_are_the_numpy_ones(monkeypatch: pytest.MonkeyPatch,
+                                                arm: str) -> None:
+    """A node's optimistic edges, from the compiled selection, are NumPy's tuple for tuple
+    (the same order, which the searches' ties follow): on every grid node, corners and faces
+    included, asked about in a shuffled order on two Cspaces (so some nodes meet unevaluated
+    neighbours, evaluated first, and some do not), with edges whose certificate failed left
+    out the same way and nodes that are not kept."""
+    import planner.cspace.fill_kernels as fk
+
+    rng = np.random.default_rng(21)
+    robot, grid, obs, qs, _ = random_cell(rng, arm)
+    nodes = [tuple(int(v) for v in n) for n in grid.unflat(np.arange(grid.size))]
+    order = rng.permutation(len(nodes))
+    calls = []
+    real = fk.node_neighbors
+    monkeypatch.setattr(lazy_mod, "_NODE_NEIGHBORS",
+                        [lambda *a: calls.append(real(*a)) or calls[-1]])
+    got = {}
+    for backend in ("numpy", "numba"):
+        monkeypatch.setenv("SSVPLAN_KERNELS", backend)
+        lz = LazyCspace(robot, grid, obs, qs)
+        for n in order[: len(order) // 2]:
+            lz.neighbors(nodes[n])
+        kept = [n for n in nodes if n in lz]
+        bad = [(a, b) for a in kept[::7] for b, _ in lz.neighbors(a)][:40]
+        for a, b in bad:  # edges whose certificate failed
+            lz._edges[(a, b) if a <= b else (b, a)] = False
+        lz._adj.clear()
+        got[backend] = [lz.neighbors(nodes[n]) for n in order]
+    assert got["numba"] == got["numpy"]
+    assert min(calls) == -1 and max(calls) > 0  # (unevaluated neighbours first; and not)
+    assert any(not t for t in got["numpy"]) and any(len(t) == 26 for t in got["numpy"])
+    assert any(len(t) not in (0, 26) for t in got["numpy"])
+
+
 class _Grid2D:
     """A random weighted grid graph for LPA*'s edge removal (edges can be taken away)."""
 

@@ -1,4 +1,4 @@
-"""The compiled steps of the Cspace build's flood fill and of a filled lazy Cspace (numba).
+"""The compiled steps of the Cspace build's flood fill and of a lazy Cspace's graph (numba).
 
 Imported only where the compiled kernels run (:func:`planner.ssv.kernel_backend`);
 :func:`planner.cspace.build.next_layer` and
@@ -13,7 +13,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["next_layer", "optimistic_rows"]
+__all__ = ["next_layer", "node_neighbors", "optimistic_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -107,3 +107,51 @@ def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
                         m += 1
         start[r + 1] = m
     return start, rows[:m].copy(), offs[:m].copy()
+
+
+@_jit
+def node_neighbors(x: int, y: int, z: int, shape: Any, status: Any, row_of: Any, q: Any,
+                   offsets: Any, max_step: float, unreached: int, out: Any) -> int:
+    """One node's optimistic edges in a lazy Cspace evaluated node by node.
+
+    :meth:`planner.cspace.lazy.LazyCspace.neighbors`' selection: the indices of
+    ``offsets`` (in their order) whose neighbour is inside ``shape``, a kept node
+    (``row_of`` of its flat index >= 0), and no joint changes by more than
+    ``max_step`` [rad] to it (``q`` the kept rows' configurations), written to
+    ``out`` (room for every offset). Returns how many; 0 for a node that is not
+    kept; -1, with nothing written, when the node or one of its neighbours is not
+    evaluated yet (``status`` ``unreached``): the caller evaluates them first.
+    """
+    nd = offsets.shape[0]
+    nq = q.shape[1]
+    s0, s1, s2 = shape[0], shape[1], shape[2]
+    f0 = (x * s1 + y) * s2 + z
+    if status[f0] == unreached:
+        return -1
+    for d in range(nd):
+        cx = x + offsets[d, 0]
+        cy = y + offsets[d, 1]
+        cz = z + offsets[d, 2]
+        if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
+            if status[(cx * s1 + cy) * s2 + cz] == unreached:
+                return -1
+    r = row_of[f0]
+    if r < 0:
+        return 0
+    m = 0
+    for d in range(nd):
+        cx = x + offsets[d, 0]
+        cy = y + offsets[d, 1]
+        cz = z + offsets[d, 2]
+        if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
+            rr = row_of[(cx * s1 + cy) * s2 + cz]
+            if rr >= 0:
+                big = abs(q[rr, 0] - q[r, 0])
+                for j in range(1, nq):
+                    v = abs(q[rr, j] - q[r, j])
+                    if v > big or v != v:  # NumPy's max: NaN wins
+                        big = v
+                if big <= max_step:
+                    out[m] = d
+                    m += 1
+    return m

@@ -170,6 +170,7 @@ class LazyCspace:
         self._costs = self._offset_cost.tolist()
         self._offset_index = {o: i for i, o in enumerate(self._offsets)}
         self._dims = tuple(int(v) for v in grid.shape)
+        self._max_step = float(opts.max_joint_step)
         self._cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"),
                               -1).reshape(-1, 3)
         self.evaluated = 0
@@ -470,6 +471,12 @@ class LazyCspace:
         if self.at_once:
             return self._filled_neighbors(node)
         i, j, k = node
+        if kernel_backend() == "numba":  # the same selection, compiled (once evaluated)
+            sel = np.empty(len(_OFFSETS), dtype=np.int64)
+            m = _node_neighbors()(i, j, k, self._shape, self._status, self._row, self._Q,
+                                  _OFFSETS, self._max_step, _UNREACHED, sel)
+            if m >= 0:
+                return self._neighbor_tuple(node, sel[:m].tolist())
         d0, d1, d2 = self._dims
         f0 = int(i * self._strides[0] + j * self._strides[1] + k)
         if 0 < i < d0 - 1 and 0 < j < d1 - 1 and 0 < k < d2 - 1:
@@ -487,16 +494,26 @@ class LazyCspace:
             rows = self._row[flat]
             keep = np.flatnonzero(rows >= 0)
             dq = np.abs(self._Q[rows[keep]] - self._Q[r0]).max(axis=1)
-            sel = which[keep[dq <= self.options.max_joint_step]]
-            edges, offsets, costs = self._edges, self._offsets, self._costs
-            res = []
-            for n in sel.tolist():
-                a, b, c = offsets[n]
-                m = (i + a, j + b, k + c)
-                if edges and edges.get(_key(node, m)) is False:
-                    continue
-                res.append((m, costs[n]))
-            out = tuple(res)
+            return self._neighbor_tuple(
+                node, which[keep[dq <= self.options.max_joint_step]].tolist())
+        self._adj[node] = out
+        return out
+
+    def _neighbor_tuple(self, node: Node, sel: list[int]) -> tuple[tuple[Node, float], ...]:
+        """The edges of ``node`` to the neighbours at these offsets (indices), kept.
+
+        Those whose certificate failed are left out.
+        """
+        i, j, k = node
+        edges, offsets, costs = self._edges, self._offsets, self._costs
+        res = []
+        for n in sel:
+            a, b, c = offsets[n]
+            m = (i + a, j + b, k + c)
+            if edges and edges.get(_key(node, m)) is False:
+                continue
+            res.append((m, costs[n]))
+        out = tuple(res)
         self._adj[node] = out
         return out
 
@@ -775,6 +792,18 @@ class _FilledGraph:
         out = [self.entry(x, y) for (a, b), ok in self.cspace._edges.items() if not ok
                for x, y in ((a, b), (b, a))]
         return np.array([e for e in out if e >= 0], dtype=np.int64)
+
+
+_NODE_NEIGHBORS: list = []  # the compiled selection, imported on first use (numba)
+
+
+def _node_neighbors() -> Callable:
+    """:func:`planner.cspace.fill_kernels.node_neighbors` (imported once, on first use)."""
+    if not _NODE_NEIGHBORS:
+        from planner.cspace.fill_kernels import node_neighbors
+
+        _NODE_NEIGHBORS.append(node_neighbors)
+    return _NODE_NEIGHBORS[0]
 
 
 def _key(a: Node, b: Node) -> tuple[Node, Node]:
