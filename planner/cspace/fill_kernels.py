@@ -81,7 +81,6 @@ def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
     """
     n = nodes.shape[0]
     nd = offsets.shape[0]
-    nq = q.shape[1]
     s0, s1, s2 = shape[0], shape[1], shape[2]
     start = np.zeros(n + 1, dtype=np.int64)
     rows = np.empty(n * nd, dtype=np.int64)
@@ -95,16 +94,10 @@ def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
             cz = z + offsets[d, 2]
             if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
                 rr = row_of[(cx * s1 + cy) * s2 + cz]
-                if rr >= 0:
-                    big = abs(q[rr, 0] - q[r, 0])
-                    for j in range(1, nq):
-                        v = abs(q[rr, j] - q[r, j])
-                        if v > big or v != v:  # NumPy's max: NaN wins
-                            big = v
-                    if big <= max_step:
-                        rows[m] = rr
-                        offs[m] = d
-                        m += 1
+                if rr >= 0 and _within_step(q, r, rr, max_step):
+                    rows[m] = rr
+                    offs[m] = d
+                    m += 1
         start[r + 1] = m
     return start, rows[:m].copy(), offs[:m].copy()
 
@@ -123,7 +116,6 @@ def node_neighbors(x: int, y: int, z: int, shape: Any, status: Any, row_of: Any,
     evaluated yet (``status`` ``unreached``): the caller evaluates them first.
     """
     nd = offsets.shape[0]
-    nq = q.shape[1]
     s0, s1, s2 = shape[0], shape[1], shape[2]
     f0 = (x * s1 + y) * s2 + z
     if status[f0] == unreached:
@@ -145,13 +137,21 @@ def node_neighbors(x: int, y: int, z: int, shape: Any, status: Any, row_of: Any,
         cz = z + offsets[d, 2]
         if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
             rr = row_of[(cx * s1 + cy) * s2 + cz]
-            if rr >= 0:
-                big = abs(q[rr, 0] - q[r, 0])
-                for j in range(1, nq):
-                    v = abs(q[rr, j] - q[r, j])
-                    if v > big or v != v:  # NumPy's max: NaN wins
-                        big = v
-                if big <= max_step:
-                    out[m] = d
-                    m += 1
+            if rr >= 0 and _within_step(q, r, rr, max_step):
+                out[m] = d
+                m += 1
     return m
+
+
+@_jit
+def _within_step(q: Any, r: int, rr: int, max_step: float) -> bool:
+    """Whether no joint changes by more than ``max_step`` [rad] from row r of ``q`` to rr.
+
+    As NumPy's ``abs(q[rr] - q[r]).max() <= max_step`` (its max: NaN wins, and fails).
+    """
+    big = abs(q[rr, 0] - q[r, 0])
+    for j in range(1, q.shape[1]):
+        v = abs(q[rr, j] - q[r, j])
+        if v > big or v != v:
+            big = v
+    return big <= max_step
