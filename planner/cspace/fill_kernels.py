@@ -81,23 +81,13 @@ def optimistic_rows(nodes: Any, shape: Any, row_of: Any, q: Any, offsets: Any,
     """
     n = nodes.shape[0]
     nd = offsets.shape[0]
-    s0, s1, s2 = shape[0], shape[1], shape[2]
     start = np.zeros(n + 1, dtype=np.int64)
     rows = np.empty(n * nd, dtype=np.int64)
     offs = np.empty(n * nd, dtype=np.int64)
     m = 0
     for r in range(n):
-        x, y, z = nodes[r, 0], nodes[r, 1], nodes[r, 2]
-        for d in range(nd):
-            cx = x + offsets[d, 0]
-            cy = y + offsets[d, 1]
-            cz = z + offsets[d, 2]
-            if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
-                rr = row_of[(cx * s1 + cy) * s2 + cz]
-                if rr >= 0 and _within_step(q, r, rr, max_step):
-                    rows[m] = rr
-                    offs[m] = d
-                    m += 1
+        m = _edges_of(nodes[r, 0], nodes[r, 1], nodes[r, 2], r, shape, row_of, q, offsets,
+                      max_step, rows, offs, m)
         start[r + 1] = m
     return start, rows[:m].copy(), offs[:m].copy()
 
@@ -130,15 +120,28 @@ def node_neighbors(x: int, y: int, z: int, shape: Any, status: Any, row_of: Any,
     r = row_of[f0]
     if r < 0:
         return 0
-    m = 0
-    for d in range(nd):
+    return _edges_of(x, y, z, r, shape, row_of, q, offsets, max_step,
+                     np.empty(nd, dtype=np.int64), out, 0)
+
+
+@_jit
+def _edges_of(x: int, y: int, z: int, r: int, shape: Any, row_of: Any, q: Any, offsets: Any,
+              max_step: float, rows: Any, offs: Any, m: int) -> int:
+    """Node (x, y, z), row r: its optimistic edges from entry m on; returns the next entry.
+
+    Each 26-neighbour (``offsets`` order) inside ``shape`` that is a kept node and
+    within the joint step gets its row in ``rows`` and its offset's index in ``offs``.
+    """
+    s0, s1, s2 = shape[0], shape[1], shape[2]
+    for d in range(offsets.shape[0]):
         cx = x + offsets[d, 0]
         cy = y + offsets[d, 1]
         cz = z + offsets[d, 2]
         if 0 <= cx < s0 and 0 <= cy < s1 and 0 <= cz < s2:
             rr = row_of[(cx * s1 + cy) * s2 + cz]
             if rr >= 0 and _within_step(q, r, rr, max_step):
-                out[m] = d
+                rows[m] = rr
+                offs[m] = d
                 m += 1
     return m
 
