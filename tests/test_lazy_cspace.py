@@ -213,6 +213,11 @@ def test_compiled_neighbours_are_the_numpy_ones(monkeypatch: pytest.MonkeyPatch,
         got[backend] = [lz.neighbors(nodes[n]) for n in order]
     assert got["numba"] == got["numpy"]
     assert min(calls) == -1 and max(calls) > 0  # (unevaluated neighbours first; and not)
+    outside = np.zeros(26, dtype=np.int64)
+    assert real(*grid.shape, np.asarray(grid.shape), lz._status, lz._row, lz._Q,
+                lazy_mod._OFFSETS, 1.0, lazy_mod._UNREACHED, outside) == -1
+    assert real(-1, 0, 0, np.asarray(grid.shape), lz._status, lz._row, lz._Q,
+                lazy_mod._OFFSETS, 1.0, lazy_mod._UNREACHED, outside) == -1
     assert any(not t for t in got["numpy"]) and any(len(t) == 26 for t in got["numpy"])
     assert any(len(t) not in (0, 26) for t in got["numpy"])
 

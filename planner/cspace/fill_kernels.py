@@ -103,10 +103,13 @@ def node_neighbors(x: int, y: int, z: int, shape: Any, status: Any, row_of: Any,
     ``max_step`` [rad] to it (``q`` the kept rows' configurations), written to
     ``out`` (room for every offset). Returns how many; 0 for a node that is not
     kept; -1, with nothing written, when the node or one of its neighbours is not
-    evaluated yet (``status`` ``unreached``): the caller evaluates them first.
+    evaluated yet (``status`` ``unreached``): the caller evaluates them first; -1 too
+    for a node outside ``shape``.
     """
     nd = offsets.shape[0]
     s0, s1, s2 = shape[0], shape[1], shape[2]
+    if not (0 <= x < s0 and 0 <= y < s1 and 0 <= z < s2):
+        return -1  # (not a grid node: the caller's NumPy path reports it)
     f0 = (x * s1 + y) * s2 + z
     if status[f0] == unreached:
         return -1
