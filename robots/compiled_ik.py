@@ -277,6 +277,11 @@ def _solve(a: Any, b: Any, x: Any, m: int) -> None:
         x[i] = s / lu[i, i]
 
 
+def _compiled_chain(chain: Any) -> bool:
+    """Whether the loops here take the chain: revolute joints about coordinate axes only."""
+    return bool(chain.revolute[1:].all() and (chain.aligned[1:] >= 0).all())
+
+
 def _chain_arrays(chain: Any, joint: int, placement: np.ndarray) -> tuple:
     """The chain's arrays as the loops take them.
 
@@ -310,7 +315,7 @@ def solve(chain: Any, joint: int, placement: np.ndarray, target_position: np.nda
         ``(q, success, position_error, rotation_error, near_pi, iterations)``;
         rows with ``near_pi`` set are not solved (the caller solves them).
     """
-    if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
+    if not _compiled_chain(chain):
         return None
     tp = np.ascontiguousarray(np.atleast_2d(target_position), dtype=float)
     n = tp.shape[0]
@@ -375,7 +380,7 @@ def joint_poses(chain: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | No
     Returns:
         Rotations ``(N, J, 3, 3)`` and positions ``(N, J, 3)`` [m].
     """
-    if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
+    if not _compiled_chain(chain):
         return None
     qs = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
     if qs.ndim != 2 or qs.shape[1] != chain.nq:
@@ -403,7 +408,7 @@ def frame_jacobians(chain: Any, q: np.ndarray, joint: int,
     Returns:
         Rotations ``(N, 3, 3)``, positions ``(N, 3)`` [m] and Jacobians ``(N, 6, nq)``.
     """
-    if not chain.revolute[1:].all() or (chain.aligned[1:] < 0).any():
+    if not _compiled_chain(chain):
         return None
     qs = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
     if (qs.ndim != 2 or qs.shape[1] != chain.nq

@@ -197,8 +197,7 @@ def test_compiled_neighbours_are_the_numpy_ones(monkeypatch: pytest.MonkeyPatch,
     order = rng.permutation(len(nodes))
     calls = []
     real = fk.node_neighbors
-    monkeypatch.setattr(lazy_mod, "_NODE_NEIGHBORS",
-                        [lambda *a: calls.append(real(*a)) or calls[-1]])
+    monkeypatch.setattr(fk, "node_neighbors", lambda *a: calls.append(real(*a)) or calls[-1])
     got = {}
     for backend in ("numpy", "numba"):
         monkeypatch.setenv("SSVPLAN_KERNELS", backend)

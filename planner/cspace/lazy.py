@@ -170,7 +170,6 @@ class LazyCspace:
         self._costs = self._offset_cost.tolist()
         self._offset_index = {o: i for i, o in enumerate(self._offsets)}
         self._dims = tuple(int(v) for v in grid.shape)
-        self._max_step = float(opts.max_joint_step)
         self._cube = np.stack(np.meshgrid(*(np.arange(TILE),) * 3, indexing="ij"),
                               -1).reshape(-1, 3)
         self.evaluated = 0
@@ -472,9 +471,11 @@ class LazyCspace:
             return self._filled_neighbors(node)
         i, j, k = node
         if kernel_backend() == "numba":  # the same selection, compiled (once evaluated)
+            from planner.cspace.fill_kernels import node_neighbors
+
             sel = np.empty(len(_OFFSETS), dtype=np.int64)
-            m = _node_neighbors()(i, j, k, self._shape, self._status, self._row, self._Q,
-                                  _OFFSETS, self._max_step, _UNREACHED, sel)
+            m = node_neighbors(i, j, k, self._shape, self._status, self._row, self._Q,
+                               _OFFSETS, float(self.options.max_joint_step), _UNREACHED, sel)
             if m >= 0:
                 return self._neighbor_tuple(node, sel[:m].tolist())
         d0, d1, d2 = self._dims
@@ -792,18 +793,6 @@ class _FilledGraph:
         out = [self.entry(x, y) for (a, b), ok in self.cspace._edges.items() if not ok
                for x, y in ((a, b), (b, a))]
         return np.array([e for e in out if e >= 0], dtype=np.int64)
-
-
-_NODE_NEIGHBORS: list = []  # the compiled selection, imported on first use (numba)
-
-
-def _node_neighbors() -> Callable:
-    """:func:`planner.cspace.fill_kernels.node_neighbors` (imported once, on first use)."""
-    if not _NODE_NEIGHBORS:
-        from planner.cspace.fill_kernels import node_neighbors
-
-        _NODE_NEIGHBORS.append(node_neighbors)
-    return _NODE_NEIGHBORS[0]
 
 
 def _key(a: Node, b: Node) -> tuple[Node, Node]:

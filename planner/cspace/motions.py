@@ -18,6 +18,7 @@ from planner.world import (
     as_bodies,
     certify_motions,
     self_pair_masks,
+    sum_over_joints,
 )
 from robots import Robot
 
@@ -95,10 +96,7 @@ def margin_rates(
         sl = slice(lo, lo + chunk)
         c = bodies.joint_levers(q0[sl], q1[sl], None if rho0 is None else rho0[sl],
                                 None if rho1 is None else rho1[sl])  # (e, nq, B)
-        # sums over the joints in joint order (the compiled rates add in the same order)
-        caps = c[:, 0].copy()
-        for j in range(1, c.shape[1]):
-            caps += c[:, j]
+        caps = sum_over_joints(c)  # (in joint order, as the compiled rates add)
         c = bodies.self_pair_levers(c, q1[sl] - q0[sl])
         pa = np.zeros((c.shape[0], len(pairs)))
         pb = np.zeros((c.shape[0], len(pairs)))

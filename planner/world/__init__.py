@@ -11,6 +11,7 @@ from planner.world.bodies import (
     pair_motions_free,
     self_collision_pairs,
     self_pair_masks,
+    sum_over_joints,
 )
 from planner.world.capsule_distances import pair_distances
 from planner.world.grid import NEIGHBOR_OFFSETS, Grid
@@ -54,4 +55,5 @@ __all__ = [
     "self_collision_pairs",
     "self_collision_srdf",
     "self_pair_masks",
+    "sum_over_joints",
 ]

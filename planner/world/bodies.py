@@ -53,6 +53,7 @@ __all__ = [
     "pair_motions_free",
     "self_collision_pairs",
     "self_pair_masks",
+    "sum_over_joints",
 ]
 
 #: Coal geometry placed in the world: (geometry, transform).
@@ -146,15 +147,9 @@ class ArmBodies(ABC):
 
         :meth:`joint_levers` summed over the joints, in joint order: the rate
         of a body's channels against anything at rest (add the other body's
-        when both move). (One addition after the other, as the compiled rates
-        add: NumPy's ``sum`` would add eight or more terms pairwise where the
-        bodies are one.)
+        when both move), by :func:`sum_over_joints`.
         """
-        c = self.joint_levers(q0, q1, rho0, rho1)
-        out = c[:, 0].copy()
-        for j in range(1, c.shape[1]):
-            out += c[:, j]
-        return out
+        return sum_over_joints(self.joint_levers(q0, q1, rho0, rho1))
 
     def all_distances(self, q: np.ndarray, obstacles: Obstacles, *,
                       settle_below: float | None = None,
@@ -648,6 +643,18 @@ def arm_bodies(robot: Robot, model: str = "capsules") -> ArmBodies:
     if model not in per:
         per[model] = BODY_MODELS[model](robot)
     return per[model]
+
+
+def sum_over_joints(levers: np.ndarray) -> np.ndarray:
+    """Levers (E, nq, B) [m] summed over the joints, one addition after the other, (E, B) [m].
+
+    In joint order, as the compiled rates add (NumPy's ``sum`` adds eight or more
+    terms pairwise where B is one): the rates' reference.
+    """
+    out = levers[:, 0].copy()
+    for j in range(1, levers.shape[1]):
+        out += levers[:, j]
+    return out
 
 
 def as_bodies(arm: Robot | ArmBodies) -> ArmBodies:

@@ -147,11 +147,6 @@ def _apart(pa: MeshPieces | None, pb: MeshPieces | None, rot_a: np.ndarray, pos_
     return pieces_apart(rot_a, pos_a, pa, rot_b, pos_b, pb, threshold)
 
 
-def _compiled() -> bool:
-    """True where the compiled kernels run (the pieces' test is compiled)."""
-    return kernel_backend() == "numba"
-
-
 def _placed(rot: np.ndarray, pos: np.ndarray, m: np.ndarray | None) -> coal.Transform3s:
     if m is None:
         return coal.Transform3s(rot, pos)
@@ -244,7 +239,8 @@ class LinkMeshes:
         them apart (it is good to its GJK tolerance, 1e-6 m).
         """
         objects_a, objects_b = self._objects[a], self._objects[b]
-        pieces = self._pieces() if 0.0 <= apart < math.inf and _compiled() else None
+        pieces = (self._pieces() if 0.0 <= apart < math.inf and kernel_backend() == "numba"
+                  else None)  # (the pieces' test is compiled)
         placed_b: list = [None] * len(objects_b)
         for ia, (ga, ma, ja) in enumerate(objects_a):
             ta = None
