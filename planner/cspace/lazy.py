@@ -478,6 +478,25 @@ class LazyCspace:
                                _OFFSETS, float(self.options.max_joint_step), _UNREACHED, sel)
             if m >= 0:
                 return self._neighbor_tuple(node, sel[:m].tolist())
+        which, flat, f0 = self._around(node)
+        r0 = self._row[f0]
+        out: tuple[tuple[Node, float], ...] = ()
+        if r0 >= 0:
+            rows = self._row[flat]
+            keep = np.flatnonzero(rows >= 0)
+            dq = np.abs(self._Q[rows[keep]] - self._Q[r0]).max(axis=1)
+            return self._neighbor_tuple(
+                node, which[keep[dq <= self.options.max_joint_step]].tolist())
+        self._adj[node] = out
+        return out
+
+    def _around(self, node: Node) -> tuple[np.ndarray, np.ndarray, int]:
+        """A grid node's neighbourhood, evaluated: (offset indices, flat indices, its own).
+
+        The node and its grid neighbours (the offsets inside the grid) are evaluated
+        where one of them is not yet, with their tiles (:meth:`_evaluate`).
+        """
+        i, j, k = node
         d0, d1, d2 = self._dims
         f0 = int(i * self._strides[0] + j * self._strides[1] + k)
         if 0 < i < d0 - 1 and 0 < j < d1 - 1 and 0 < k < d2 - 1:
@@ -489,16 +508,17 @@ class LazyCspace:
         status = self._status
         if status[f0] == _UNREACHED or (status[flat] == _UNREACHED).any():
             self._evaluate(np.append(flat, f0))
-        r0 = self._row[f0]
-        out: tuple[tuple[Node, float], ...] = ()
-        if r0 >= 0:
-            rows = self._row[flat]
-            keep = np.flatnonzero(rows >= 0)
-            dq = np.abs(self._Q[rows[keep]] - self._Q[r0]).max(axis=1)
-            return self._neighbor_tuple(
-                node, which[keep[dq <= self.options.max_joint_step]].tolist())
-        self._adj[node] = out
-        return out
+        return which, flat, f0
+
+    def evaluate_around(self, node: Node) -> None:
+        """Evaluate what :meth:`neighbors` evaluates for a grid node (node by node).
+
+        The node and its grid neighbours, with their tiles, where one is not
+        evaluated yet; nothing else changes. The compiled search over a Cspace
+        evaluated node by node (:mod:`planner.cspace.lazy_lpa`) calls it where
+        ``neighbors`` would evaluate, so both evaluate the same nodes.
+        """
+        self._around(node)
 
     def _neighbor_tuple(self, node: Node, sel: list[int]) -> tuple[tuple[Node, float], ...]:
         """The edges of ``node`` to the neighbours at these offsets (indices), kept.

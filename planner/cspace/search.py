@@ -57,19 +57,25 @@ def _kernels() -> Any:
     return search_kernels
 
 
-def compiled_lpa(cs: object, start: Node, goal: Node) -> CompiledLPAStar | None:
-    """A :class:`CompiledLPAStar` for this search, or None where ``LPAStar`` must do it.
+def compiled_lpa(cs: object, start: Node, goal: Node) -> Any:
+    """A compiled LPA* for this search, or None where ``LPAStar`` must do it.
 
-    None for a graph without compressed rows (a lazy Cspace evaluated node by
-    node), a start or goal that is not one of its nodes, the NumPy kernels
-    (``SSVPLAN_KERNELS=numpy``), or integer costs beyond :data:`LIMIT`. A lazy
-    Cspace with every node in (filled or whole) is searched on its rows.
+    A :class:`CompiledLPAStar` on a full Cspace, or on a lazy one with every
+    node in (filled or whole), searched on its rows; on a lazy Cspace evaluated
+    node by node, a :class:`planner.cspace.lazy_lpa.CompiledLazyLPAStar`. None
+    for a start or goal that is not one of its nodes (not a grid node, for the
+    node-by-node one), the NumPy kernels (``SSVPLAN_KERNELS=numpy``), or
+    integer costs beyond :data:`LIMIT`.
     """
     from planner.ssv.batch import kernel_backend
 
     if kernel_backend() != "numba":
         return None
-    if getattr(cs, "lazy", False):  # filled or whole: rows; node by node: none
+    if getattr(cs, "lazy", False) and not getattr(cs, "at_once", True):  # node by node
+        from planner.cspace.lazy_lpa import compiled_lazy_lpa
+
+        return compiled_lazy_lpa(cs, start, goal)
+    if getattr(cs, "lazy", False):  # filled or whole: its rows
         make = getattr(cs, "compiled_graph", None)
         cs = None if make is None else make()
     if (cs is None or not hasattr(cs, "_adj_start") or start not in cs._index
