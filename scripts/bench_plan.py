@@ -14,8 +14,10 @@ The same with a lazy Cspace (``cspace = "lazy"``, coordination ``auto``):
 ``example1_lazy_s``, and Example 1 on finer grids over the same box,
 ``example1_25mm_s`` and ``example1_10mm_s`` (one cold run each, end to end:
 prepare_cell + plan), with ``nodes_evaluated_25mm`` / ``nodes_evaluated_10mm``
-(grid nodes whose IK and checks ran, all arms) and the grid's node count.
-``--no-fine`` skips the 10 mm run (about half a minute).
+(grid nodes whose IK and checks ran, all arms) and the grid's node count;
+and on a 5 mm grid, ``example1_5mm_s`` and ``nodes_evaluated_5mm`` (6.7 million
+grid nodes per arm, about 1 GB of memory). ``--no-fine`` skips the 10 mm and
+5 mm runs.
 """
 
 from __future__ import annotations
@@ -69,13 +71,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--no-fine", action="store_true", help="skip the 10 mm lazy run")
+    parser.add_argument("--no-fine", action="store_true",
+                        help="skip the 10 mm and 5 mm lazy runs")
     args = parser.parse_args()
     rows = {name: bench(name, args.repeat) for name in ("example1", "example2")}
     lazy = min((lazy_run(None) for _ in range(args.repeat)), key=lambda r: r["s"])
     fine = {"25mm": lazy_run(0.025)}
     if not args.no_fine:
         fine["10mm"] = lazy_run(0.01)
+        fine["5mm"] = lazy_run(0.005)
     out = {
         "example1_s": rows["example1"]["lpa_end_to_end_s"],
         "example2_s": rows["example2"]["lpa_end_to_end_s"],

@@ -111,18 +111,20 @@ class CompiledLazyLPAStar:
         # (as LPAStar's: this asks for the start's neighbours, evaluating them)
         self._quantum = _resolve_quantum(cs, start, goal, quantum)
         inv_q = 1.0 / self._quantum
-        self._qcost = np.array([math.floor(c * inv_q) + 2 for c in cs._costs], dtype=np.int64)
+        # each offset's integer cost, then a removed entry's (REMOVED: none)
+        self._qc = np.array([math.floor(c * inv_q) + 2 for c in cs._costs] + [ABSENT],
+                            dtype=np.int64)
         self._fcost = list(cs._costs)
         shape = np.asarray(cs.grid.shape, dtype=np.int64)
         self._shape = shape
         corner = float(cs.heuristic((0, 0, 0), tuple(int(v) - 1 for v in shape)))
-        self.fits = bool(self._qcost.max() < LIMIT and corner / self._quantum < LIMIT)
+        self.fits = bool(self._qc[:-1].max() < LIMIT and corner / self._quantum < LIMIT)
         self._offsets = np.ascontiguousarray(NEIGHBOR_OFFSETS, dtype=np.int64)
         self._offset_flat = np.ascontiguousarray(cs._offset_flat, dtype=np.int64)
         self._consts = (float(cs.options.max_joint_step), int(_UNREACHED))
         self._geom = (np.asarray(self._goal, dtype=np.int64), float(cs.grid.resolution),
                       float(_SQRT2), float(_SQRT3), float(self._quantum))
-        self._slot_of = np.full(int(np.prod(shape)), -1, dtype=np.int64)
+        self._slot_of = np.full(int(np.prod(shape)), -1, dtype=np.int32)
         self._alloc(START_SLOTS)
         self._meta = np.zeros(1, dtype=np.int64)  # slots in use
         self._heap = np.empty((1024, 4), dtype=np.int64)
@@ -143,16 +145,15 @@ class CompiledLazyLPAStar:
                 self._size, self._st)
 
     # -- tables ----------------------------------------------------------------------------
-    _TABLES = ("_flat_of", "_g", "_rhs", "_h", "_open_m", "_open_c", "_rlen", "_rnb",
-               "_rcost", "_roff")
+    _TABLES = ("_flat_of", "_g", "_rhs", "_h", "_open_m", "_open_c", "_rlen", "_rnb", "_roff")
 
     def _alloc(self, n: int) -> None:
         """Empty tables for ``n`` slots."""
         self._flat_of = np.zeros(n, dtype=np.int64)
         for name in ("_g", "_rhs", "_h", "_open_m", "_open_c", "_rlen"):
             setattr(self, name, np.zeros(n, dtype=np.int64))
-        for name in ("_rnb", "_rcost", "_roff"):
-            setattr(self, name, np.zeros((n, len(self._fcost)), dtype=np.int64))
+        self._rnb = np.zeros((n, len(self._fcost)), dtype=np.int32)
+        self._roff = np.zeros((n, len(self._fcost)), dtype=np.int8)
 
     def _grow(self) -> None:
         """Double the slots, keeping what is in them."""
@@ -187,7 +188,7 @@ class CompiledLazyLPAStar:
         """The Cspace's arrays as they are now (they grow as it evaluates)."""
         cs = self._graph
         return (self._shape, cs._status, cs._row, cs._Q, self._offsets, self._offset_flat,
-                self._qcost, *self._consts, self._failed, *self._geom)
+                self._qc, *self._consts, self._failed, *self._geom)
 
     def _settle(self, need: int, s: int, last: tuple[int, int] | None) -> tuple[int, int]:
         """Do what a paused loop needs for slot s: its neighbourhood evaluated, or room.
@@ -215,7 +216,7 @@ class CompiledLazyLPAStar:
         while True:
             need = k.ensure_row(s, self._meta, self._slot_of, self._flat_of, self._g, self._rhs,
                                 self._h, self._open_m, self._open_c, self._rlen, self._rnb,
-                                self._rcost, self._roff, *self._graph_args())
+                                self._roff, *self._graph_args())
             if need == k.READY:
                 return
             last = self._settle(need, s, last)
@@ -224,8 +225,9 @@ class CompiledLazyLPAStar:
         """Drop from the rows the edges whose certificate failed since the last call.
 
         ``LPAStar`` reads the Cspace's ``neighbors``, which leave such an edge out
-        from then on; here its entries (both ways) get an absent cost, which no
-        step of the search can take, and rows built later leave it out.
+        from then on; here its entries (both ways) become ``REMOVED``, of an
+        absent cost, which no step of the search can take, and rows built later
+        leave it out.
         """
         edges = self._graph._edges
         if len(edges) == self._edges_seen:
@@ -246,7 +248,7 @@ class CompiledLazyLPAStar:
             for x, y in ((sa, sb), (sb, sa)):
                 if x >= 0 and y >= 0 and self._rlen[x] > 0:
                     hit = np.flatnonzero(self._rnb[x, :self._rlen[x]] == y)
-                    self._rcost[x, hit] = ABSENT
+                    self._roff[x, hit] = _kernels().REMOVED
         self._failed = np.unique(np.concatenate([self._failed,
                                                  np.asarray(keys, dtype=np.int64)]))
 
@@ -284,7 +286,8 @@ class CompiledLazyLPAStar:
 
     def _best_rhs(self, s: int, bound: int) -> int:
         self._row(s)
-        return int(_kernels().best_rhs(s, bound, self._g, self._rlen, self._rnb, self._rcost))
+        return int(_kernels().best_rhs(s, bound, self._g, self._rlen, self._rnb, self._roff,
+                                       self._qc))
 
     def block(self, nodes: Iterable[Node]) -> None:
         """Remove nodes from the graph, as :meth:`planner.search.LPAStar.block`.
@@ -314,7 +317,7 @@ class CompiledLazyLPAStar:
             for e in range(int(self._rlen[s])):
                 v = int(self._rnb[s, e])
                 rv = int(self._rhs[v])
-                if rv != ABSENT and rv == gb + int(self._rcost[s, e]):
+                if rv != ABSENT and rv == gb + int(self._qc[self._roff[s, e]]):
                     best = self._best_rhs(v, rv)
                     if best != rv:
                         self._set_rhs(v, best)
@@ -373,7 +376,7 @@ class CompiledLazyLPAStar:
             self._heap, ex, gen, need, s = k.compute(
                 self._gi, self._g, self._rhs, self._h, self._open_m, self._open_c, self._heap,
                 self._size, self._st, self._meta, self._slot_of, self._flat_of, self._rlen,
-                self._rnb, self._rcost, self._roff, *self._graph_args())
+                self._rnb, self._roff, *self._graph_args())
             expanded += ex
             generated += gen
             if need == k.READY:
@@ -386,8 +389,8 @@ class CompiledLazyLPAStar:
         gg = int(self._g[self._gi])
         if gg == ABSENT:
             raise NoPathFound(self._start, self._goal, expanded, generated)
-        path, offs = k.trace(self._si, self._gi, self._g, self._rlen, self._rnb, self._rcost,
-                             self._roff, int(self._meta[0]))
+        path, offs = k.trace(self._si, self._gi, self._g, self._rlen, self._rnb, self._roff,
+                             self._qc, int(self._meta[0]))
         if not len(path):
             raise SearchError("internal error: inconsistent g-values while tracing the path "
                               "back")

@@ -6,8 +6,10 @@ Imported only where the compiled kernels run (:func:`planner.ssv.kernel_backend`
 that is not known ahead: the nodes the search has met get *slots* (dense
 indices, in the order met), each slot its g, rhs, heuristic and queue entry as
 in :mod:`~planner.cspace.search_kernels`, and its neighbour row once it is
-built: up to 26 entries (the neighbour's slot, its integer cost, the offset's
-index), in the order of :meth:`planner.cspace.lazy.LazyCspace.neighbors`. A row
+built: up to 26 entries (the neighbour's slot, int32, and the offset's index,
+int8, whose integer cost ``qc`` gives; index :data:`REMOVED` for an edge whose
+certificate failed after the row was built, of cost ``ABSENT``), in the order
+of :meth:`planner.cspace.lazy.LazyCspace.neighbors`. A row
 is built the first time the search needs it, from the lazy Cspace's arrays, as
 ``neighbors`` selects it (:func:`planner.cspace.fill_kernels.node_neighbors`)
 but for the edges whose certificate failed. Where a node or one of its
@@ -28,7 +30,7 @@ import numpy as np
 from planner.cspace.fill_kernels import node_neighbors
 from planner.cspace.search_kernels import ABSENT, BLOCKED, pop, push, requeue
 
-__all__ = ["NEED_NODES", "NEED_ROOM", "READY", "best_rhs", "compute", "ensure_row",
+__all__ = ["NEED_NODES", "NEED_ROOM", "READY", "REMOVED", "best_rhs", "compute", "ensure_row",
            "trace"]
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -36,6 +38,8 @@ _jit = numba.njit(cache=True, nogil=True)
 #: :func:`ensure_row`'s answers: the row is there; the slot's node or a neighbour needs
 #: evaluating first; more slots are needed first.
 READY, NEED_NODES, NEED_ROOM = 0, 1, 2
+#: The offset index of a removed entry (``qc[REMOVED]`` is ``ABSENT``).
+REMOVED = 26
 
 
 @_jit
@@ -70,9 +74,9 @@ def _heuristic(flat: int, shape: Any, goal: Any, resolution: float, sqrt2: float
 
 @_jit
 def ensure_row(s: int, meta: Any, slot_of: Any, flat_of: Any, g: Any, rhs: Any, h: Any,
-               open_m: Any, open_c: Any, rlen: Any, rnb: Any, rcost: Any, roff: Any,
+               open_m: Any, open_c: Any, rlen: Any, rnb: Any, roff: Any,
                shape: Any, status: Any, row_of: Any, q: Any, offsets: Any, offset_flat: Any,
-               qcost: Any, max_step: float, unreached: int, failed: Any, goal: Any,
+               qc: Any, max_step: float, unreached: int, failed: Any, goal: Any,
                resolution: float, sqrt2: float, sqrt3: float, quantum: float) -> int:
     """Build slot s's neighbour row if it is not built; :data:`READY` or what is needed first.
 
@@ -117,7 +121,6 @@ def ensure_row(s: int, meta: Any, slot_of: Any, flat_of: Any, g: Any, rhs: Any, 
             rlen[v] = -1
             h[v] = _heuristic(fm, shape, goal, resolution, sqrt2, sqrt3, quantum)
         rnb[s, k] = v
-        rcost[s, k] = qcost[d]
         roff[s, k] = d
         k += 1
     meta[0] = n
@@ -126,13 +129,13 @@ def ensure_row(s: int, meta: Any, slot_of: Any, flat_of: Any, g: Any, rhs: Any, 
 
 
 @_jit
-def best_rhs(node: int, bound: int, g: Any, rlen: Any, rnb: Any, rcost: Any) -> int:
+def best_rhs(node: int, bound: int, g: Any, rlen: Any, rnb: Any, roff: Any, qc: Any) -> int:
     """``LPAStar._best_rhs`` on a built row (ABSENT: none)."""
     best = ABSENT
     for e in range(rlen[node]):
         gp = g[rnb[node, e]]
         if gp != ABSENT and gp < best:
-            val = gp + rcost[node, e]
+            val = gp + qc[roff[node, e]]
             if val < best:
                 best = val
                 if val == bound:
@@ -143,8 +146,8 @@ def best_rhs(node: int, bound: int, g: Any, rlen: Any, rnb: Any, rcost: Any) -> 
 @_jit
 def compute(goal_slot: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, heap: Any,
             size: Any, st: Any, meta: Any, slot_of: Any, flat_of: Any, rlen: Any, rnb: Any,
-            rcost: Any, roff: Any, shape: Any, status: Any, row_of: Any, q: Any,
-            offsets: Any, offset_flat: Any, qcost: Any, max_step: float, unreached: int,
+            roff: Any, shape: Any, status: Any, row_of: Any, q: Any,
+            offsets: Any, offset_flat: Any, qc: Any, max_step: float, unreached: int,
             failed: Any, goal: Any, resolution: float, sqrt2: float, sqrt3: float,
             quantum: float) -> tuple:
     """``LPAStar._compute_shortest_path`` until done or a pause.
@@ -175,7 +178,7 @@ def compute(goal_slot: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, 
         # the rows this expansion reads, before it changes anything: u's, and (u
         # under-consistent) those of the neighbours whose rhs came through u
         need = ensure_row(u, meta, slot_of, flat_of, g, rhs, h, open_m, open_c, rlen, rnb,
-                          rcost, roff, shape, status, row_of, q, offsets, offset_flat, qcost,
+                          roff, shape, status, row_of, q, offsets, offset_flat, qc,
                           max_step, unreached, failed, goal, resolution, sqrt2, sqrt3,
                           quantum)
         if need != READY:
@@ -188,11 +191,11 @@ def compute(goal_slot: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, 
                 rv = rhs[v]
                 if rv == ABSENT:
                     rv = BLOCKED
-                if rv <= gu or rv != gu + rcost[u, e]:
+                if rv <= gu or rv != gu + qc[roff[u, e]]:
                     continue
                 need = ensure_row(v, meta, slot_of, flat_of, g, rhs, h, open_m, open_c, rlen,
-                                  rnb, rcost, roff, shape, status, row_of, q, offsets,
-                                  offset_flat, qcost, max_step, unreached, failed, goal,
+                                  rnb, roff, shape, status, row_of, q, offsets,
+                                  offset_flat, qc, max_step, unreached, failed, goal,
                                   resolution, sqrt2, sqrt3, quantum)
                 if need != READY:
                     return heap, expanded, generated, need, v
@@ -207,7 +210,7 @@ def compute(goal_slot: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, 
                 rv = rhs[v]
                 if rv <= ru:
                     continue
-                nr = ru + rcost[u, e]
+                nr = ru + qc[roff[u, e]]
                 if nr >= rv:
                     continue
                 rhs[v] = nr
@@ -222,13 +225,13 @@ def compute(goal_slot: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, 
                     rv = BLOCKED
                 if rv <= gu:
                     continue
-                if rv != gu + rcost[u, e]:
+                if rv != gu + qc[roff[u, e]]:
                     continue
                 best = ABSENT
                 for f in range(rlen[v]):
                     gp = g[rnb[v, f]]
                     if gp < best:
-                        gp += rcost[v, f]
+                        gp += qc[roff[v, f]]
                         if gp < best:
                             best = gp
                             if gp == rv:
@@ -249,8 +252,8 @@ def compute(goal_slot: int, g: Any, rhs: Any, h: Any, open_m: Any, open_c: Any, 
 
 
 @_jit
-def trace(start_slot: int, goal_slot: int, g: Any, rlen: Any, rnb: Any, rcost: Any,
-          roff: Any, n_slots: int) -> tuple:
+def trace(start_slot: int, goal_slot: int, g: Any, rlen: Any, rnb: Any, roff: Any, qc: Any,
+          n_slots: int) -> tuple:
     """``_trace_back`` on the built rows: the path's slots and offsets, goal first.
 
     Empty on an error (inconsistent g, a row not built, a cycle).
@@ -272,7 +275,7 @@ def trace(start_slot: int, goal_slot: int, g: Any, rlen: Any, rnb: Any, rcost: A
             gp = g[rnb[node, e]]
             if gp == ABSENT:
                 continue
-            val = gp + rcost[node, e]
+            val = gp + qc[roff[node, e]]
             if val < best_val:
                 best, best_val, best_d = rnb[node, e], val, roff[node, e]
         if best < 0 or best_val != g[node] or seen[best]:
