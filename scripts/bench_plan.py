@@ -16,7 +16,7 @@ The same with a lazy Cspace (``cspace = "lazy"``, coordination ``auto``):
 prepare_cell + plan), with ``nodes_evaluated_25mm`` / ``nodes_evaluated_10mm``
 (grid nodes whose IK and checks ran, all arms) and the grid's node count;
 and on a 5 mm grid, ``example1_5mm_s`` and ``nodes_evaluated_5mm`` (6.7 million
-grid nodes per arm, about 1 GB of memory). ``--no-fine`` skips the 10 mm and
+grid nodes per arm, about 0.8 GB of memory). ``--no-fine`` skips the 10 mm and
 5 mm runs.
 """
 

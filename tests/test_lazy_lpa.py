@@ -43,12 +43,12 @@ def node_by_node(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(lazy_mod, "WHOLE_AT", 0)
 
 
-def _twins(arm: str, seed: int, spheres: int = 8):
+def _twins(arm: str, seed: int, spheres: int = 8, resolution: float = 0.05):
     """Two identical node-by-node lazy Cspaces (fixed orientation: the closed form) of an arm
     among small spheres at grid cells' centres (between nodes), and the start and goal nodes."""
     if arm == "ur5":
         robot = load_robot("ur5")
-        grid = Grid(lower=(0.25, -0.35, 0.2), upper=(0.65, 0.35, 0.6), resolution=0.05)
+        grid = Grid(lower=(0.25, -0.35, 0.2), upper=(0.65, 0.35, 0.6), resolution=resolution)
         qs = np.radians([35.0, -90, 90, -90, -90, 0])
         qg = np.radians([-35.0, -90, 90, -90, -90, 0])
     else:
@@ -57,7 +57,7 @@ def _twins(arm: str, seed: int, spheres: int = 8):
         rot = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
         qs = robot.ik(np.array([0.8, 0.3, 1.0]), rotation=rot, seed=seed_q).q
         qg = robot.ik(np.array([0.8, -0.3, 1.0]), rotation=rot, seed=qs).q
-        grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=0.05)
+        grid = Grid(lower=(0.6, -0.4, 0.8), upper=(1.0, 0.4, 1.2), resolution=resolution)
     rng = np.random.default_rng(seed)
     centres = grid.position(grid.unflat(np.arange(grid.size))) + grid.resolution / 2
     obs = Obstacles([Sphere(c, 0.012) for c in centres[rng.choice(len(centres), spheres,
@@ -69,6 +69,45 @@ def _twins(arm: str, seed: int, spheres: int = 8):
     return twins, ends
 
 
+class _Watch:
+    """Counts what the compiled searches did: pauses (at the queue's top, or for a neighbour
+    of it, or for room), queue compactions, and the searches made."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.top = self.other = self.room = self.compact = self.made = 0
+        settle, compact, init = (CompiledLazyLPAStar._settle, CompiledLazyLPAStar._compact,
+                                 CompiledLazyLPAStar.__init__)
+        watch = self
+
+        def _settle(lpa, need, s, last):
+            if need == lazy_lpa._kernels().NEED_ROOM:
+                watch.room += 1
+            elif lpa._size[0] and s == lpa._heap[0, 3]:
+                watch.top += 1
+            else:
+                watch.other += 1
+            return settle(lpa, need, s, last)
+
+        def _compact(lpa):
+            watch.compact += 1
+            return compact(lpa)
+
+        def __init__(lpa, *args, **kwargs):
+            watch.made += 1
+            init(lpa, *args, **kwargs)
+
+        monkeypatch.setattr(CompiledLazyLPAStar, "_settle", _settle)
+        monkeypatch.setattr(CompiledLazyLPAStar, "_compact", _compact)
+        monkeypatch.setattr(CompiledLazyLPAStar, "__init__", __init__)
+
+
+def _same_cspaces(a, b) -> None:
+    """The same nodes evaluated, with the same outcomes, and the same edges certified."""
+    assert a.counts() == b.counts()
+    assert np.array_equal(a._status, b._status)
+    assert a.failed == b.failed
+
+
 def _same(a, b) -> None:
     assert (a.path, a.cost, a.quantised_cost, a.expanded, a.generated, a.quantum) == (
         b.path, b.cost, b.quantised_cost, b.expanded, b.generated, b.quantum)
@@ -77,11 +116,13 @@ def _same(a, b) -> None:
 def _both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25, make=compiled_lpa,
           rounds: int = 100_000) -> int:
     """LazySP with the Python LPA* on one twin and the compiled one on the other, and blocks
-    on each path; returns the edges whose certificate failed."""
+    on each path; returns the edges whose certificate failed and whether the goal was cut
+    off."""
     ref, got = LPAStar(ref_cs, start, goal), make(got_cs, start, goal)
     assert isinstance(got, CompiledLazyLPAStar) and got.quantum == ref.quantum
-    assert ref_cs.counts() == got_cs.counts()  # (the start's neighbours, for the quantum)
+    _same_cspaces(ref_cs, got_cs)  # (the start's neighbours, for the quantum)
     rng = random.Random(seed)
+    cut_off = False
     for _ in range(episodes):
         try:
             want = lazy_search(ref_cs, ref.plan, ref.remove_edges)
@@ -89,9 +130,10 @@ def _both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25, make=compi
             with pytest.raises(NoPathFound) as info:
                 lazy_search(got_cs, got.plan, got.remove_edges, max_rounds=rounds)
             assert (info.value.expanded, info.value.generated) == (exc.expanded, exc.generated)
+            cut_off = True
             break
         _same(want, lazy_search(got_cs, got.plan, got.remove_edges, max_rounds=rounds))
-        assert ref_cs.counts() == got_cs.counts()
+        _same_cspaces(ref_cs, got_cs)
         inner = list(want.path[1:-1])
         nodes = rng.sample(inner, min(len(inner), rng.randint(1, 2)))
         nodes += nodes[:1]  # a repeat
@@ -109,8 +151,8 @@ def _both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25, make=compi
             lazy_search(got_cs, got2.plan, got2.remove_edges, max_rounds=rounds)
     else:
         _same(want, lazy_search(got_cs, got2.plan, got2.remove_edges, max_rounds=rounds))
-    assert ref_cs.counts() == got_cs.counts()
-    return ref_cs.rejected_edges["motion"]
+    _same_cspaces(ref_cs, got_cs)
+    return ref_cs.rejected_edges["motion"], cut_off
 
 
 def test_copies_go_their_own_ways() -> None:
@@ -119,6 +161,7 @@ def test_copies_go_their_own_ways() -> None:
     leaves the other's g unrepaired. auto copies searches only on full Cspaces.)"""
     (ref_cs, got_cs), (s, g) = _plain_twins()
     ref, got = LPAStar(ref_cs, s, g), compiled_lpa(got_cs, s, g)
+    assert isinstance(got, CompiledLazyLPAStar)
     rng = random.Random(7)
     pairs = [(ref, got)]
     for ep in range(12):
@@ -139,52 +182,94 @@ def test_copies_go_their_own_ways() -> None:
             c.block(nodes)
             assert (c.total_expanded, c.total_generated) == (r.total_expanded,
                                                              r.total_generated)
-        assert ref_cs.counts() == got_cs.counts()
+        _same_cspaces(ref_cs, got_cs)
 
 
 @pytest.mark.parametrize("arm", ["six_axis", "ur5"])
-def test_same_search_as_lpastar(arm: str) -> None:
-    """Round by round through LazySP's removed edges, blocks and copies: the Python LPA*'s
-    paths, costs, counters, and the same nodes evaluated and edges certified."""
-    removed = 0
+def test_same_search_as_lpastar(arm: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Round by round through LazySP's removed edges and blocks until the goal is cut off:
+    the Python LPA*'s paths, costs and counters, the same nodes evaluated and the same edges
+    certified; the searches paused for nodes at the queue's top and for neighbours of it.
+    (These grids have a dozen tiles; the planner's test below runs one of 500 per arm.)"""
+    watch = _Watch(monkeypatch)
+    removed = cut_off = 0
     for seed in range(4):
         (ref_cs, got_cs), (s, g) = _twins(arm, seed)
-        removed += _both(ref_cs, got_cs, s, g, seed)
+        r, c = _both(ref_cs, got_cs, s, g, seed)
+        removed += r
+        cut_off += c
     assert removed > 0, "no certificate failed: remove_edges was never exercised"
+    assert cut_off > 0, "no history cut the goal off: NoPathFound was never compared"
+    assert watch.top > 0 and watch.other > 0, vars(watch)
 
 
 def test_pauses_for_room_and_a_compacted_queue(monkeypatch: pytest.MonkeyPatch) -> None:
     """Tables of two slots (doubled time and again) and a queue compacted at every plan:
     the same searches."""
     monkeypatch.setattr(lazy_lpa, "START_SLOTS", 2)
-    monkeypatch.setattr(lazy_lpa, "COMPACT_SLACK", 0)
+    monkeypatch.setattr(lazy_lpa, "COMPACT_SLACK", -(1 << 40))  # (whatever the queue holds)
+    watch = _Watch(monkeypatch)
     (ref_cs, got_cs), (s, g) = _twins("six_axis", 5)
     _both(ref_cs, got_cs, s, g, 5, episodes=8)
+    assert watch.room > 0 and watch.compact > 0, vars(watch)
 
 
-def test_failures_found_by_others_reach_the_search() -> None:
+@pytest.mark.parametrize("then", ["plan", "block", "remove_edges"])
+def test_failures_found_by_others_reach_the_search(then: str) -> None:
     """Edges whose certificate failed outside the search (another caller of certify) are
-    gone from its graph at its next call, as from LPAStar's (which reads neighbors); told of
-    them, both repair the same way."""
+    gone from its graph at its next call, as from LPAStar's (which reads neighbors): its
+    next plan (LPAStar's trace-back then finds its g values stale, or goes round the edge),
+    its next block, or remove_edges, as LazySP tells them; the same outcome each time."""
     for seed in range(4):
-        (ref_cs, got_cs), (s, g) = _twins("ur5", seed, spheres=14)
+        (ref_cs, got_cs), (s, g) = _twins("six_axis", seed, spheres=14)
         ref, got = LPAStar(ref_cs, s, g), compiled_lpa(got_cs, s, g)
-        first = ref.plan()
+        assert isinstance(got, CompiledLazyLPAStar)
+        try:
+            first = ref.plan()
+        except NoPathFound:
+            continue
         _same(first, got.plan())
         # every optimistic edge of the first path's nodes, certified by "someone else"
         edges = sorted({(a, b) for a in first.path for b, _ in ref_cs.neighbors(a)})
+        assert edges == sorted({(a, b) for a in first.path for b, _ in got_cs.neighbors(a)})
         ok = [cs.certify(edges) for cs in (ref_cs, got_cs)][0]
-        if ok.all():
-            continue
-        bad = [(a, b, ref_cs.edge_cost(a, b)) for (a, b), k in zip(edges, ok, strict=True)
-               if not k]
-        ref.remove_edges(bad)  # (as LazySP tells them)
-        got.remove_edges(bad)
-        _same(lazy_search(ref_cs, ref.plan, ref.remove_edges),
-              lazy_search(got_cs, got.plan, got.remove_edges))
-        assert ref_cs.counts() == got_cs.counts()
+        if ok.all() or not any(not k for (a, b), k in zip(edges, ok, strict=True)
+                               if (a, b) in set(zip(first.path, first.path[1:]))):
+            continue  # (no failed edge on the first path)
+        _same_cspaces(ref_cs, got_cs)
+        if then == "plan":
+            outcome = []
+            for lpa in (ref, got):
+                try:
+                    outcome.append(lpa.plan())
+                except NoPathFound as exc:
+                    outcome.append((NoPathFound, exc.expanded, exc.generated))
+                except SearchError:
+                    outcome.append((SearchError,))
+            if isinstance(outcome[0], tuple):
+                assert outcome[0] == outcome[1]
+            else:
+                _same(*outcome)
+            return
+        if then == "block":
+            nodes = list(first.path[1:-1])[:2]
+            ref.block(nodes)
+            got.block(nodes)
+        else:
+            bad = [(a, b, ref_cs.edge_cost(a, b)) for (a, b), k in zip(edges, ok, strict=True)
+                   if not k]
+            ref.remove_edges(bad)
+            got.remove_edges(bad)
+        try:
+            want = lazy_search(ref_cs, ref.plan, ref.remove_edges)
+        except (NoPathFound, SearchError) as exc:
+            with pytest.raises(type(exc)):
+                lazy_search(got_cs, got.plan, got.remove_edges)
+        else:
+            _same(want, lazy_search(got_cs, got.plan, got.remove_edges))
+        _same_cspaces(ref_cs, got_cs)
         return
-    pytest.fail("no certificate failed: the test is vacuous")
+    pytest.fail("no certificate on a first path failed: the test is vacuous")
 
 
 class _NoRepair(CompiledLazyLPAStar):
@@ -241,6 +326,25 @@ def test_where_it_applies(monkeypatch: pytest.MonkeyPatch) -> None:
     assert whole.at_once and not isinstance(compiled_lpa(whole, s, g), CompiledLazyLPAStar)
     with pytest.raises(SearchError, match="block the start"):
         compiled_lazy_lpa(cs, s, g).block([s])
+    tiny = CompiledLazyLPAStar(cs, s, g, quantum=1e-300)  # costs beyond 2**52 quanta
+    assert not tiny.fits
+    with pytest.raises(SearchError, match="2\\*\\*52"):
+        tiny.plan()
+
+
+def test_start_at_the_goal_and_blocks_off_the_grid() -> None:
+    """A search from the goal to itself, and blocks of nodes that are not grid nodes (or
+    never met): as LPAStar."""
+    (ref_cs, got_cs), (s, g) = _twins("six_axis", 1)
+    for a, b in ((s, s), (s, g)):
+        ref, got = LPAStar(ref_cs, a, b), compiled_lpa(got_cs, a, b)
+        assert isinstance(got, CompiledLazyLPAStar)
+        nodes = [(-1, 0, 0), (0.5, 1, 1), (1.0, 2, 2), tuple(v - 1 for v in ref_cs.grid.shape)]
+        nodes = [n for n in nodes if n != b and n != a]
+        ref.block(nodes)
+        got.block(nodes)
+        _same(ref.plan(), got.plan())
+        _same_cspaces(ref_cs, got_cs)
 
 
 def _plain_twins():
@@ -269,12 +373,18 @@ def test_the_planner_gives_the_python_searchs_plan(monkeypatch: pytest.MonkeyPat
     def run():
         cell = planner.prepare_cell(scn)
         res = planner.plan(scn, "lpa", cell=cell)
-        return res, [a.cspace.counts() for a in cell.arms]
+        return res, [(a.cspace.counts(), a.cspace._status.tobytes(), a.cspace.failed)
+                     for a in cell.arms]
 
+    watch = _Watch(monkeypatch)
     got, got_counts = run()
+    assert watch.made >= 2  # (phase 1 of each arm at least: the compiled search ran)
     monkeypatch.setattr(phases, "compiled_lpa", lambda cs, s, g: None)
+    made = watch.made
     want, want_counts = run()
-    assert got_counts == want_counts
+    assert watch.made == made  # (the Python search alone)
+    assert got_counts == want_counts  # (the same grid nodes evaluated, edges failed)
+    assert all(c["evaluated"] < scn.grid.size / 2 for c, _, _ in got_counts)
     assert (got.coordination, got.makespan_ticks, got.episodes, got.status) == (
         want.coordination, want.makespan_ticks, want.episodes, want.status)
     for a, b in zip(got.arms, want.arms, strict=True):

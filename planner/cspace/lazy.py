@@ -162,6 +162,9 @@ class LazyCspace:
         self._kept = 0
         self._adj: dict[Node, tuple[tuple[Node, float], ...]] = {}
         self._edges: dict[tuple[Node, Node], bool] = {}
+        #: The edges whose certificate failed, (lesser end, other end), in the order found
+        #: (:mod:`planner.cspace.lazy_lpa` reads what is new since it last looked).
+        self.failed: list[tuple[Node, Node]] = []
         self._shape = np.asarray(grid.shape)
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
         self._offset_cost = grid.resolution * np.sqrt((NEIGHBOR_OFFSETS ** 2).sum(axis=1))
@@ -634,6 +637,7 @@ class LazyCspace:
                 out[i] = bool(ok)
                 if not ok:
                     self.rejected_edges["motion"] += 1
+                    self.failed.append(keys[i])
                     for x, y in ((a, b), (b, a)):
                         if x in self._adj:
                             self._adj[x] = tuple(e for e in self._adj[x] if e[0] != y)

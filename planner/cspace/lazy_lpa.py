@@ -18,13 +18,21 @@ The graph it reads is the one ``LPAStar`` reads through ``neighbors`` at the
 same moments: an edge whose certificate failed (by LazySP's rounds, or any
 other caller of :meth:`~planner.cspace.lazy.LazyCspace.certify`) is gone from
 the rows the next time the search is called, and :meth:`remove_edges` repairs
-the rhs values as ``LPAStar.remove_edges`` does. ``tests/test_lazy_lpa.py``
-checks it against ``LPAStar`` through LazySP rounds, blocks and copies.
+the rhs values as ``LPAStar.remove_edges`` does (the Cspace's
+:attr:`~planner.cspace.lazy.LazyCspace.failed` lists them, in the order
+found). ``tests/test_lazy_lpa.py`` checks it against ``LPAStar`` through LazySP
+rounds and blocks, failures found by other callers, copies (without LazySP:
+``LPAStar``'s copies share the Cspace, and one copy's failed edge leaves the
+other's g values unrepaired) and the whole planner.
+
+Where it does not apply (:func:`compiled_lazy_lpa` returns None) the planner
+keeps ``LPAStar``: the NumPy kernels, a start or goal outside the grid,
+integer costs beyond :data:`LIMIT` quanta, or a grid of :data:`MAX_GRID` nodes
+or more.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -42,10 +50,13 @@ Node = tuple[int, int, int]
 ABSENT = 1 << 62
 #: Largest integer cost or heuristic the compiled search takes [quanta].
 LIMIT = 1 << 52
+#: Largest grid [nodes] (int32 slots; an edge's key ``min * size + max`` in 64 bits).
+MAX_GRID = 1 << 31
 #: Rebuild the queue from its live entries above four per queued node plus this many.
 COMPACT_SLACK = 1024
-#: Slots (nodes met) the tables start with; doubled when full.
-START_SLOTS = 1024
+#: Slots (nodes met) the tables start with (3 MB, its pages taken as they are used); doubled
+#: when full. A 10 mm search of Example 1 meets 11,000-27,000 nodes, a 5 mm one up to 151,000.
+START_SLOTS = 16384
 
 
 def _kernels() -> Any:
@@ -65,8 +76,8 @@ def compiled_lazy_lpa(cs: Any, start: Node, goal: Node) -> CompiledLazyLPAStar |
     """A :class:`CompiledLazyLPAStar`, or None where ``LPAStar`` must search.
 
     None unless ``cs`` is a lazy Cspace evaluated node by node, the compiled
-    kernels run, the start and goal are grid nodes and the integer costs fit
-    :data:`LIMIT`.
+    kernels run, the grid has fewer than :data:`MAX_GRID` nodes, the start and
+    goal are grid nodes and the integer costs fit :data:`LIMIT`.
     """
     from planner.ssv.batch import kernel_backend
 
@@ -74,11 +85,23 @@ def compiled_lazy_lpa(cs: Any, start: Node, goal: Node) -> CompiledLazyLPAStar |
             or getattr(cs, "at_once", True)):
         return None
     shape = tuple(int(v) for v in cs.grid.shape)
-    for node in (start, goal):
-        if len(node) != 3 or not all(0 <= int(v) < s for v, s in zip(node, shape, strict=True)):
-            return None
+    if math.prod(shape) >= MAX_GRID:
+        return None
+    if _grid_node(start, shape) is None or _grid_node(goal, shape) is None:
+        return None
     lpa = CompiledLazyLPAStar(cs, start, goal)
     return lpa if lpa.fits else None
+
+
+def _grid_node(node: object, shape: tuple[int, ...]) -> Node | None:
+    """``node`` as a grid node's integer tuple, or None where it names none."""
+    try:
+        if len(node) != 3 or any(v != int(v) for v in node):  # type: ignore[arg-type]
+            return None
+        out = tuple(int(v) for v in node)  # type: ignore[union-attr]
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return out if all(0 <= v < s for v, s in zip(out, shape, strict=True)) else None
 
 
 class CompiledLazyLPAStar:
@@ -111,14 +134,14 @@ class CompiledLazyLPAStar:
         # (as LPAStar's: this asks for the start's neighbours, evaluating them)
         self._quantum = _resolve_quantum(cs, start, goal, quantum)
         inv_q = 1.0 / self._quantum
-        # each offset's integer cost, then a removed entry's (REMOVED: none)
-        self._qc = np.array([math.floor(c * inv_q) + 2 for c in cs._costs] + [ABSENT],
-                            dtype=np.int64)
         self._fcost = list(cs._costs)
         shape = np.asarray(cs.grid.shape, dtype=np.int64)
         self._shape = shape
+        # each offset's integer cost (as _cache_cost), then a removed entry's (REMOVED: none)
+        qc = [math.floor(c * inv_q) + 2 for c in self._fcost]
         corner = float(cs.heuristic((0, 0, 0), tuple(int(v) - 1 for v in shape)))
-        self.fits = bool(self._qc[:-1].max() < LIMIT and corner / self._quantum < LIMIT)
+        self.fits = bool(max(qc) < LIMIT and corner / self._quantum < LIMIT)
+        self._qc = np.array((qc if self.fits else [0] * len(qc)) + [ABSENT], dtype=np.int64)
         self._offsets = np.ascontiguousarray(NEIGHBOR_OFFSETS, dtype=np.int64)
         self._offset_flat = np.ascontiguousarray(cs._offset_flat, dtype=np.int64)
         self._consts = (float(cs.options.max_joint_step), int(_UNREACHED))
@@ -132,7 +155,7 @@ class CompiledLazyLPAStar:
         self._st = np.zeros(3, dtype=np.int64)  # count, pending generated, open nodes
         self._blocked: set[Node] = set()
         self._failed = np.zeros(0, dtype=np.int64)  # failed edges' keys, sorted
-        self._edges_seen = 0  # entries of the Cspace's certificates read so far
+        self._failed_seen = 0  # entries of the Cspace's failed certificates read so far
         self.total_expanded = 0
         self.total_generated = 0
         self.episodes = 0
@@ -229,14 +252,11 @@ class CompiledLazyLPAStar:
         absent cost, which no step of the search can take, and rows built later
         leave it out.
         """
-        edges = self._graph._edges
-        if len(edges) == self._edges_seen:
+        failed = self._graph.failed
+        if len(failed) == self._failed_seen:
             return
-        new = [key for key, ok in itertools.islice(edges.items(), self._edges_seen, None)
-               if not ok]
-        self._edges_seen = len(edges)
-        if not new:
-            return
+        new = failed[self._failed_seen:]
+        self._failed_seen = len(failed)
         shape = tuple(self._shape)
         size = int(self._slot_of.shape[0])
         keys = []
@@ -301,9 +321,10 @@ class CompiledLazyLPAStar:
         shape = tuple(int(v) for v in self._shape)
         supports = []
         for b in new:
-            if not (len(b) == 3 and all(0 <= int(v) < s for v, s in zip(b, shape, strict=True))):
+            node = _grid_node(b, shape)
+            if node is None:
                 continue  # (not a grid node: never in a row)
-            s = self._slot(b)
+            s = self._slot(node)
             gb = int(self._g[s])
             self._g[s] = ABSENT
             self._rhs[s] = -1  # (BLOCKED)
@@ -339,8 +360,11 @@ class CompiledLazyLPAStar:
             for x, y in ((u, v), (v, u)):
                 if x == self._start or x in self._blocked:
                     continue
-                sx = int(self._slot_of[int(np.ravel_multi_index(x, shape))])
-                sy = int(self._slot_of[int(np.ravel_multi_index(y, shape))])
+                gx, gy_node = _grid_node(x, shape), _grid_node(y, shape)
+                if gx is None or gy_node is None:
+                    continue  # (not grid nodes: no rhs, no g)
+                sx = int(self._slot_of[int(np.ravel_multi_index(gx, shape))])
+                sy = int(self._slot_of[int(np.ravel_multi_index(gy_node, shape))])
                 if sx < 0 or sy < 0:
                     continue
                 rx, gy = int(self._rhs[sx]), int(self._g[sy])
@@ -348,6 +372,17 @@ class CompiledLazyLPAStar:
                     best = self._best_rhs(sx, rx)
                     if best != rx:
                         self._set_rhs(sx, best)
+
+    def _compact(self) -> None:
+        """Drop the queue's stale entries (as ``LPAStar.plan`` rebuilds its heap).
+
+        The live entries in key order: a sorted array is a heap, and the keys
+        are unique (their counts), so the entries come off in the same order.
+        """
+        live = self._heap[:self._size[0]]
+        live = live[self._open_c[live[:, 3]] == live[:, 2]]
+        self._heap[:len(live)] = live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]
+        self._size[0] = len(live)
 
     def plan(self) -> SearchResult:
         """Compute a least-cost path for the current graph, reusing work.
@@ -365,11 +400,8 @@ class CompiledLazyLPAStar:
         k = _kernels()
         self.episodes += 1
         self._sync_failed()
-        if self._size[0] > 4 * self._st[2] + COMPACT_SLACK:  # drop stale entries
-            live = self._heap[:self._size[0]]
-            live = live[self._open_c[live[:, 3]] == live[:, 2]]
-            self._heap[:len(live)] = live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]
-            self._size[0] = len(live)
+        if self._size[0] > 4 * self._st[2] + COMPACT_SLACK:
+            self._compact()
         expanded = generated = 0
         last = None
         while True:

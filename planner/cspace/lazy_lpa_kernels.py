@@ -14,9 +14,10 @@ is built the first time the search needs it, from the lazy Cspace's arrays, as
 ``neighbors`` selects it (:func:`planner.cspace.fill_kernels.node_neighbors`)
 but for the edges whose certificate failed. Where a node or one of its
 neighbours is not evaluated yet, or the slots are full, the loop *pauses*
-before it changes anything, and returns what it needs: the caller evaluates the
-node's neighbourhood (or grows the tables) and calls it again, which goes on
-exactly where it stopped.
+before it changes the search's state (g, rhs, the queue; it may have built
+rows and given slots, which are not state), and returns what it needs: the
+caller evaluates the node's neighbourhood (or grows the tables) and calls it
+again, which goes on exactly where it stopped.
 """
 
 from __future__ import annotations
