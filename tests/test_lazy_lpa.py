@@ -88,9 +88,9 @@ class _Watch:
                 watch.other += 1
             return settle(lpa, need, s, last)
 
-        def _compact(lpa):
-            watch.compact += 1
-            return compact(lpa)
+        def _compact(lpa, slack):
+            watch.compact += int(lpa._size[0]) > 4 * int(lpa._st[2]) + slack  # (it runs)
+            compact(lpa, slack)
 
         def __init__(lpa, *args, **kwargs):
             watch.made += 1

@@ -39,7 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import NoPathFound, SearchError
+from planner.cspace.search import CompiledSearch
+from planner.errors import SearchError
 from planner.search import SearchResult, _new_blocks, _resolve_quantum
 
 __all__ = ["CompiledLazyLPAStar", "compiled_lazy_lpa"]
@@ -104,7 +105,7 @@ def _grid_node(node: object, shape: tuple[int, ...]) -> Node | None:
     return out if all(0 <= v < s for v, s in zip(out, shape, strict=True)) else None
 
 
-class CompiledLazyLPAStar:
+class CompiledLazyLPAStar(CompiledSearch):
     """:class:`planner.search.LPAStar` on a node-by-node lazy Cspace, compiled.
 
     See the module docstring. It offers what the planner's phases use:
@@ -273,21 +274,6 @@ class CompiledLazyLPAStar:
                                                  np.asarray(keys, dtype=np.int64)]))
 
     # -- the search ------------------------------------------------------------------------
-    @property
-    def graph(self) -> Any:
-        """The searched graph."""
-        return self._graph
-
-    @property
-    def quantum(self) -> float:
-        """Quantum [cost] of the internal integer costs (a power of two)."""
-        return self._quantum
-
-    @property
-    def blocked(self) -> frozenset[Node]:
-        """Currently blocked nodes (a snapshot)."""
-        return frozenset(self._blocked)
-
     def copy(self) -> CompiledLazyLPAStar:
         """An independent copy of the search state (the Cspace shared)."""
         twin = object.__new__(CompiledLazyLPAStar)
@@ -373,17 +359,6 @@ class CompiledLazyLPAStar:
                     if best != rx:
                         self._set_rhs(sx, best)
 
-    def _compact(self) -> None:
-        """Drop the queue's stale entries (as ``LPAStar.plan`` rebuilds its heap).
-
-        The live entries in key order: a sorted array is a heap, and the keys
-        are unique (their counts), so the entries come off in the same order.
-        """
-        live = self._heap[:self._size[0]]
-        live = live[self._open_c[live[:, 3]] == live[:, 2]]
-        self._heap[:len(live)] = live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]
-        self._size[0] = len(live)
-
     def plan(self) -> SearchResult:
         """Compute a least-cost path for the current graph, reusing work.
 
@@ -400,8 +375,7 @@ class CompiledLazyLPAStar:
         k = _kernels()
         self.episodes += 1
         self._sync_failed()
-        if self._size[0] > 4 * self._st[2] + COMPACT_SLACK:
-            self._compact()
+        self._compact(COMPACT_SLACK)  # drop stale entries
         expanded = generated = 0
         last = None
         while True:
@@ -414,13 +388,7 @@ class CompiledLazyLPAStar:
             if need == k.READY:
                 break
             last = self._settle(need, s, last)
-        generated += int(self._st[1])
-        self._st[1] = 0
-        self.total_expanded += expanded
-        self.total_generated += generated
-        gg = int(self._g[self._gi])
-        if gg == ABSENT:
-            raise NoPathFound(self._start, self._goal, expanded, generated)
+        generated, gg = self._end_episode(expanded, generated)
         path, offs = k.trace(self._si, self._gi, self._g, self._rlen, self._rnb, self._roff,
                              self._qc, int(self._meta[0]))
         if not len(path):

@@ -37,7 +37,7 @@ import numpy as np
 from planner.errors import NoPathFound, SearchError
 from planner.search import SearchResult, _new_blocks, _resolve_quantum
 
-__all__ = ["CompiledLPAStar", "compiled_lpa"]
+__all__ = ["CompiledLPAStar", "CompiledSearch", "compiled_lpa"]
 
 Node = tuple[int, int, int]
 
@@ -85,7 +85,77 @@ def compiled_lpa(cs: object, start: Node, goal: Node) -> Any:
     return lpa if lpa.fits else None
 
 
-class CompiledLPAStar:
+class CompiledSearch:
+    """What the compiled LPA*s share: their graph, quantum, blocked nodes and queue.
+
+    The queue is a binary heap of rows ``(k1, k2, count, node)`` in ``_heap``
+    (``_size`` in use), a node's live entry its ``count`` in ``_open_c``, and
+    ``_st`` = (count, generated outside a search, queued nodes).
+    """
+
+    _graph: Any
+    _quantum: float
+    _blocked: set
+    _heap: np.ndarray
+    _size: np.ndarray
+    _st: np.ndarray
+    _open_c: np.ndarray
+    _g: np.ndarray
+    _gi: int
+    _start: Node
+    _goal: Node
+    total_expanded: int
+    total_generated: int
+
+    @property
+    def graph(self) -> Any:
+        """The searched graph."""
+        return self._graph
+
+    @property
+    def quantum(self) -> float:
+        """Quantum [cost] of the internal integer costs (a power of two)."""
+        return self._quantum
+
+    @property
+    def blocked(self) -> frozenset[Node]:
+        """Currently blocked nodes (a snapshot)."""
+        return frozenset(self._blocked)
+
+    def _end_episode(self, expanded: int, generated: int) -> tuple[int, int]:
+        """A plan's counters in: the generated count with ``block``'s, and g of the goal.
+
+        Returns:
+            ``(generated, g_goal)`` [-, quanta].
+
+        Raises:
+            NoPathFound: If the goal has no g (no path).
+        """
+        generated += int(self._st[1])
+        self._st[1] = 0
+        self.total_expanded += expanded
+        self.total_generated += generated
+        gg = int(self._g[self._gi])
+        if gg == ABSENT:
+            raise NoPathFound(self._start, self._goal, expanded, generated)
+        return generated, gg
+
+    def _compact(self, slack: int) -> None:
+        """Drop the queue's stale entries when it holds more than 4 per queued node + slack.
+
+        As ``LPAStar.plan`` rebuilds its heap: the live entries, in key order (a
+        sorted array is a heap, and the keys are unique, their counts), so the
+        entries come off in the same order.
+        """
+        if self._size[0] <= 4 * self._st[2] + slack:
+            return
+        live = self._heap[:self._size[0]]
+        live = live[self._open_c[live[:, 3]] == live[:, 2]]
+        self._heap[:len(live)] = live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]
+        self._size[0] = len(live)
+
+
+class CompiledLPAStar(CompiledSearch):
     """:class:`planner.search.LPAStar` on a full Cspace, compiled (see the module docstring).
 
     Args:
@@ -147,21 +217,6 @@ class CompiledLPAStar:
             k = _kernels()
             self._heap = k.update_vertex(self._si, self._g, self._rhs, self._h, self._open_m,
                                          self._open_c, self._heap, self._size, self._st)
-
-    @property
-    def graph(self) -> Any:
-        """The searched graph."""
-        return self._graph
-
-    @property
-    def quantum(self) -> float:
-        """Quantum [cost] of the internal integer costs (a power of two)."""
-        return self._quantum
-
-    @property
-    def blocked(self) -> frozenset[Node]:
-        """Currently blocked nodes (a snapshot)."""
-        return frozenset(self._blocked)
 
     def copy(self) -> CompiledLPAStar:
         """An independent copy of the search state (the graph shared)."""
@@ -238,22 +293,11 @@ class CompiledLPAStar:
                               "planner.search.LPAStar (compiled_lpa does)")
         k = _kernels()
         self.episodes += 1
-        if self._size[0] > 4 * self._st[2] + COMPACT_SLACK:  # drop stale entries
-            live = self._heap[:self._size[0]]
-            live = live[self._open_c[live[:, 3]] == live[:, 2]]
-            # in key order: a sorted array is a heap (keys are unique, the order stays)
-            self._heap[:len(live)] = live[np.lexsort((live[:, 2], live[:, 1], live[:, 0]))]
-            self._size[0] = len(live)
+        self._compact(COMPACT_SLACK)  # drop stale entries
         self._heap, expanded, generated = k.compute(
             self._gi, self._g, self._rhs, self._h, self._open_m, self._open_c, self._heap,
             self._size, self._st, *self._adj)
-        generated += int(self._st[1])
-        self._st[1] = 0
-        self.total_expanded += expanded
-        self.total_generated += generated
-        gg = int(self._g[self._gi])
-        if gg == ABSENT:
-            raise NoPathFound(self._start, self._goal, expanded, generated)
+        generated, gg = self._end_episode(expanded, generated)
         path, edges = k.trace(self._si, self._gi, self._g, *self._adj)
         if not len(path):
             raise SearchError("internal error: inconsistent g-values while tracing the path "
