@@ -43,7 +43,11 @@ A grid of at most :data:`WHOLE_AT` nodes is evaluated whole instead
 (:attr:`LazyCspace.whole`): every node by the same rule, in one batch, the
 first time anything is asked (:meth:`LazyCspace.fill`); its optimistic edges
 are then compressed rows, which the compiled LPA* searches
-(:func:`planner.cspace.search.compiled_lpa`).
+(:func:`planner.cspace.search.compiled_lpa`). A larger grid, evaluated node
+by node as the searches go, is searched by the LPA* compiled for it
+(:mod:`planner.cspace.lazy_lpa`), which evaluates what ``neighbors`` would
+(:meth:`LazyCspace.evaluate_around`) and reads the failed certificates from
+:attr:`LazyCspace.failed`.
 
 Arms without a closed form, or with a free orientation, take the full
 build's node rule instead (:attr:`LazyCspace.filled`): its flood fill

@@ -47,8 +47,10 @@ __all__ = ["CompiledLazyLPAStar", "compiled_lazy_lpa"]
 
 Node = tuple[int, int, int]
 
-#: g / rhs of a node without one (:mod:`planner.cspace.search_kernels`' ``ABSENT``).
+#: g / rhs of a node without one, and rhs of a blocked node (:mod:`planner.cspace.search_kernels`'
+#: ``ABSENT`` and ``BLOCKED``).
 ABSENT = 1 << 62
+BLOCKED = -1
 #: Largest integer cost or heuristic the compiled search takes [quanta].
 LIMIT = 1 << 52
 #: Largest grid [nodes] (int32 slots; an edge's key ``min * size + max`` in 64 bits).
@@ -68,6 +70,7 @@ def _kernels() -> Any:
 
 
 def _heap_kernels() -> Any:
+    """The queue's compiled steps (:mod:`planner.cspace.search_kernels`), shared."""
     from planner.cspace import search_kernels
 
     return search_kernels
@@ -313,7 +316,7 @@ class CompiledLazyLPAStar(CompiledSearch):
             s = self._slot(node)
             gb = int(self._g[s])
             self._g[s] = ABSENT
-            self._rhs[s] = -1  # (BLOCKED)
+            self._rhs[s] = BLOCKED
             if self._open_c[s] >= 0:
                 self._open_c[s] = -1
                 self._st[2] -= 1

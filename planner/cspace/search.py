@@ -23,7 +23,9 @@ its optimistic edges (:meth:`~planner.cspace.lazy.LazyCspace.compiled_graph`); t
 the lazy Cspace's heuristic per row, starts with the edges whose certificate
 failed already gone, and :meth:`CompiledLPAStar.remove_edges` is
 ``LPAStar.remove_edges`` for the ones LazySP finds later (each copy keeps its
-own edge costs).
+own edge costs). A lazy Cspace evaluated node by node has no such rows;
+:func:`compiled_lpa` gives its own compiled LPA* for it
+(:class:`planner.cspace.lazy_lpa.CompiledLazyLPAStar`).
 """
 
 from __future__ import annotations
