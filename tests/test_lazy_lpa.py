@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import random
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,6 +36,8 @@ from planner.ssv import Sphere  # noqa: E402
 from planner.world import Obstacles  # noqa: E402
 from planner.world.grid import Grid  # noqa: E402
 from robots import load_robot  # noqa: E402
+
+SCENARIOS = Path(__file__).parent / "scenarios"
 
 
 @pytest.fixture(autouse=True)
@@ -361,14 +364,10 @@ def _plain_twins():
     return twins, ends
 
 
-def test_the_planner_gives_the_python_searchs_plan(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Example 1 on a 25 mm grid (113,738 grid nodes: node by node), lazy, auto: the same plan
-    (paths bit for bit, method, ticks, episodes, expansions) and the same nodes evaluated
-    with the compiled search as with the Python one."""
-    monkeypatch.undo()  # (the real WHOLE_AT: this grid is above it)
-    scn = planner.load_scenario("example1")
-    scn = replace(scn, grid=replace(scn.grid, resolution=0.025),
-                  planner=replace(scn.planner, cspace="lazy", coordination="auto"))
+def _plans_both_ways(scn, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The plan of ``scn`` with the compiled search on node-by-node lazy Cspaces, and with
+    the Python one: the same paths bit for bit, method, ticks, dependencies, Table II
+    metrics, nodes evaluated (their statuses) and failed certificates."""
 
     def run():
         cell = planner.prepare_cell(scn)
@@ -378,16 +377,41 @@ def test_the_planner_gives_the_python_searchs_plan(monkeypatch: pytest.MonkeyPat
 
     watch = _Watch(monkeypatch)
     got, got_counts = run()
-    assert watch.made >= 2  # (phase 1 of each arm at least: the compiled search ran)
-    monkeypatch.setattr(phases, "compiled_lpa", lambda cs, s, g: None)
-    made = watch.made
-    want, want_counts = run()
-    assert watch.made == made  # (the Python search alone)
+    assert watch.made >= len(scn.robots)  # (each arm's phase 1 at least: compiled)
+    with monkeypatch.context() as m:
+        m.setattr(phases, "compiled_lpa", lambda cs, s, g: None)
+        made = watch.made
+        want, want_counts = run()
+        assert watch.made == made  # (the Python search alone)
     assert got_counts == want_counts  # (the same grid nodes evaluated, edges failed)
-    assert all(c["evaluated"] < scn.grid.size / 2 for c, _, _ in got_counts)
-    assert (got.coordination, got.makespan_ticks, got.episodes, got.status) == (
-        want.coordination, want.makespan_ticks, want.episodes, want.status)
+    assert (got.coordination, got.makespan_ticks, got.episodes, got.status,
+            len(got.dependencies)) == (want.coordination, want.makespan_ticks, want.episodes,
+                                       want.status, len(want.dependencies))
     for a, b in zip(got.arms, want.arms, strict=True):
         assert np.array_equal(a.path.q, b.path.q)
         assert np.array_equal(a.uncoordinated.q, b.uncoordinated.q)
         assert a.metrics == b.metrics  # (Table II's: nodes expanded among them)
+    return got_counts
+
+
+@pytest.mark.parametrize("name", ["example2", "cross_wait", "table4", "deadlock_between"])
+def test_cells_plan_as_with_the_python_search(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The test cells with fixed orientations, their lazy Cspaces evaluated node by node
+    (``WHOLE_AT`` 0: the paper's method, schedules and prioritised planning over them, with
+    their blocks and LazySP rounds): the same plans with either search."""
+    path = SCENARIOS / f"{name}.toml" if name != "example2" else None
+    scn = planner.load_scenario(path or name)
+    scn = replace(scn, planner=replace(scn.planner, cspace="lazy", coordination="auto"))
+    _plans_both_ways(scn, monkeypatch)
+
+
+def test_the_planner_gives_the_python_searchs_plan(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Example 1 on a 25 mm grid (113,738 grid nodes: node by node), lazy, auto: the same plan
+    (paths bit for bit, method, ticks, episodes, expansions) and the same nodes evaluated
+    with the compiled search as with the Python one."""
+    monkeypatch.undo()  # (the real WHOLE_AT: this grid is above it)
+    scn = planner.load_scenario("example1")
+    scn = replace(scn, grid=replace(scn.grid, resolution=0.025),
+                  planner=replace(scn.planner, cspace="lazy", coordination="auto"))
+    counts = _plans_both_ways(scn, monkeypatch)
+    assert all(c["evaluated"] < scn.grid.size / 2 for c, _, _ in counts)
