@@ -1,14 +1,16 @@
 """The compiled LPA* on lazy Cspaces evaluated node by node (planner.cspace.lazy_lpa).
 
 The oracle is the Python LPA* (planner.search.LPAStar) on a twin of the same
-lazy Cspace, given the same history of LazySP rounds, blocks and copies:
-every plan must give the same path, float cost, integer cost and counters
-(expanded, generated) and the same totals, fail at the same moment with the
-same counters, and leave its Cspace with the same nodes evaluated and edges
-certified (``counts()``). Small spheres between grid nodes make optimistic
+lazy Cspace, given the same history (LazySP rounds and blocks; copies; failed
+certificates found by other callers): every plan must give the same path,
+float cost, integer cost and counters (expanded, generated) and the same
+totals, fail at the same moment with the same counters, and leave its Cspace
+with the same nodes evaluated (the same status of every grid node) and the
+same failed certificates. Small spheres between grid nodes make optimistic
 edges fail their certificates, so the rhs repair of ``remove_edges`` runs.
-Negative controls: a search without that repair, and one that never reads
-the failures other callers found, are caught by the same comparison.
+The whole planner, with either search, plans the test cells and Example 1 at
+25 mm the same. Negative controls: a search without that repair, and one deaf
+to failed certificates, are caught by the same comparison.
 """
 
 from __future__ import annotations
@@ -117,7 +119,7 @@ def _same(a, b) -> None:
 
 
 def _both(ref_cs, got_cs, start, goal, seed: int, episodes: int = 25, make=compiled_lpa,
-          rounds: int = 100_000) -> int:
+          rounds: int = 100_000) -> tuple[int, bool]:
     """LazySP with the Python LPA* on one twin and the compiled one on the other, and blocks
     on each path; returns the edges whose certificate failed and whether the goal was cut
     off."""
@@ -193,7 +195,7 @@ def test_same_search_as_lpastar(arm: str, monkeypatch: pytest.MonkeyPatch) -> No
     """Round by round through LazySP's removed edges and blocks until the goal is cut off:
     the Python LPA*'s paths, costs and counters, the same nodes evaluated and the same edges
     certified; the searches paused for nodes at the queue's top and for neighbours of it.
-    (These grids have a dozen tiles; the planner's test below runs one of 500 per arm.)"""
+    (These grids have a dozen tiles; the planner's test below runs hundreds per arm.)"""
     watch = _Watch(monkeypatch)
     removed = cut_off = 0
     for seed in range(4):
@@ -364,7 +366,7 @@ def _plain_twins():
     return twins, ends
 
 
-def _plans_both_ways(scn, monkeypatch: pytest.MonkeyPatch) -> None:
+def _plans_both_ways(scn, monkeypatch: pytest.MonkeyPatch) -> list:
     """The plan of ``scn`` with the compiled search on node-by-node lazy Cspaces, and with
     the Python one: the same paths bit for bit, method, ticks, dependencies, Table II
     metrics, nodes evaluated (their statuses) and failed certificates."""
