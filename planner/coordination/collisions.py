@@ -124,7 +124,8 @@ class _Path:
     def __init__(self, body: ArmBodies, q: np.ndarray) -> None:
         self.body, self.q = body, q
         self._placed: tuple[np.ndarray, np.ndarray] | None = None
-        self._rates: tuple[np.ndarray, np.ndarray] | None = None
+        self._rates: tuple[np.ndarray, np.ndarray] | None = None  # (own, axis distances)
+        self._rest: np.ndarray | None = None
 
     def rows(self, t: int) -> np.ndarray:
         """The configurations of the first ``t`` lockstep rows, (t, nq) [rad]."""
@@ -138,17 +139,22 @@ class _Path:
         return seg[np.minimum(np.arange(t), len(seg) - 1)], radii
 
     def rates(self, n: int) -> np.ndarray:
-        """The bodies' displacement bounds over the first ``n`` transitions, (n, B) [m]."""
+        """The bodies' displacement bounds over the first ``n`` transitions, (n, B) [m].
+
+        The rates of the motion at rest past the path's end are computed the first
+        time a pair needs them (a pair with a longer path).
+        """
         if self._rates is None:
             q = self.q
             rho = motion_bounds(self.body.robot).axis_distances(q)
-            own = self.body.body_rates(q[:-1], q[1:], rho[:-1], rho[1:])
-            rest = self.body.body_rates(q[-1:], q[-1:], rho[-1:], rho[-1:])
-            self._rates = own, rest
-        own, rest = self._rates
+            self._rates = self.body.body_rates(q[:-1], q[1:], rho[:-1], rho[1:]), rho
+        own, rho = self._rates
         if n <= len(own):
             return own[:n]
-        return np.concatenate([own, np.repeat(rest, n - len(own), axis=0)])
+        if self._rest is None:
+            q = self.q
+            self._rest = self.body.body_rates(q[-1:], q[-1:], rho[-1:], rho[-1:])
+        return np.concatenate([own, np.repeat(self._rest, n - len(own), axis=0)])
 
     def distances(self, other: _Path, t: int) -> np.ndarray:
         """Every body pair's distance on the first ``t`` rows (as :func:`bodies_distances`).
