@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from planner.cspace.search import CompiledSearch
+from planner.cspace.search import _kernels as _heap_kernels  # (the queue's compiled steps)
 from planner.errors import SearchError
 from planner.search import SearchResult, _new_blocks, _resolve_quantum
 
@@ -67,13 +68,6 @@ def _kernels() -> Any:
     from planner.cspace import lazy_lpa_kernels
 
     return lazy_lpa_kernels
-
-
-def _heap_kernels() -> Any:
-    """The queue's compiled steps (:mod:`planner.cspace.search_kernels`), shared."""
-    from planner.cspace import search_kernels
-
-    return search_kernels
 
 
 def compiled_lazy_lpa(cs: Any, start: Node, goal: Node) -> CompiledLazyLPAStar | None:
@@ -130,7 +124,7 @@ class CompiledLazyLPAStar(CompiledSearch):
 
     def __init__(self, cs: Any, start: Node, goal: Node, *, quantum: float | None = None) -> None:
         """Quantise the costs, give the start a slot and put it in the queue."""
-        from planner.cspace.lazy import _SQRT2, _SQRT3, _UNREACHED, NEIGHBOR_OFFSETS
+        from planner.cspace.lazy import _OFFSETS, _SQRT2, _SQRT3, _UNREACHED
 
         self._graph = cs
         self._start = tuple(int(v) for v in start)
@@ -146,7 +140,7 @@ class CompiledLazyLPAStar(CompiledSearch):
         corner = float(cs.heuristic((0, 0, 0), tuple(int(v) - 1 for v in shape)))
         self.fits = bool(max(qc) < LIMIT and corner / self._quantum < LIMIT)
         self._qc = np.array((qc if self.fits else [0] * len(qc)) + [ABSENT], dtype=np.int64)
-        self._offsets = np.ascontiguousarray(NEIGHBOR_OFFSETS, dtype=np.int64)
+        self._offsets = _OFFSETS  # (the neighbours' offsets, as neighbors reads them)
         self._offset_flat = np.ascontiguousarray(cs._offset_flat, dtype=np.int64)
         self._consts = (float(cs.options.max_joint_step), int(_UNREACHED))
         self._geom = (np.asarray(self._goal, dtype=np.int64), float(cs.grid.resolution),
