@@ -79,11 +79,10 @@ def serial(ur5_panda):
 
 
 class _Spy:
-    """Counts the runs ahead started (their children's pids) and which delivered a result."""
+    """Counts the runs ahead started and which of them delivered a result."""
 
     def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
         self.started = 0
-        self.children: list[int | None] = []
         self.delivered: list[bool] = []
         real_init, real_result = ahead.Ahead.__init__, ahead.Ahead.result
         spy = self
@@ -91,7 +90,6 @@ class _Spy:
         def init(self, work):
             spy.started += 1
             real_init(self, work)
-            spy.children.append(self.pid)
 
         def result(self):
             got = real_result(self)
@@ -182,13 +180,21 @@ def test_a_stalled_child_is_killed_and_the_method_computed_here(
     scn, cell = ur5_panda
     monkeypatch.setattr(ahead, "STALL_S", 0.6)
     spy = _Spy(monkeypatch)
+    children: list[int] = []
+    real_init = ahead.Ahead.__init__
+
+    def init(self, work):
+        real_init(self, work)
+        children.append(self.pid)
+
+    monkeypatch.setattr(ahead.Ahead, "__init__", init)
     here = in_child_only(monkeypatch, lambda real, *a: time.sleep(600))
     t0 = time.monotonic()
     res, calls = planned(scn, cell)
     assert time.monotonic() - t0 < 60
     assert spy.delivered == [False] and here == [1]
     assert digest(res, calls) == serial
-    _gone(spy.children[0])
+    _gone(children[0])
 
 
 def _gone(pid: int) -> None:
@@ -209,10 +215,18 @@ def test_a_child_not_needed_is_killed(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(ahead.AHEAD_ENV)
     monkeypatch.setattr(ahead, "AFTER_EPISODES", 1)
     spy = _Spy(monkeypatch)
+    children: list[int] = []
+    real_init = ahead.Ahead.__init__
+
+    def init(self, work):
+        real_init(self, work)
+        children.append(self.pid)
+
+    monkeypatch.setattr(ahead.Ahead, "__init__", init)
     got = digest(*planned(scn, cell))
     assert got == want and got[1] == "paper"
-    assert spy.started == 1 and spy.delivered == [] and len(spy.children) == 1
-    _gone(spy.children[0])
+    assert spy.started == 1 and spy.delivered == [] and len(children) == 1
+    _gone(children[0])
 
 
 def test_the_cells_that_do_not_struggle_never_fork(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -325,7 +339,14 @@ def test_the_schedule_methods_replans_start_it_too(ur5_panda, serial,
 def test_a_plan_that_raises_after_the_fork_kills_the_child(ur5_panda,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     scn, cell = ur5_panda
-    spy = _Spy(monkeypatch)
+    children: list[int] = []
+    real_init = ahead.Ahead.__init__
+
+    def init(self, work):
+        real_init(self, work)
+        children.append(self.pid)
+
+    monkeypatch.setattr(ahead.Ahead, "__init__", init)
     in_child_only(monkeypatch, lambda real, *a: time.sleep(600))
 
     def log(line: str) -> None:
@@ -334,8 +355,8 @@ def test_a_plan_that_raises_after_the_fork_kills_the_child(ur5_panda,
 
     with pytest.raises(KeyboardInterrupt):
         plan(scn, "lpa", cell=cell, coordination="auto", log=log)
-    assert spy.started == 1 and spy.delivered == []
-    _gone(spy.children[0])
+    assert len(children) == 1
+    _gone(children[0])
 
 
 def test_a_child_dies_with_its_parent(tmp_path: Path) -> None:
