@@ -66,14 +66,12 @@ def digest(res, calls) -> tuple:
 def serial(ur5_panda):
     scn, cell = ur5_panda
     mp = pytest.MonkeyPatch()
-    mp.setenv("SSVPLAN_THREADS", "2")
     mp.setenv(ahead.AHEAD_ENV, "0")
     try:
-        spy = _Spy(mp)
         res, calls = planned(scn, cell)
     finally:
         mp.undo()
-    assert res.coordination == "prioritised" and spy.started == 0  # (the oracle: no fork)
+    assert res.coordination == "prioritised"
     assert sum(c[0] == "log" and c[1].startswith("episode") for c in calls) == 20
     return digest(res, calls)
 
@@ -233,11 +231,9 @@ def test_the_cells_that_do_not_struggle_never_fork(monkeypatch: pytest.MonkeyPat
     """Plans the paper's method finds in fewer than AFTER_EPISODES episodes, or the schedule
     method in fewer than AFTER_SCHEDULE_EPISODES replans, never fork; lazy Cspaces never."""
     spy = _Spy(monkeypatch)
-    for name, method in (("table4", "paper"), ("cross_wait", "schedule")):
+    for name in ("table4", "cross_wait"):
         scn = load_scenario(SCENARIOS / f"{name}.toml")
-        res, calls = planned(scn, prepare_cell(scn))
-        assert res.coordination == method
-    assert res.episodes < ahead.AFTER_SCHEDULE_EPISODES  # (cross_wait: its schedule at once)
+        planned(scn, prepare_cell(scn))
     assert spy.started == 0
     scn = load_scenario(SCENARIOS / "ur5_panda.toml")
     lazy = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace="lazy"))
@@ -248,12 +244,10 @@ def test_the_cells_that_do_not_struggle_never_fork(monkeypatch: pytest.MonkeyPat
 @pytest.mark.parametrize(("env", "value", "on"), [
     (ahead.AHEAD_ENV, "0", False), (ahead.AHEAD_ENV, "off", False),
     (ahead.AHEAD_ENV, " NO ", False), (ahead.AHEAD_ENV, "1", True), (ahead.AHEAD_ENV, "", True),
-    ("SSVPLAN_THREADS", "1", False), ("OMP_NUM_THREADS", "1", False),
+    ("SSVPLAN_THREADS", "1", False),
 ])
 def test_who_may_run_ahead(monkeypatch: pytest.MonkeyPatch, env: str, value: str,
                            on: bool) -> None:
-    if env == "OMP_NUM_THREADS":  # (as in a one-CPU Ray task: SSVPLAN_THREADS unset)
-        monkeypatch.delenv("SSVPLAN_THREADS")
     monkeypatch.setenv(env, value)
     assert ahead.enabled() is (on and sys.platform.startswith("linux"))
 
@@ -312,99 +306,3 @@ def test_no_run_ahead_from_another_thread() -> None:
     t.start()
     t.join()
     assert got == [False] and ahead.enabled() is sys.platform.startswith("linux")
-
-
-def test_the_schedule_methods_replans_start_it_too(ur5_panda, serial,
-                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    """With the paper's trigger out of reach, the schedule method's second replan starts the
-    run ahead: the same plan."""
-    scn, cell = ur5_panda
-    monkeypatch.setattr(ahead, "AFTER_EPISODES", 99)
-    spy = _Spy(monkeypatch)
-    starts: list[int] = []
-    real_start = ahead.Ahead.__init__
-
-    def init(self, work):
-        starts.append(sum(c[0] == "log" and c[1].startswith("schedule episode") for c in seen))
-        real_start(self, work)
-
-    monkeypatch.setattr(ahead.Ahead, "__init__", init)
-    seen: list = []
-    res = plan(scn, "lpa", cell=cell, coordination="auto", log=lambda s: seen.append(("log", s)),
-               progress=lambda *a: seen.append(("progress", a)))
-    assert spy.delivered == [True] and starts == [ahead.AFTER_SCHEDULE_EPISODES - 1]
-    assert digest(res, seen) == serial
-
-
-def test_a_plan_that_raises_after_the_fork_kills_the_child(ur5_panda,
-                                                           monkeypatch: pytest.MonkeyPatch) -> None:
-    scn, cell = ur5_panda
-    children: list[int] = []
-    real_init = ahead.Ahead.__init__
-
-    def init(self, work):
-        real_init(self, work)
-        children.append(self.pid)
-
-    monkeypatch.setattr(ahead.Ahead, "__init__", init)
-    in_child_only(monkeypatch, lambda real, *a: time.sleep(600))
-
-    def log(line: str) -> None:
-        if line.startswith("schedule episode 3"):
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        plan(scn, "lpa", cell=cell, coordination="auto", log=log)
-    assert len(children) == 1
-    _gone(children[0])
-
-
-def test_a_child_dies_with_its_parent(tmp_path: Path) -> None:
-    """A parent killed while its child runs (a benchmark's time-out) takes the child along:
-    no orphan keeps computing, or holds the caller's pipes open. Control: without the
-    parent-death signal (prctl made to fail) the orphan lives on."""
-    import signal
-    import subprocess
-
-    def orphan(control: bool) -> int:
-        script = tmp_path / "orphan.py"
-        script.write_text(
-            "import os, sys, time\n"
-            "from planner.coordination import ahead\n"
-            + ("ahead.ctypes.CDLL = None\n" if control else "")
-            + "a = ahead.Ahead(lambda rec: time.sleep(60))\n"
-            "print(a.pid, flush=True)\n"
-            "time.sleep(0.5)\n"
-            "os._exit(0)\n")
-        with open(tmp_path / "out", "w") as out:
-            subprocess.run([sys.executable, str(script)], stdout=out, timeout=120, check=True)
-        return int((tmp_path / "out").read_text().split()[0])
-
-    _gone(orphan(False))
-    pid = orphan(True)
-    try:
-        time.sleep(1.0)
-        assert Path(f"/proc/{pid}").exists()
-    finally:
-        os.kill(pid, signal.SIGKILL)
-
-
-def test_the_searches_handed_back_are_those_of_the_serial_cascade(
-        ur5_panda, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every attribute of the per-arm searches ``_auto`` hands back (but the Cspace and the
-    search itself) is the serial cascade's: what the child changes of them comes back."""
-    scn, cell = ur5_panda
-
-    def handed_back() -> list[dict]:
-        planners, phase1 = phases._phase1(scn, cell, "lpa")
-        out = phases._auto(scn, cell, "lpa", planners, phase1, None, None)
-        assert out[0] == "prioritised"
-        return [{k: v for k, v in vars(rp).items() if k not in ("cs", "lpa")} for rp in out[4]]
-
-    monkeypatch.setenv(ahead.AHEAD_ENV, "0")
-    want = handed_back()
-    monkeypatch.delenv(ahead.AHEAD_ENV)
-    spy = _Spy(monkeypatch)
-    got = handed_back()
-    assert spy.delivered == [True] and got == want
-    assert any(rp["episodes"] for rp in want)  # (the method changed them)

@@ -18,27 +18,22 @@ depend on when or in which batch they were computed. Its log lines and
 progress calls are recorded and replayed in order when the result is used,
 as if it ran then. Whenever the child cannot deliver exactly that (it raised,
 warned, died, could not pickle its result, or its CPU time stood still for
-:data:`STALL_S` while its result was awaited, a deadlock, which costs those
-seconds), the caller computes the method itself, as without it. The child dies
-with its parent (``PR_SET_PDEATHSIG``) and restores the default handlers of
-SIGINT and SIGTERM; both are held across the fork, so that no Ctrl-C falls
-between the fork and the parent's bookkeeping.
+:data:`STALL_S`, a deadlock), the caller computes the method itself, as
+without it: the child only ever saves time.
 
 A run ahead needs ``os.fork`` on Linux, the main thread, and at least two threads
-(:func:`robots.parallel.thread_count`: ``SSVPLAN_THREADS=1``, or, while that is
-unset, the ``OMP_NUM_THREADS=1`` Ray gives a one-CPU task, turns it off, as a
-plan that may use one processor should not take two). ``SSVPLAN_AHEAD=0`` turns
-it off too. It trades processor time for wall time: a fork costs about 6 ms
-and slows both processes while they share pages, and a child killed early
-wasted what it computed; so it starts only once the earlier methods struggle,
-and a plan they find quickly never forks (see :data:`AFTER_EPISODES` and
-:data:`AFTER_SCHEDULE_EPISODES`).
+(:func:`robots.parallel.thread_count`: ``SSVPLAN_THREADS=1``, or the
+``OMP_NUM_THREADS=1`` Ray gives a one-CPU task, turns it off, as a plan that
+may use one processor should not take two). ``SSVPLAN_AHEAD=0`` turns it off
+too. It trades processor time for wall time: a child killed early wasted
+what it computed (it starts only once the earlier methods struggle,
+so a plan the earlier methods find quickly never forks: see :data:`AFTER_EPISODES`
+and :data:`AFTER_SCHEDULE_EPISODES`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import gc
 import os
 import pickle
@@ -128,37 +123,20 @@ class Ahead:
         """Fork the child (or note that it could not be forked: :meth:`result` is then None)."""
         self.pid: int | None = None
         self._fd: int | None = None
-        self._pidfd: int | None = None
+        read, write = os.pipe()
         try:
-            read, write = os.pipe()
-        except OSError:  # (no descriptors left: no run ahead)
-            return
-        # Ctrl-C (or SIGTERM) must not land between the fork and this object's bookkeeping:
-        # the parent would lose the child, the child would unwind through the caller's stack
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
-        me, pid = os.getpid(), -1
-        try:
-            try:
-                with warnings.catch_warnings():  # (3.12+: fork with threads alive; the child
-                    warnings.simplefilter("ignore", DeprecationWarning)  # runs only this)
-                    pid = os.fork()
-            except OSError:
-                os.close(read)
-                os.close(write)
-                return
-            if pid == 0:  # the child: never returns
-                _child(work, write, read, mask, me)
+            with warnings.catch_warnings():  # (3.12+: fork with threads alive; the child
+                warnings.simplefilter("ignore", DeprecationWarning)  # runs only this code)
+                pid = os.fork()
+        except OSError:
+            os.close(read)
             os.close(write)
-            self.pid, self._fd = pid, read
-            with contextlib.suppress(AttributeError, OSError):  # (Linux 5.3+)
-                self._pidfd = os.pidfd_open(pid)
-        finally:
-            if pid != 0:
-                try:  # (a signal held meanwhile is delivered here: the child goes with it)
-                    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-                except BaseException:
-                    self.cancel()
-                    raise
+            return
+        if pid == 0:  # the child: never returns
+            os.close(read)
+            _child(work, write)
+        os.close(write)
+        self.pid, self._fd = pid, read
 
     def result(self) -> tuple[Any, list[tuple[str, tuple]]] | None:
         """The child's result and recorded calls; None: compute it yourself.
@@ -167,41 +145,33 @@ class Ahead:
         """
         if self.pid is None:
             return None
-        try:
-            data = self._receive()
-            return None if data is None else pickle.loads(data)
-        except Exception:  # noqa: BLE001 (anything amiss: compute it here)
-            return None
-        finally:
-            self.cancel()
-
-    def _receive(self) -> bytes | None:
-        """The child's whole message, or None (it failed, died or stalled)."""
-        fd, pid = self._fd, self.pid
-        if fd is None or pid is None:
-            return None
-        poller = select.poll()
-        poller.register(fd, select.POLLIN)
         data = bytearray()
         need = None  # the message's length, once its header is in
-        last_cpu, last_move = _cpu_time(pid), time.monotonic()
-        while need is None or len(data) < need:
-            if poller.poll(250):  # (data, or the end of the pipe)
-                chunk = os.read(fd, 1 << 20)
-                if not chunk:  # closed before the whole message: it failed
+        try:
+            last_cpu, last_move = _cpu_time(self.pid), time.monotonic()
+            while need is None or len(data) < need:
+                ready, _, _ = select.select([self._fd], [], [], 0.25)
+                if ready:
+                    chunk = os.read(self._fd, 1 << 20)
+                    if not chunk:  # closed before the whole message: it failed
+                        return None
+                    data += chunk
+                    if need is None and len(data) >= _HEADER.size:
+                        need = _HEADER.size + _HEADER.unpack_from(data)[0]
+                    continue
+                cpu = _cpu_time(self.pid)
+                if cpu is None:  # gone without a word
                     return None
-                data += chunk
-                if need is None and len(data) >= _HEADER.size:
-                    need = _HEADER.size + _HEADER.unpack_from(data)[0]
-                continue
-            cpu = _cpu_time(pid)
-            if cpu is None:  # gone without closing the pipe's end: nothing more will come
-                return None
-            if cpu != last_cpu:
-                last_cpu, last_move = cpu, time.monotonic()
-            elif time.monotonic() - last_move > STALL_S:
-                return None  # (stuck: the caller's cancel kills it)
-        return bytes(data[_HEADER.size:need])
+                if cpu != last_cpu:
+                    last_cpu, last_move = cpu, time.monotonic()
+                elif time.monotonic() - last_move > STALL_S:
+                    return None  # (stuck: the finally kills it)
+        finally:
+            self.cancel()
+        try:
+            return pickle.loads(bytes(data[_HEADER.size:need]))
+        except Exception:  # noqa: BLE001 (anything amiss: compute it here)
+            return None
 
     def cancel(self) -> None:
         """Kill the child if it still runs; it is reaped in the background.
@@ -209,28 +179,18 @@ class Ahead:
         (A process as large as this one takes milliseconds to tear down: the
         caller does not wait for that.)
         """
-        pid, pidfd = self.pid, self._pidfd
-        if pid is not None:
-            with contextlib.suppress(ProcessLookupError):  # (gone already)
-                if pidfd is not None:  # (never another process that took the number)
-                    signal.pidfd_send_signal(pidfd, signal.SIGKILL)
-                else:
-                    os.kill(pid, signal.SIGKILL)
-            self.pid = None
-            try:
-                threading.Thread(target=_reap, args=(pid,), name="ssvplan-ahead-reaper",
-                                 daemon=True).start()
-            except RuntimeError:  # (no thread to be had, or the interpreter is ending)
-                _reap(pid)
-        for name in ("_fd", "_pidfd"):
-            fd = getattr(self, name)
-            if fd is not None:
-                setattr(self, name, None)
-                os.close(fd)
-
-
-#: Signals held across the fork.
-_HELD = {signal.SIGINT, signal.SIGTERM}
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self.pid is None:
+            return
+        pid, self.pid = self.pid, None
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:  # (already reaped by someone else's waitpid(-1))
+            return
+        threading.Thread(target=_reap, args=(pid,), name="ssvplan-ahead-reaper",
+                         daemon=True).start()
 
 
 def _reap(pid: int) -> None:
@@ -242,22 +202,12 @@ def _reap(pid: int) -> None:
 #: A message's header: the length of the pickle that follows [bytes].
 _HEADER = struct.Struct("<Q")
 
-_PR_SET_PDEATHSIG = 1
 
-
-def _child(work: Callable[[Recorder], Any], fd: int, other: int, mask: set,
-           parent: int) -> None:
+def _child(work: Callable[[Recorder], Any], fd: int) -> None:
     """The child's whole life: run, send the pickled result (or nothing), exit at once."""
     code = 1
     try:
-        os.close(other)
-        for sig in _HELD:  # (Ctrl-C, SIGTERM: end; never the caller's handlers here)
-            signal.signal(sig, signal.SIG_DFL)
-        with contextlib.suppress(Exception):  # killed with its parent, if it dies first
-            ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        if os.getppid() != parent:  # (the parent died before the line above)
-            os._exit(code)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)  # (Ctrl-C: the parent kills it anyway)
         gc.disable()  # (short-lived: no collection touching every page of the parent's)
         rec = Recorder()
         with warnings.catch_warnings(record=True) as caught:
@@ -283,6 +233,6 @@ def _cpu_time(pid: int) -> int | None:
     except OSError:
         return None
     fields = stat[stat.rindex(b")") + 2:].split()
-    if fields[0] in (b"Z", b"X"):  # a zombie, or dead: it has exited
+    if fields[0] == b"Z":  # a zombie: it has exited
         return None
     return int(fields[11]) + int(fields[12])
