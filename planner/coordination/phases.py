@@ -23,7 +23,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from planner.coordination import ahead
 from planner.coordination.cell import Cell, CellArm, ProgressFn, prepare_cell
 from planner.coordination.collisions import Collision, first_collision
 from planner.coordination.paths import arm_path
@@ -206,13 +205,6 @@ def _auto(scn: Scenario, cell: Cell, algorithm: str, planners: list, phase1: lis
     only on its nominal timing (no deadlock-free dependencies) is kept as the
     fallback, the first such one, when no later method gives a delay-robust plan.
 
-    On full Cspaces the prioritised method may run ahead in a forked process
-    (:mod:`planner.coordination.ahead`) once the earlier methods struggle: from
-    the paper's :data:`~planner.coordination.ahead.AFTER_EPISODES`-th episode,
-    or the schedule method's
-    :data:`~planner.coordination.ahead.AFTER_SCHEDULE_EPISODES`-th; the same
-    result, its log lines and progress calls replayed where they belong.
-
     Returns:
         ``(method, timed, paths, episodes, planners, failure, phase1)``.
     """
@@ -222,81 +214,33 @@ def _auto(scn: Scenario, cell: Cell, algorithm: str, planners: list, phase1: lis
     # as searching again (not for lazy Cspaces, whose edges the methods certify meanwhile)
     fresh = None if any(getattr(a.cspace, "lazy", False) for a in cell.arms) else (
         [rp.clone() for rp in planners], phase1)
-    runner: list[ahead.Ahead] = []
-
-    def start_ahead() -> None:
-        """Fork the prioritised method from the phase-1 copies (once, where it may run)."""
-        if fresh is None or runner or not ahead.enabled():
-            return
-
-        def work(rec: ahead.Recorder) -> tuple:
-            mine = [rp.clone() for rp in fresh[0]]
-            out = prioritised_method(scn, cell, mine, fresh[1],
-                                     None if progress is None else rec.progress,
-                                     None if log is None else rec.log)
-            return out, [_counters(rp) for rp in mine]
-
-        runner.append(ahead.Ahead(work))
-
-    def paper_episode(episodes: int) -> None:
-        if episodes >= ahead.AFTER_EPISODES:
-            start_ahead()
-
-    def schedule_episode(episodes: int) -> None:
-        if episodes >= ahead.AFTER_SCHEDULE_EPISODES:
-            start_ahead()
-
-    try:
-        paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap,
-                                           on_episode=paper_episode)
-        if failure is None:
-            timed = lockstep_dependencies(scn, cell, paths, retime=True)
-            if timed.delay_robust:
-                return "paper", timed, paths, episodes, planners, None, phase1
-            fallback = ("paper", timed, paths, episodes, planners, None, phase1)
-            why = "the paper's lockstep has no delay-robust dependencies"
+    paths, episodes, failure = _phase2(scn, cell, planners, phase1, progress, log, cap)
+    if failure is None:
+        timed = lockstep_dependencies(scn, cell, paths, retime=True)
+        if timed.delay_robust:
+            return "paper", timed, paths, episodes, planners, None, phase1
+        fallback = ("paper", timed, paths, episodes, planners, None, phase1)
+        why = "the paper's lockstep has no delay-robust dependencies"
+    else:
+        why = f"the paper's method failed ({failure.reason})"
+    for name, method in (("schedule", schedule_method), ("prioritised", prioritised_method)):
+        if log is not None:
+            log(f"auto: {why}; {name} instead")
+        if fresh is None:  # from the phase-1 paths again
+            planners, phase1 = _phase1(scn, cell, algorithm)
         else:
-            why = f"the paper's method failed ({failure.reason})"
-        for name, method in (("schedule", schedule_method), ("prioritised", prioritised_method)):
-            if log is not None:
-                log(f"auto: {why}; {name} instead")
-            if fresh is None:  # from the phase-1 paths again
-                planners, phase1 = _phase1(scn, cell, algorithm)
-            else:
-                planners, phase1 = [rp.clone() for rp in fresh[0]], fresh[1]
-            got = runner[0].result() if name == "prioritised" and runner else None
-            if got is not None:  # computed ahead: the same values, the same calls in order
-                (out, counters), calls = got
-                ahead.Recorder.replay(calls, log, progress)
-                for rp, kept in zip(planners, counters, strict=True):
-                    _set_counters(rp, kept)
-                timed, paths, episodes, failure = out
-            else:
-                timed, paths, episodes, failure = method(
-                    scn, cell, planners, phase1, progress, log,
-                    **({"on_episode": schedule_episode} if name == "schedule" else {}))
-            if failure is None and timed.delay_robust:
-                return name, timed, paths, episodes, planners, None, phase1
-            if failure is None:
-                fallback = fallback or (name, timed, paths, episodes, planners, None, phase1)
-                why = f"the {name} plan is not delay-robust"
-            else:
-                why = f"{name} failed ({failure.reason})"
-        if fallback is not None:
-            return fallback
-        return "prioritised", timed, paths, episodes, planners, failure, phase1
-    finally:
-        for r in runner:
-            r.cancel()
-
-
-def _counters(rp: _Replanner) -> tuple[int, int, int, int]:
-    """What a coordination method changes of a search's state that a result reports."""
-    return rp.episodes, rp.expanded_last, rp.expanded_total, rp.phase1_expanded
-
-
-def _set_counters(rp: _Replanner, kept: tuple[int, int, int, int]) -> None:
-    rp.episodes, rp.expanded_last, rp.expanded_total, rp.phase1_expanded = kept
+            planners, phase1 = [rp.clone() for rp in fresh[0]], fresh[1]
+        timed, paths, episodes, failure = method(scn, cell, planners, phase1, progress, log)
+        if failure is None and timed.delay_robust:
+            return name, timed, paths, episodes, planners, None, phase1
+        if failure is None:
+            fallback = fallback or (name, timed, paths, episodes, planners, None, phase1)
+            why = f"the {name} plan is not delay-robust"
+        else:
+            why = f"{name} failed ({failure.reason})"
+    if fallback is not None:
+        return fallback
+    return "prioritised", timed, paths, episodes, planners, failure, phase1
 
 
 def _phase1(scn: Scenario, cell: Cell,
@@ -320,14 +264,12 @@ def _phase1(scn: Scenario, cell: Cell,
 
 def _phase2(
     scn: Scenario, cell: Cell, planners: list[_Replanner], phase1: list[ArmPath],
-    progress: ProgressFn | None, log: Callable[[str], None] | None, max_episodes: int, *,
-    on_episode: Callable[[int], None] | None = None,
+    progress: ProgressFn | None, log: Callable[[str], None] | None, max_episodes: int,
 ) -> tuple[list[ArmPath], int, CoordinationFailure | None]:
     """Phase 2: lockstep replay; remove colliding configurations and replan until clear.
 
     The episode options (``max_episodes``) are those of ``scn``, which may
-    differ from those the cell was prepared with. ``on_episode(n)`` is called
-    as episode ``n`` starts.
+    differ from those the cell was prepared with.
 
     Returns:
         The last paths, the number of episodes, and why it failed (None when
@@ -367,8 +309,6 @@ def _phase2(
                 f"{', '.join(f'{r}:{c}' for r, c in links)})",
             )
         episodes += 1
-        if on_episode is not None:
-            on_episode(episodes)
         if log is not None:
             log(f"episode {episodes}: collision at step {col.step} between "
                 + ", ".join(f"{names[a]}-{names[b]}" for a, b in col.pairs)

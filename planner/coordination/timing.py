@@ -93,8 +93,7 @@ def lockstep_dependencies(scn: Scenario, cell: Cell, paths: Sequence[ArmPath], *
 
 def schedule_method(
     scn: Scenario, cell: Cell, planners: list, phase1: list[ArmPath],
-    progress: ProgressFn | None, log: Callable[[str], None] | None, *,
-    on_episode: Callable[[int], None] | None = None,
+    progress: ProgressFn | None, log: Callable[[str], None] | None,
 ) -> tuple[Timed | None, list[ArmPath], int, CoordinationFailure | None]:
     """Schedule the phase-1 paths; replan the passing arm where the paths block each other.
 
@@ -105,7 +104,6 @@ def schedule_method(
         phase1: The phase-1 paths.
         progress: Progress callback.
         log: One line per replanning episode.
-        on_episode: Called with ``n`` as replanning episode ``n`` starts.
 
     Returns:
         The timed paths (None on failure), the last paths, the episodes run,
@@ -130,8 +128,6 @@ def schedule_method(
                     "no_schedule", tuple(names[a] for a in exc.arms) or tuple(names), None, (),
                     f"no collision-free schedule along the paths ({why}): {exc}")
             episodes += 1
-            if on_episode is not None:
-                on_episode(episodes)
             if log is not None:
                 log(f"schedule episode {episodes}: the paths block each other; removing "
                     + ", ".join(f"{names[i]}{list(n)}" for i, ns in to_block.items() for n in ns))
