@@ -74,6 +74,7 @@ def _dls(q_out: Any, flags: Any, errs: Any, tp: Any, tr: Any, seed: Any, full: b
     pf = np.empty(3)
     err = np.empty(6)
     a = np.empty((6, 6))
+    lu = np.empty((6, 7))  # _solve's scratch
     y = np.empty(6)
     dq = np.empty(nq)
     history = np.empty(max_iterations + 1)
@@ -105,14 +106,19 @@ def _dls(q_out: Any, flags: Any, errs: Any, tp: Any, tr: Any, seed: Any, full: b
             if done:
                 used = it
                 break
-            # a = J J^T + damping^2 I; y = a^-1 err; dq = J^T y
+            # a = J J^T + damping^2 I; y = a^-1 err; dq = J^T y. (a is symmetric: entry
+            # (k, i) sums the same products in the same order as (i, k), so it is copied.)
             for i in range(m):
-                for k in range(m):
+                for k in range(i, m):
                     s = 0.0
                     for c in range(nq):
                         s += jac[i, c] * jac[k, c]
-                    a[i, k] = s + (d2 if i == k else 0.0)
-            _solve(a, err, y, m)
+                    if i == k:
+                        a[i, i] = s + d2
+                    else:
+                        a[i, k] = s
+                        a[k, i] = s
+            _solve(a, err, y, m, lu)
             biggest = 0.0
             for c in range(nq):
                 s = 0.0
@@ -232,28 +238,38 @@ def _pose_jacobian(q: Any, parents: Any, idx_q: Any, aligned: Any, place_r: Any,
 
 @_jit
 def _log3_error(tr: Any, rf: Any, err: Any) -> bool:
-    """``err[3:6] = log3(tr rf^T)`` as ``_log3_batch``; True (nothing written) near pi."""
-    r = np.empty((3, 3))
-    for i in range(3):
-        for k in range(3):
-            r[i, k] = tr[i, 0] * rf[k, 0] + tr[i, 1] * rf[k, 1] + tr[i, 2] * rf[k, 2]
-    cos = min(max((r[0, 0] + r[1, 1] + r[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    """``err[3:6] = log3(tr rf^T)`` as ``_log3_batch``; True (nothing written) near pi.
+
+    (The product's entries in locals, each the same sum as a 3 x 3 loop would form.)
+    """
+    r00 = tr[0, 0] * rf[0, 0] + tr[0, 1] * rf[0, 1] + tr[0, 2] * rf[0, 2]
+    r11 = tr[1, 0] * rf[1, 0] + tr[1, 1] * rf[1, 1] + tr[1, 2] * rf[1, 2]
+    r22 = tr[2, 0] * rf[2, 0] + tr[2, 1] * rf[2, 1] + tr[2, 2] * rf[2, 2]
+    cos = min(max((r00 + r11 + r22 - 1.0) / 2.0, -1.0), 1.0)
     angle = math.acos(cos)
     sin = math.sin(angle)
     small = sin < 1e-7
     if small and cos < 0:
         return True
     scale = 0.5 if small else angle / (2.0 * sin)
-    err[3] = (r[2, 1] - r[1, 2]) * scale
-    err[4] = (r[0, 2] - r[2, 0]) * scale
-    err[5] = (r[1, 0] - r[0, 1]) * scale
+    r01 = tr[0, 0] * rf[1, 0] + tr[0, 1] * rf[1, 1] + tr[0, 2] * rf[1, 2]
+    r02 = tr[0, 0] * rf[2, 0] + tr[0, 1] * rf[2, 1] + tr[0, 2] * rf[2, 2]
+    r10 = tr[1, 0] * rf[0, 0] + tr[1, 1] * rf[0, 1] + tr[1, 2] * rf[0, 2]
+    r12 = tr[1, 0] * rf[2, 0] + tr[1, 1] * rf[2, 1] + tr[1, 2] * rf[2, 2]
+    r20 = tr[2, 0] * rf[0, 0] + tr[2, 1] * rf[0, 1] + tr[2, 2] * rf[0, 2]
+    r21 = tr[2, 0] * rf[1, 0] + tr[2, 1] * rf[1, 1] + tr[2, 2] * rf[1, 2]
+    err[3] = (r21 - r12) * scale
+    err[4] = (r02 - r20) * scale
+    err[5] = (r10 - r01) * scale
     return False
 
 
 @_jit
-def _solve(a: Any, b: Any, x: Any, m: int) -> None:
-    """``x = a^-1 b`` for the leading m x m block: Gaussian elimination, partial pivoting."""
-    lu = np.empty((6, 7))
+def _solve(a: Any, b: Any, x: Any, m: int, lu: Any) -> None:
+    """``x = a^-1 b`` for the leading m x m block: Gaussian elimination, partial pivoting.
+
+    ``lu`` (at least m x (m + 1)): scratch.
+    """
     for i in range(m):
         for k in range(m):
             lu[i, k] = a[i, k]

@@ -463,6 +463,73 @@ def test_arm_pair_certificate_equals_numpy(monkeypatch: pytest.MonkeyPatch, name
 
 
 @pytest.mark.parametrize(("name_a", "name_b"), [("six_axis_arm_tool", "six_axis_arm_tool"),
+                                                ("ur5", "panda"), ("panda", "ur5")])
+@pytest.mark.parametrize("threads", ["1", "3"])
+def test_pair_motion_terms_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name_a: str,
+                                       name_b: str, threads: str) -> None:
+    """pair_motion_terms (one compiled loop per batch) gives the margins and rates of the
+    separate NumPy calls exactly: bodies_distances minus the clearance at both ends, and the
+    two arms' body rates summed over the body pairs. The batch repeats ends row after row
+    (the loop computes such an end once), holds arms at rest, and has rows that differ from
+    the one before by a signed zero, by one ulp and by 1e-12 rad only (computed again: the
+    last changes the reference's margins, so a row reused on near equality would show)."""
+    from planner.world import bodies_distances, motion_bounds, pair_motion_terms
+
+    arm_a = load_robot(name_a, base=pose_from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    arm_b = load_robot(name_b, base=pose_from_xyz_rpy([0.7, 0.1, 0.0], [0.0, 0.0, math.pi]))
+    ba, bb = arm_bodies(arm_a, "capsules"), arm_bodies(arm_b, "capsules")
+    rng = np.random.default_rng(21)
+    a0, a1 = _edges(arm_a, 300, 22)
+    b0, b1 = _edges(arm_b, 300, 23)
+    rep = rng.random(300) < 0.6  # an end repeating the row before's
+    for x in (a0, a1, b0, b1):
+        for i in np.flatnonzero(rep[1:]) + 1:
+            if rng.random() < 0.5:
+                x[i] = x[i - 1]
+    b1[:40] = b0[:40]  # b at rest
+    a1[40:60] = a0[40:60]  # a at rest (a wait)
+    a0[100, 1] = 0.0
+    a0[101] = a0[100]
+    a0[101, 1] = -0.0  # a signed zero
+    a0[103] = a0[102]
+    a0[103, 2] = np.nextafter(a0[102, 2], np.inf)  # one ulp
+    a0[105] = a0[104]
+    a0[105, 2] += 1e-12
+    clearance = 0.005
+
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    assert pair_motion_terms(ba, a0, a1, bb, b0, b1, clearance) is None
+    m0 = bodies_distances(ba, a0, bb, b0) - clearance
+    m1 = bodies_distances(ba, a1, bb, b1) - clearance
+
+    def rates(body, q0, q1):
+        mb = motion_bounds(body.robot)
+        return body.body_rates(q0, q1, mb.axis_distances(q0), mb.axis_distances(q1))
+
+    la, lb = rates(ba, a0, a1), rates(bb, b0, b1)
+    rate = (la[:, :, None] + lb[:, None, :]).reshape(len(a0), -1)
+    assert not np.array_equal(m0[105], m0[104])
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    monkeypatch.setenv("SSVPLAN_THREADS", threads)
+    got = pair_motion_terms(ba, a0, a1, bb, b0, b1, clearance)
+    assert got is not None
+    for g, r in zip(got, (m0, m1, rate), strict=True):
+        assert g.shape == r.shape == (len(a0), len(ba) * len(bb))
+        assert np.array_equal(g.view(np.uint64), r.view(np.uint64))
+    one = pair_motion_terms(ba, a0[7], a1[7], bb, b0[7], b1[7], clearance)
+    assert all(np.array_equal(g, r[7:8]) for g, r in zip(one, (m0, m1, rate), strict=True))
+    none = pair_motion_terms(ba, a0[:0], a1[:0], bb, b0[:0], b1[:0], clearance)
+    assert all(g.shape == (0, len(ba) * len(bb)) for g in none)
+    with pytest.raises(GeometryError, match="b1 has shape"):
+        pair_motion_terms(ba, a0, a1, bb, b0, b1[:, :3], clearance)
+    with pytest.raises(GeometryError, match="do not fit"):
+        ba.kernels().pair_terms(bb.kernels(), a0, a1, b0, b1, clearance,
+                                (np.zeros((2, 2), bool),) * 4, (np.zeros((2, 2), bool),) * 4)
+    # mesh bodies go through coal: no compiled terms
+    assert pair_motion_terms(arm_bodies(arm_a, "urdf"), a0, a1, bb, b0, b1, clearance) is None
+
+
+@pytest.mark.parametrize(("name_a", "name_b"), [("six_axis_arm_tool", "six_axis_arm_tool"),
                                                 ("ur5", "panda")])
 def test_coordination_cells_equal_numpy(monkeypatch: pytest.MonkeyPatch, name_a: str,
                                         name_b: str) -> None:

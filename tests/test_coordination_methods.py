@@ -320,13 +320,26 @@ def test_auto_starts_each_method_from_a_copy_of_phase_1(monkeypatch: pytest.Monk
     assert [a.metrics for a in shared.arms] != [a.metrics for a in want.arms]
 
 
-def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
-    """``_PairChecks.free_rows`` (rates, axis distances, placements and margins kept per
-    edge, node and pose) decides every motion as :func:`motions_free` does from scratch,
-    over batches that mix origins, targets and poses row by row (at rest and moving) and
-    revisit nodes and poses; a kept margin of the wrong pose does not."""
+@pytest.mark.parametrize("fused", [False, True])
+def test_the_space_time_checks_kept_parts_decide_as_motions_free(
+        monkeypatch: pytest.MonkeyPatch, fused: bool) -> None:
+    """``_PairChecks.free_rows`` decides every motion as :func:`motions_free` does from
+    scratch, over batches that mix origins, targets and poses row by row (at rest and
+    moving) and revisit nodes and poses: with its parts kept per edge, node and pose (rates,
+    axis distances, placements, margins; the path where the compiled terms are not
+    available), where a kept margin of the wrong pose changes a decision; and with every
+    row's terms from the compiled loop (``pair_motion_terms``), which keeps nothing."""
+    import planner.coordination.prioritised as pr
     from planner.coordination.prioritised import _PairChecks, motions_free
 
+    terms_calls = []
+    real_terms = pr.pair_motion_terms
+
+    def terms(*args):
+        terms_calls.append(1)
+        return real_terms(*args) if fused else None
+
+    monkeypatch.setattr(pr, "pair_motion_terms", terms)
     scn = load_scenario(Path(__file__).parent / "scenarios" / "ur5_panda.toml")
     cell = prepare_cell(scn)
     arm, other = cell.arms
@@ -362,8 +375,10 @@ def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
         decided.append(ref)
     both = np.concatenate(decided)
     assert both.any() and not both.all()  # the batches decide both ways
+    assert terms_calls  # (both paths ask for the compiled terms first)
     # control: margins kept under another pose's key change some decision (the
-    # comparison above would catch a table keyed by less than the pose)
+    # comparison above would catch a table keyed by less than the pose); the compiled
+    # terms keep no margins, so they decide each row from its own poses
     differ = 0
     for n in nodes[:20]:
         moves = [(n, n)] + [(n, m) for m, _ in cs.neighbors(n)]
@@ -375,7 +390,51 @@ def test_the_space_time_checks_kept_parts_decide_as_motions_free() -> None:
             wrong.free_rows(moves, other.bodies, [i] * e, q_i, [i] * e, q_i)
             got = wrong.free_rows(moves, other.bodies, [i] * e, q_k, [i] * e, q_k)
             differ += not np.array_equal(got, right[k])
-    assert differ > 0
+    assert (differ > 0) == (not fused)
+
+
+@pytest.mark.parametrize(("name", "method"), [("ur5_panda", "auto"), ("cross_wait", "prioritised"),
+                                              ("table4", "prioritised")])
+def test_the_compiled_pair_terms_plan_the_same(monkeypatch: pytest.MonkeyPatch, name: str,
+                                               method: str) -> None:
+    """The space-time searches and the prioritised method give the same paths, arrivals,
+    states expanded, dependencies and log with the motions' margins and rates from the
+    compiled loop (``pair_motion_terms``) as with them computed part by part and kept.
+    Control: the compiled terms are asked for, and answer, in the first run only."""
+    import planner.coordination.prioritised as pr
+
+    scn = load_scenario(SCENARIOS / f"{name}.toml")
+    searched: list = []
+    search = pr.space_time_search
+
+    def logged(*args, **kwargs):
+        st = search(*args, **kwargs)
+        searched.append((st.nodes, st.arrival, st.expanded))
+        return st
+
+    monkeypatch.setattr(pr, "space_time_search", logged)
+    answered = [0]
+    real_terms = pr.pair_motion_terms
+    runs = []
+    for fused in (True, False):
+        def terms(*args, fused=fused):
+            got = real_terms(*args) if fused else None
+            answered[0] += got is not None
+            return got
+
+        monkeypatch.setattr(pr, "pair_motion_terms", terms)
+        searched.clear()
+        answered[0] = 0
+        lines: list[str] = []
+        res = plan(scn, "lpa", cell=prepare_cell(scn), coordination=method, log=lines.append)
+        runs.append((res, list(searched), lines, answered[0]))
+    (new, s_new, l_new, n_new), (old, s_old, l_old, n_old) = runs
+    assert n_new > 0 and n_old == 0
+    assert new.coordination == old.coordination == "prioritised" and new.ok
+    assert s_new == s_old and len(s_new) >= 2 and l_new == l_old
+    assert new.dependencies == old.dependencies and new.makespan_ticks == old.makespan_ticks
+    for a, b in zip(new.arms, old.arms, strict=True):
+        assert np.array_equal(a.path.q, b.path.q) and a.metrics == b.metrics
 
 
 @pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),

@@ -81,6 +81,7 @@ from planner.world import (
     bodies_distances,
     motion_bounds,
     pair_distances,
+    pair_motion_terms,
     pair_motions_free,
 )
 from planner.world.scenario import Scenario
@@ -140,6 +141,9 @@ def motions_free(body_a: ArmBodies, a0: np.ndarray, a1: np.ndarray, body_b: ArmB
     e = len(a0)
     if e == 0:
         return np.zeros(0, dtype=bool)
+    terms = pair_motion_terms(body_a, a0, a1, body_b, b0, b1, clearance)
+    if terms is not None:  # capsule arms, compiled: the same margins and rates in one loop
+        return pair_motions_free(body_a, a0, a1, body_b, b0, b1, *terms, clearance, max_depth)
 
     def levers(body: ArmBodies, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         mb = motion_bounds(body.robot)
@@ -280,6 +284,10 @@ class _PairChecks:
         a1 = np.array([cs.config(m) for _, m in moves])
         b0 = np.asarray(b0, dtype=float)
         b1 = np.asarray(b1, dtype=float)
+        terms = pair_motion_terms(self.body, a0, a1, other, b0, b1, self.clearance)
+        if terms is not None:  # capsule arms, compiled: every row's terms in one loop
+            return pair_motions_free(self.body, a0, a1, other, b0, b1, *terms,
+                                     self.clearance, self.max_depth)
         la = self._move_rates(moves)
         lb = self._motion_rates(list(zip(keys0, keys1, strict=True)), other, b0, b1)
         rate = (la[:, :, None] + lb[:, None, :]).reshape(e, -1)

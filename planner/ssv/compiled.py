@@ -919,29 +919,37 @@ def _chain_axis_distances(out: Any, cos: Any, sin: Any, parents: Any, aligned: A
                           cap_a: Any, cap_b: Any, idx_q: Any, moves: Any, rot: Any, pos: Any,
                           seg: Any) -> None:
     """The loop of :meth:`ChainCapsules.axis_distances` (``out`` zeroed, ``(N, nq, K)``)."""
-    nj = parents.shape[0]
-    nk = cap_joint.shape[0]
     for n in range(out.shape[0]):
         _place_chain(cos[n], sin[n], parents, aligned, place_r, place_p, base_r, base_p,
                      cap_joint, cap_a, cap_b, rot, pos, seg)
-        for j in range(1, nj):
-            iq = idx_q[j]
-            a = aligned[j]
-            ux = rot[j, 0, a]
-            uy = rot[j, 1, a]
-            uz = rot[j, 2, a]
-            for k in range(nk):
-                if not moves[iq, k]:
-                    continue
-                best = 0.0
-                for e in range(2):
-                    r0 = seg[k, e, 0] - pos[j, 0]
-                    r1 = seg[k, e, 1] - pos[j, 1]
-                    r2 = seg[k, e, 2] - pos[j, 2]
-                    along = r0 * ux + r1 * uy + r2 * uz
-                    d = math.sqrt(_max((r0 * r0 + r1 * r1 + r2 * r2) - along * along, 0.0))
-                    best = d if e == 0 else _max(best, d)
-                out[n, iq, k] = best
+        _axis_row(out[n], idx_q, aligned, moves, rot, pos, seg)
+
+
+@_jit
+def _axis_row(out: Any, idx_q: Any, aligned: Any, moves: Any, rot: Any, pos: Any,
+              seg: Any) -> None:
+    """One placed configuration's axis distances into ``out`` ``(nq, K)`` (moved entries only).
+
+    ``rot``, ``pos``, ``seg``: the joint poses and capsules :func:`_place_chain` wrote.
+    """
+    for j in range(1, rot.shape[0]):
+        iq = idx_q[j]
+        a = aligned[j]
+        ux = rot[j, 0, a]
+        uy = rot[j, 1, a]
+        uz = rot[j, 2, a]
+        for k in range(seg.shape[0]):
+            if not moves[iq, k]:
+                continue
+            best = 0.0
+            for e in range(2):
+                r0 = seg[k, e, 0] - pos[j, 0]
+                r1 = seg[k, e, 1] - pos[j, 1]
+                r2 = seg[k, e, 2] - pos[j, 2]
+                along = r0 * ux + r1 * uy + r2 * uz
+                d = math.sqrt(_max((r0 * r0 + r1 * r1 + r2 * r2) - along * along, 0.0))
+                best = d if e == 0 else _max(best, d)
+            out[iq, k] = best
 
 
 def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1: Any,
@@ -952,13 +960,19 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1:
     Motion e runs from row ``i0[e]`` of ``q0`` / ``rho0`` to row ``i1[e]`` of ``q1`` / ``rho1``.
     """
     nq = lever.shape[0]
-    nk = lever.shape[1]
-    nb = capsule_of.shape[0]
-    npairs = pairs.shape[0]
     adq = np.empty(nq)
-    c = np.empty((nq, nk))
-    cb = np.empty((nq, nb))
-    # the joints after each joint, in joint order (the terms the sum below adds, in order)
+    c = np.empty((nq, lever.shape[1]))
+    cb = np.empty((nq, capsule_of.shape[0]))
+    n_after, later = _later_joints(after)
+    for e in range(out.shape[0]):
+        _rates_row(out[e], q0[i0[e]], q1[i1[e]], rho0[i0[e]], rho1[i1[e]], lever, n_after,
+                   later, capsule_of, extra, pairs, masks, adq, c, cb)
+
+
+@_jit
+def _later_joints(after: Any) -> tuple:
+    """The joints after each joint, in joint order: counts ``(nq,)`` and indices ``(nq, nq)``."""
+    nq = after.shape[0]
     n_after = np.zeros(nq, dtype=np.int64)
     later = np.empty((nq, nq), dtype=np.int64)
     for j in range(nq):
@@ -966,40 +980,168 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1:
             if after[j, jp]:
                 later[j, n_after[j]] = jp
                 n_after[j] += 1
-    for e in range(out.shape[0]):
-        e0 = i0[e]
-        e1 = i1[e]
-        for j in range(nq):
-            adq[j] = abs(q1[e1, j] - q0[e0, j])
-        # MotionBounds.motion_levers (revolute joints)
-        for j in range(nq):
-            for k in range(nk):
-                x = 0.0
-                for t in range(n_after[j]):
-                    jp = later[j, t]
-                    x = x + adq[jp] * lever[jp, k]
-                c[j, k] = adq[j] * _min(0.5 * (rho0[e0, j, k] + rho1[e1, j, k]) + 0.5 * x,
-                                        lever[j, k])
-        # margin_rates: the bodies' sums over the joints (ArmBodies.joint_levers: each
-        # body its capsule's), then the self pairs' (self_pair_levers: plus the refined
-        # parts' |dq| r)
+    return n_after, later
+
+
+@_jit
+def _rates_row(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, n_after: Any,
+               later: Any, capsule_of: Any, extra: Any, pairs: Any, masks: Any, adq: Any,
+               c: Any, cb: Any) -> None:
+    """One motion ``q0 -> q1`` of :func:`_margin_rates` into ``out`` ``(B + P,)`` [m].
+
+    ``rho0``, ``rho1`` ``(nq, K)``: the axis distances at the ends; ``adq``, ``c``, ``cb``:
+    scratch.
+    """
+    nq = lever.shape[0]
+    nk = lever.shape[1]
+    nb = capsule_of.shape[0]
+    npairs = pairs.shape[0]
+    for j in range(nq):
+        adq[j] = abs(q1[j] - q0[j])
+    # MotionBounds.motion_levers (revolute joints)
+    for j in range(nq):
+        for k in range(nk):
+            x = 0.0
+            for t in range(n_after[j]):
+                jp = later[j, t]
+                x = x + adq[jp] * lever[jp, k]
+            c[j, k] = adq[j] * _min(0.5 * (rho0[j, k] + rho1[j, k]) + 0.5 * x, lever[j, k])
+    # margin_rates: the bodies' sums over the joints (ArmBodies.joint_levers: each
+    # body its capsule's), then the self pairs' (self_pair_levers: plus the refined
+    # parts' |dq| r)
+    for b in range(nb):
+        acc = c[0, capsule_of[b]]
+        for j in range(1, nq):
+            acc = acc + c[j, capsule_of[b]]
+        out[b] = acc
+    if npairs == 0:  # (the bodies' rates alone: body_rates)
+        return
+    for j in range(nq):
         for b in range(nb):
-            acc = c[0, capsule_of[b]]
-            for j in range(1, nq):
-                acc = acc + c[j, capsule_of[b]]
-            out[e, b] = acc
-        if npairs == 0:  # (the bodies' rates alone: body_rates)
-            continue
+            cb[j, b] = c[j, capsule_of[b]] + adq[j] * extra[j, b]
+    for p in range(npairs):
+        pa = 0.0
+        pb = 0.0
         for j in range(nq):
-            for b in range(nb):
-                cb[j, b] = c[j, capsule_of[b]] + adq[j] * extra[j, b]
-        for p in range(npairs):
-            pa = 0.0
-            pb = 0.0
-            for j in range(nq):
-                pa = pa + cb[j, pairs[p, 0]] * masks[0, j, p]
-                pb = pb + cb[j, pairs[p, 1]] * masks[1, j, p]
-            out[e, nb + p] = pa + pb
+            pa = pa + cb[j, pairs[p, 0]] * masks[0, j, p]
+            pb = pb + cb[j, pairs[p, 1]] * masks[1, j, p]
+        out[nb + p] = pa + pb
+
+
+@_jit
+def _place_axis(q: Any, idx_q: Any, parents: Any, aligned: Any, place_r: Any, place_p: Any,
+                base_r: Any, base_p: Any, cap_joint: Any, cap_a: Any, cap_b: Any, moves: Any,
+                cos: Any, sin: Any, rot: Any, pos: Any, seg: Any, rho: Any) -> None:
+    """One configuration ``q``: its capsules into ``seg``, its axis distances into ``rho``.
+
+    As :func:`_chain_trig`, :func:`_chain_segments` and :func:`_chain_axis_distances`
+    compute them for a row (``cos``, ``sin`` ``(nj,)``, their entry 0 zero; ``rot``,
+    ``pos``: scratch; ``rho`` ``(nq, K)`` zeroed here).
+    """
+    for j in range(1, idx_q.shape[0]):
+        theta = q[idx_q[j]]
+        cos[j] = math.cos(theta)
+        sin[j] = math.sin(theta)
+    _place_chain(cos, sin, parents, aligned, place_r, place_p, base_r, base_p, cap_joint,
+                 cap_a, cap_b, rot, pos, seg)
+    rho[:, :] = 0.0
+    _axis_row(rho, idx_q, aligned, moves, rot, pos, seg)
+
+
+def _pair_terms(m0: Any, m1: Any, rate: Any, a0: Any, a1: Any, b0: Any, b1: Any,
+                clearance: float, idx_a: Any, parents_a: Any, aligned_a: Any, place_r_a: Any,
+                place_p_a: Any, base_r_a: Any, base_p_a: Any, joint_a: Any, cap_a_a: Any,
+                cap_b_a: Any, radii_a: Any, moves_a: Any, lever_a: Any, after_a: Any,
+                capsule_of_a: Any, idx_b: Any, parents_b: Any, aligned_b: Any, place_r_b: Any,
+                place_p_b: Any, base_r_b: Any, base_p_b: Any, joint_b: Any, cap_a_b: Any,
+                cap_b_b: Any, radii_b: Any, moves_b: Any, lever_b: Any, after_b: Any,
+                capsule_of_b: Any) -> None:
+    """The loop of :meth:`ChainCapsules.pair_terms`: one motion pair per row.
+
+    Row e: arm a moves ``a0[e] -> a1[e]`` while arm b moves ``b0[e] -> b1[e]``.
+    ``m0[e]`` and ``m1[e]`` get every capsule pair's distance minus ``clearance`` at
+    the two ends (row-major, a's capsule first), ``rate[e]`` the sum of the two
+    arms' body rates, each value as the separate loops compute it.
+    """
+    nq_a, ka = lever_a.shape[0], joint_a.shape[0]
+    nq_b, kb = lever_b.shape[0], joint_b.shape[0]
+    nj_a, nj_b = parents_a.shape[0], parents_b.shape[0]
+    ba, bb = capsule_of_a.shape[0], capsule_of_b.shape[0]
+    cos_a, sin_a = np.zeros(nj_a), np.zeros(nj_a)
+    cos_b, sin_b = np.zeros(nj_b), np.zeros(nj_b)
+    rot_a, pos_a = np.empty((nj_a, 3, 3)), np.empty((nj_a, 3))
+    rot_b, pos_b = np.empty((nj_b, 3, 3)), np.empty((nj_b, 3))
+    seg_a0, seg_a1 = np.empty((ka, 2, 3)), np.empty((ka, 2, 3))
+    seg_b0, seg_b1 = np.empty((kb, 2, 3)), np.empty((kb, 2, 3))
+    rho_a0, rho_a1 = np.zeros((nq_a, ka)), np.zeros((nq_a, ka))
+    rho_b0, rho_b1 = np.zeros((nq_b, kb)), np.zeros((nq_b, kb))
+    la, lb = np.empty(ba), np.empty(bb)
+    adq_a, c_a, cb_a = np.empty(nq_a), np.empty((nq_a, ka)), np.empty((nq_a, ba))
+    adq_b, c_b, cb_b = np.empty(nq_b), np.empty((nq_b, kb)), np.empty((nq_b, bb))
+    no_pairs = np.zeros((0, 2), dtype=np.int64)
+    extra_a, extra_b = np.zeros((nq_a, ba)), np.zeros((nq_b, bb))
+    masks_a, masks_b = np.zeros((2, nq_a, 0)), np.zeros((2, nq_b, 0))
+    skip = np.zeros(ka * kb, dtype=np.bool_)
+    n_after_a, later_a = _later_joints(after_a)
+    n_after_b, later_b = _later_joints(after_b)
+    for e in range(m0.shape[0]):
+        # an end equal (bit for bit) to the previous row's is not computed again: the same
+        # inputs give the same values (the rows of a batch share nodes and poses)
+        new_a0 = e == 0 or not _same_bits(a0[e], a0[e - 1])
+        new_a1 = e == 0 or not _same_bits(a1[e], a1[e - 1])
+        new_b0 = e == 0 or not _same_bits(b0[e], b0[e - 1])
+        new_b1 = e == 0 or not _same_bits(b1[e], b1[e - 1])
+        if new_a0:
+            _place_axis(a0[e], idx_a, parents_a, aligned_a, place_r_a, place_p_a, base_r_a,
+                        base_p_a, joint_a, cap_a_a, cap_b_a, moves_a, cos_a, sin_a, rot_a,
+                        pos_a, seg_a0, rho_a0)
+        if new_a1:
+            _place_axis(a1[e], idx_a, parents_a, aligned_a, place_r_a, place_p_a, base_r_a,
+                        base_p_a, joint_a, cap_a_a, cap_b_a, moves_a, cos_a, sin_a, rot_a,
+                        pos_a, seg_a1, rho_a1)
+        if new_b0:
+            _place_axis(b0[e], idx_b, parents_b, aligned_b, place_r_b, place_p_b, base_r_b,
+                        base_p_b, joint_b, cap_a_b, cap_b_b, moves_b, cos_b, sin_b, rot_b,
+                        pos_b, seg_b0, rho_b0)
+        if new_b1:
+            _place_axis(b1[e], idx_b, parents_b, aligned_b, place_r_b, place_p_b, base_r_b,
+                        base_p_b, joint_b, cap_a_b, cap_b_b, moves_b, cos_b, sin_b, rot_b,
+                        pos_b, seg_b1, rho_b1)
+        if new_a0 or new_a1:
+            _rates_row(la, a0[e], a1[e], rho_a0, rho_a1, lever_a, n_after_a, later_a,
+                       capsule_of_a, extra_a, no_pairs, masks_a, adq_a, c_a, cb_a)
+        if new_b0 or new_b1:
+            _rates_row(lb, b0[e], b1[e], rho_b0, rho_b1, lever_b, n_after_b, later_b,
+                       capsule_of_b, extra_b, no_pairs, masks_b, adq_b, c_b, cb_b)
+        if new_a0 or new_a1 or new_b0 or new_b1:
+            for i in range(ba):  # (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
+                for k in range(bb):
+                    rate[e, i * bb + k] = la[i] + lb[k]
+        else:
+            rate[e] = rate[e - 1]
+        if new_a0 or new_b0:
+            _cross_distances(m0[e], skip, seg_a0, radii_a, seg_b0, radii_b)
+            for c in range(ka * kb):  # (d - clearance)
+                m0[e, c] = m0[e, c] - clearance
+        else:
+            m0[e] = m0[e - 1]
+        if new_a1 or new_b1:
+            _cross_distances(m1[e], skip, seg_a1, radii_a, seg_b1, radii_b)
+            for c in range(ka * kb):
+                m1[e, c] = m1[e, c] - clearance
+        else:
+            m1[e] = m1[e - 1]
+
+
+@_jit
+def _same_bits(x: Any, y: Any) -> bool:
+    """Whether two rows hold the same floats, bit for bit (signed zeros told apart)."""
+    for i in range(x.shape[0]):
+        u = x[i]
+        v = y[i]
+        if not (u == v and (u != 0.0 or math.copysign(1.0, u) == math.copysign(1.0, v))):
+            return False
+    return True
 
 
 #: Slack [m] of the certificate's settled channels (``_certify_chain``): 1 nm, far
@@ -1527,6 +1669,16 @@ _CELLS_SIG = types.void(
     types.float64,
 )
 
+_BOOL2 = types.Array(types.boolean, 2, "C", readonly=True)
+#: One arm's arrays of ``_pair_terms``: idx_q, the chain and capsules (``_GEO_SIG[:10]``),
+#: then moves, lever, after, capsule_of.
+_ARM_TERMS_SIG = (_I1, *_GEO_SIG[:10], _BOOL2, _F2, _BOOL2, _I1)
+_TERMS_SIG = types.void(
+    types.Array(types.float64, 2, "C"), types.Array(types.float64, 2, "C"),
+    types.Array(types.float64, 2, "C"), _F2, _F2, _F2, _F2, types.float64, *_ARM_TERMS_SIG,
+    *_ARM_TERMS_SIG,
+)
+
 
 def _motion_rows(where: str, q0: np.ndarray, q1: np.ndarray, index0: ArrayLike | None,
                  index1: ArrayLike | None) -> tuple[np.ndarray, np.ndarray]:
@@ -1926,6 +2078,82 @@ class ChainCapsules:
                 int(max_depth), int(max_evaluations), self._idx_q_ro, *self._args[:10],
                 other._idx_q_ro, *other._args[:10], *self._settle), min_rows=16)
         return free
+
+    def pair_terms(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
+                   b0: np.ndarray, b1: np.ndarray, clearance: float, terms: tuple,
+                   other_terms: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The inputs of :meth:`certify_pair` for motion pairs, in one compiled loop.
+
+        Row e: this arm moves ``a0[e] -> a1[e]`` while ``other`` moves ``b0[e] -> b1[e]``.
+        The values of the separate calls, bit for bit: :meth:`place` and
+        :func:`capsule_pair_distances` (every pair, row-major) minus ``clearance`` at
+        both ends; each arm's :meth:`axis_distances` at both ends and
+        :meth:`margin_rates` with no pairs (the bodies' rates), summed over the
+        pairs as ``la[:, :, None] + lb[:, None, :]``. An end equal to the previous
+        row's is not computed again (the same inputs, the same values).
+
+        Args:
+            other: The second arm's kernels (its obstacles are not used).
+            a0: This arm's start configurations ``(E, nq)`` [rad].
+            a1: Its end configurations ``(E, nq)`` [rad].
+            b0: The other arm's start configurations ``(E, nq_b)`` [rad].
+            b1: Its end configurations ``(E, nq_b)`` [rad].
+            clearance: Subtracted from the distances [m].
+            terms: This arm's motion-bound arrays ``(moves, lever, after, capsule_of)``:
+                which joints move which capsule ``(nq, K)`` bool, the lever arms
+                ``(nq, K)`` [m], ``after`` ``(nq, nq)`` bool and each body's
+                capsule ``(B,)``, with one body per capsule (``B == K``).
+            other_terms: The other arm's.
+
+        Returns:
+            ``margin0``, ``margin1`` and ``rate``, each ``(E, K * K_b)`` [m].
+
+        Raises:
+            GeometryError: Arrays of the wrong shapes, or an index out of range.
+        """
+        return self.pair_terms_for(other, terms, other_terms)(a0, a1, b0, b1, clearance)
+
+    def pair_terms_for(self, other: ChainCapsules, terms: tuple,
+                       other_terms: tuple) -> Callable[..., tuple]:
+        """:meth:`pair_terms` for one arm pair, its arrays checked once.
+
+        Returns:
+            ``f(a0, a1, b0, b1, clearance) -> (margin0, margin1, rate)``.
+        """
+        from planner.errors import GeometryError
+
+        arms: list = []
+        for kern, t in ((self, terms), (other, other_terms)):
+            moves, lever, after, capsule_of = (
+                _ro(t[0], np.bool_), _ro(t[1], np.float64), _ro(t[2], np.bool_),
+                _ro(t[3], np.int64))
+            k, nq = kern.n_capsules, kern.nq
+            if (moves.shape != (nq, k) or lever.shape != (nq, k) or after.shape != (nq, nq)
+                    or capsule_of.shape != (k,) or (k and (capsule_of.min() < 0
+                                                           or capsule_of.max() >= k))):
+                raise GeometryError("ChainCapsules.pair_terms: the motion-bound arrays do not "
+                                    "fit the arm (one body per capsule)")
+            arms += [kern._idx_q_ro, *kern._args[:10], moves, lever, after, capsule_of]
+        nq_a, nq_b = self.nq, other.nq
+        c = self.n_capsules * other.n_capsules
+        disp = _loop(_pair_terms, _TERMS_SIG)
+
+        def terms_of(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray,
+                     clearance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            arrays = [np.ascontiguousarray(np.atleast_2d(x), dtype=np.float64)
+                      for x in (a0, a1, b0, b1)]
+            e = arrays[0].shape[0]
+            for what, arr, nq in (("a0", arrays[0], nq_a), ("a1", arrays[1], nq_a),
+                                  ("b0", arrays[2], nq_b), ("b1", arrays[3], nq_b)):
+                _expect("pair_terms", what, arr, (e, nq))
+            m0, m1, rate = np.empty((e, c)), np.empty((e, c)), np.empty((e, c))
+            if e:
+                for_row_chunks(e, lambda lo, hi: disp(
+                    m0[lo:hi], m1[lo:hi], rate[lo:hi], *(x[lo:hi] for x in arrays),
+                    float(clearance), *arms))
+            return m0, m1, rate
+
+        return terms_of
 
     def certify_pair(self, other: ChainCapsules, a0: np.ndarray, a1: np.ndarray,
                      b0: np.ndarray, b1: np.ndarray, margin0: np.ndarray, margin1: np.ndarray,

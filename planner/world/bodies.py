@@ -50,6 +50,7 @@ __all__ = [
     "arm_bodies",
     "as_bodies",
     "bodies_distances",
+    "pair_motion_terms",
     "pair_motions_free",
     "self_collision_pairs",
     "self_pair_masks",
@@ -215,6 +216,7 @@ class CapsuleBodies(ArmBodies):
         self._meshes = link_meshes(robot) if fitted(robot) and len(self.self_pairs) else None
         self._extra: np.ndarray | None = None
         self._rates_for: tuple[object, Callable] | None = None  # compiled_rates' closure
+        self._pair_terms: dict[int, tuple] = {}  # pair_terms: id(other) -> (other, kernels, fn)
         if self._meshes is not None:
             refined = np.zeros(len(caps), dtype=bool)
             refined[self.self_pairs.reshape(-1)] = True
@@ -360,6 +362,31 @@ class CapsuleBodies(ArmBodies):
 
         self._rates_for = (fast, rates)  # (for these kernels: asked for on every batch)
         return rates
+
+    def pair_terms(self, other: ArmBodies) -> Callable | None:
+        """:func:`pair_motion_terms` against ``other`` compiled, or None (kept per arm pair).
+
+        ``f(a0, a1, b0, b1, clearance) -> (margin0, margin1, rate)``: see
+        :meth:`planner.ssv.compiled.ChainCapsules.pair_terms`.
+        """
+        fast = self.kernels()
+        hit = self._pair_terms.get(id(other))
+        if hit is not None and hit[0] is other and hit[1] is fast:
+            return hit[2]
+        fn = None
+        if isinstance(other, CapsuleBodies):
+            kb = other.kernels()
+            if (fast is not None and kb is not None and self.compiled_rates() is not None
+                    and other.compiled_rates() is not None):
+                terms = []
+                for body in (self, other):
+                    mb = motion_bounds(body.robot)
+                    terms.append((mb._moves, mb.lever_arms, mb._after, body.capsule_of))
+                fn = fast.pair_terms_for(kb, terms[0], terms[1])
+        if len(self._pair_terms) > 8:  # (other arms come and go: sweeps)
+            self._pair_terms.clear()
+        self._pair_terms[id(other)] = (other, fast, fn)  # (the other kept alive: ids stay)
+        return fn
 
     def kernels(self) -> object | None:
         """The compiled placement of this arm (no obstacles), or None (NumPy)."""
@@ -673,6 +700,38 @@ def bodies_distances(a: ArmBodies, qa: np.ndarray, b: ArmBodies, qb: np.ndarray)
     for n, (row_a, row_b) in enumerate(zip(pa, pb, strict=True)):
         out[n] = [_coal_distance(*x, *y) for x in row_a for y in row_b]
     return out
+
+
+def pair_motion_terms(a: ArmBodies, a0: np.ndarray, a1: np.ndarray, b: ArmBodies,
+                      b0: np.ndarray, b1: np.ndarray,
+                      clearance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The margins and rates of :func:`pair_motions_free` for motion pairs, in one compiled call.
+
+    Row e: arm a moves ``a0[e] -> a1[e]`` while b moves ``b0[e] -> b1[e]``. The
+    values of :func:`bodies_distances` minus ``clearance`` at both ends and of the
+    two arms' :meth:`~ArmBodies.body_rates` (their axis distances from
+    :meth:`~planner.world.motion_bound.MotionBounds.axis_distances`) summed over the
+    body pairs, bit for bit, computed row by row in one loop
+    (:meth:`planner.ssv.compiled.ChainCapsules.pair_terms`) instead of a
+    placement, a distance and a rate call per arm.
+
+    Args:
+        a: Arm a's bodies.
+        a0: Its start configurations (E, nq_a) [rad].
+        a1: Its end configurations (E, nq_a) [rad].
+        b: Arm b's bodies.
+        b0: Its start configurations (E, nq_b) [rad].
+        b1: Its end configurations (E, nq_b) [rad].
+        clearance: Least distance between the arms [m].
+
+    Returns:
+        ``(margin0, margin1, rate)``, each (E, Ba * Bb) [m]; None unless both arms are
+        capsules with compiled kernels and rates (the caller computes them one by one).
+    """
+    if not (isinstance(a, CapsuleBodies) and isinstance(b, CapsuleBodies)):
+        return None
+    fn = a.pair_terms(b)
+    return None if fn is None else fn(a0, a1, b0, b1, clearance)
 
 
 def pair_motions_free(a: ArmBodies, a0: np.ndarray, a1: np.ndarray, b: ArmBodies,
