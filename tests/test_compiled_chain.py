@@ -629,6 +629,30 @@ def test_margin_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) ->
 
 
 @pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
+def test_margin_rates_of_non_finite_motions_are_numpys(monkeypatch: pytest.MonkeyPatch,
+                                                       name: str) -> None:
+    """The compiled rates skip the products with an exact zero lever or mask, which changes
+    no bit while the joint motions are finite; an infinite or NaN motion takes every term,
+    so its NaNs and infinities are NumPy's (an infinite motion times a zero lever is NaN
+    there). Control: the reference has NaN in self-pair channels of those rows, which a
+    sum that skipped the zero terms would not have everywhere."""
+    arm = _arm(name)
+    bodies = arm_bodies(arm, "capsules")
+    q0, q1 = _edges(arm, 60, 31)
+    q1[3, 1] = np.inf
+    q1[7, 0] = np.nan
+    q1[9, arm.nq - 1] = -np.inf
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numpy")
+    with np.errstate(invalid="ignore"):
+        ref = margin_rates(bodies, q0, q1)
+    monkeypatch.setenv("SSVPLAN_KERNELS", "numba")
+    got = margin_rates(bodies, q0, q1)
+    assert np.array_equal(got, ref, equal_nan=True)
+    k = len(bodies)
+    assert np.isnan(ref[[3, 7, 9], k:]).any() and np.isfinite(ref[[0, 1, 2]]).all()
+
+
+@pytest.mark.parametrize("name", ["six_axis_arm_tool", "ur5", "panda"])
 def test_body_rates_bit_for_bit(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
     """The bodies' displacement bounds (the arm-arm checks' rates), compiled, equal NumPy's.
 

@@ -964,9 +964,10 @@ def _margin_rates(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, i0: Any, i1:
     c = np.empty((nq, lever.shape[1]))
     cb = np.empty((nq, capsule_of.shape[0]))
     n_after, later = _later_joints(after)
+    terms = _nonzero_terms(later, n_after, lever, masks)
     for e in range(out.shape[0]):
         _rates_row(out[e], q0[i0[e]], q1[i1[e]], rho0[i0[e]], rho1[i1[e]], lever, n_after,
-                   later, capsule_of, extra, pairs, masks, adq, c, cb)
+                   later, capsule_of, extra, pairs, masks, adq, c, cb, terms)
 
 
 @_jit
@@ -984,27 +985,70 @@ def _later_joints(after: Any) -> tuple:
 
 
 @_jit
+def _nonzero_terms(later: Any, n_after: Any, lever: Any, masks: Any) -> tuple:
+    """The terms of :func:`_rates_row`'s sums that can be other than +0, in their order.
+
+    ``lever_n[j, k]`` and ``lever_jp[j, k, :]``: the joints after j (``later``, in order)
+    whose lever on capsule k is not zero; ``mask_n[s, p]`` and ``mask_j[s, p, :]``: the
+    joints (ascending) whose ``masks[s, j, p]`` is not zero. A term left out is a product
+    with an exact zero, +0 where the other factor is finite and not negative, and a sum
+    of such terms that starts at +0 never is -0: adding it changes no bit.
+    """
+    nq, nk = lever.shape
+    npairs = masks.shape[2]
+    lever_n = np.zeros((nq, nk), dtype=np.int64)
+    lever_jp = np.empty((nq, nk, max(nq, 1)), dtype=np.int64)
+    for j in range(nq):
+        for k in range(nk):
+            for t in range(n_after[j]):
+                jp = later[j, t]
+                if lever[jp, k] != 0.0:
+                    lever_jp[j, k, lever_n[j, k]] = jp
+                    lever_n[j, k] += 1
+    mask_n = np.zeros((2, npairs), dtype=np.int64)
+    mask_j = np.empty((2, npairs, max(nq, 1)), dtype=np.int64)
+    for side in range(2):
+        for p in range(npairs):
+            for j in range(nq):
+                if masks[side, j, p] != 0.0:
+                    mask_j[side, p, mask_n[side, p]] = j
+                    mask_n[side, p] += 1
+    return lever_n, lever_jp, mask_n, mask_j
+
+
+@_jit
 def _rates_row(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, n_after: Any,
                later: Any, capsule_of: Any, extra: Any, pairs: Any, masks: Any, adq: Any,
-               c: Any, cb: Any) -> None:
+               c: Any, cb: Any, terms: tuple) -> None:
     """One motion ``q0 -> q1`` of :func:`_margin_rates` into ``out`` ``(B + P,)`` [m].
 
     ``rho0``, ``rho1`` ``(nq, K)``: the axis distances at the ends; ``adq``, ``c``, ``cb``:
-    scratch.
+    scratch; ``terms``: :func:`_nonzero_terms` of the arm's arrays. Where the joint
+    motions (and then the capsules' levers) are finite, the sums skip the terms that
+    are products with an exact zero (their +0 changes no bit); elsewhere every term is
+    added, as NumPy does, so that a NaN or an infinity propagates as there.
     """
     nq = lever.shape[0]
     nk = lever.shape[1]
     nb = capsule_of.shape[0]
     npairs = pairs.shape[0]
+    lever_n, lever_jp, mask_n, mask_j = terms
+    finite = True
     for j in range(nq):
         adq[j] = abs(q1[j] - q0[j])
+        finite = finite and adq[j] < math.inf
     # MotionBounds.motion_levers (revolute joints)
     for j in range(nq):
         for k in range(nk):
             x = 0.0
-            for t in range(n_after[j]):
-                jp = later[j, t]
-                x = x + adq[jp] * lever[jp, k]
+            if finite:
+                for t in range(lever_n[j, k]):
+                    jp = lever_jp[j, k, t]
+                    x = x + adq[jp] * lever[jp, k]
+            else:
+                for t in range(n_after[j]):
+                    jp = later[j, t]
+                    x = x + adq[jp] * lever[jp, k]
             c[j, k] = adq[j] * _min(0.5 * (rho0[j, k] + rho1[j, k]) + 0.5 * x, lever[j, k])
     # margin_rates: the bodies' sums over the joints (ArmBodies.joint_levers: each
     # body its capsule's), then the self pairs' (self_pair_levers: plus the refined
@@ -1018,13 +1062,23 @@ def _rates_row(out: Any, q0: Any, q1: Any, rho0: Any, rho1: Any, lever: Any, n_a
         return
     for j in range(nq):
         for b in range(nb):
-            cb[j, b] = c[j, capsule_of[b]] + adq[j] * extra[j, b]
+            v = c[j, capsule_of[b]] + adq[j] * extra[j, b]
+            cb[j, b] = v
+            finite = finite and abs(v) < math.inf
     for p in range(npairs):
         pa = 0.0
         pb = 0.0
-        for j in range(nq):
-            pa = pa + cb[j, pairs[p, 0]] * masks[0, j, p]
-            pb = pb + cb[j, pairs[p, 1]] * masks[1, j, p]
+        if finite:
+            for t in range(mask_n[0, p]):
+                j = mask_j[0, p, t]
+                pa = pa + cb[j, pairs[p, 0]] * masks[0, j, p]
+            for t in range(mask_n[1, p]):
+                j = mask_j[1, p, t]
+                pb = pb + cb[j, pairs[p, 1]] * masks[1, j, p]
+        else:
+            for j in range(nq):
+                pa = pa + cb[j, pairs[p, 0]] * masks[0, j, p]
+                pb = pb + cb[j, pairs[p, 1]] * masks[1, j, p]
         out[nb + p] = pa + pb
 
 
@@ -1084,6 +1138,8 @@ def _pair_terms(m0: Any, m1: Any, rate: Any, a0: Any, a1: Any, b0: Any, b1: Any,
     skip = np.zeros(ka * kb, dtype=np.bool_)
     n_after_a, later_a = _later_joints(after_a)
     n_after_b, later_b = _later_joints(after_b)
+    terms_a = _nonzero_terms(later_a, n_after_a, lever_a, masks_a)
+    terms_b = _nonzero_terms(later_b, n_after_b, lever_b, masks_b)
     for e in range(m0.shape[0]):
         # an end equal (bit for bit) to the previous row's is not computed again: the same
         # inputs give the same values (the rows of a batch share nodes and poses)
@@ -1109,10 +1165,10 @@ def _pair_terms(m0: Any, m1: Any, rate: Any, a0: Any, a1: Any, b0: Any, b1: Any,
                         pos_b, seg_b1, rho_b1)
         if new_a0 or new_a1:
             _rates_row(la, a0[e], a1[e], rho_a0, rho_a1, lever_a, n_after_a, later_a,
-                       capsule_of_a, extra_a, no_pairs, masks_a, adq_a, c_a, cb_a)
+                       capsule_of_a, extra_a, no_pairs, masks_a, adq_a, c_a, cb_a, terms_a)
         if new_b0 or new_b1:
             _rates_row(lb, b0[e], b1[e], rho_b0, rho_b1, lever_b, n_after_b, later_b,
-                       capsule_of_b, extra_b, no_pairs, masks_b, adq_b, c_b, cb_b)
+                       capsule_of_b, extra_b, no_pairs, masks_b, adq_b, c_b, cb_b, terms_b)
         if new_a0 or new_a1 or new_b0 or new_b1:
             for i in range(ba):  # (la[:, :, None] + lb[:, None, :]).reshape(e, -1)
                 for k in range(bb):
