@@ -403,6 +403,7 @@ def test_the_compiled_pair_terms_plan_the_same(monkeypatch: pytest.MonkeyPatch, 
     Control: the compiled terms are asked for, and answer, in the first run only."""
     import planner.coordination.prioritised as pr
 
+    monkeypatch.setattr(pr, "COMPILED", False)  # (the Python search's batches)
     scn = load_scenario(SCENARIOS / f"{name}.toml")
     searched: list = []
     search = pr.space_time_search
@@ -453,6 +454,7 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
     import planner.coordination.prioritised as pr
     from planner.ssv.compiled import ChainCapsules
 
+    monkeypatch.setattr(pr, "COMPILED", False)  # (the Python search's batches)
     node_by_node = cspace == "lazy, node by node"
     if node_by_node:  # (the grid is small: its nodes would all come at once)
         import planner.cspace.lazy as lazy_mod
@@ -528,12 +530,15 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
     assert calls[1] > calls[8]  # the batches are taken (fewer, larger calls)
 
 
+@pytest.mark.parametrize("compiled", [False, True])
 def test_the_space_time_search_on_pop_spends_its_budget_as_when_generated(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+        monkeypatch: pytest.MonkeyPatch, compiled: bool) -> None:
     """A search cut short by its budget of expanded states fails after the same states
-    whichever way its moves are certified (the second arm of ur5_panda against the
-    first's timed path, budgets below and at its need)."""
+    whichever way its moves are certified, in Python or in the compiled loop (the second
+    arm of ur5_panda against the first's timed path, budgets below and at its need)."""
     import planner.coordination.prioritised as pr
+
+    monkeypatch.setattr(pr, "COMPILED", compiled)
 
     scn = load_scenario(SCENARIOS / "ur5_panda.toml")
     cell = prepare_cell(scn)
@@ -559,6 +564,100 @@ def test_the_space_time_search_on_pop_spends_its_budget_as_when_generated(
         want = outcome(False, budget)
         assert outcome(True, budget) == want
         assert isinstance(want, str) == (budget < need - 1)
+
+
+@pytest.mark.parametrize("name", ["ur5_panda", "cross_wait", "table4", "deadlock_between",
+                                  "ur5_pair", "example2"])
+def test_the_compiled_space_time_search_plans_as_the_python_one(
+        monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    """The compiled space-time search (:mod:`planner.coordination.space_time_kernels`)
+    gives every search of the prioritised method the path, arrival and states expanded
+    (or the failure) of the Python search, and so the same plan, log and dependencies,
+    for two plans on one cell (the second reuses the tables the first left in ``memo``).
+    Control: the compiled loop runs where it is on, and the Python search's certificates
+    (``_PairChecks.free_rows``) only where it is off."""
+    import planner.coordination.prioritised as pr
+    import planner.coordination.space_time_kernels as stk
+
+    path = SCENARIOS / f"{name}.toml" if not name.startswith("example") else name
+    scn = load_scenario(path)
+    searched: list = []
+    search = pr.space_time_search
+
+    def logged(*args, **kwargs):
+        try:
+            st = search(*args, **kwargs)
+        except pr.NoSpaceTimePath as exc:
+            searched.append(str(exc))
+            raise
+        searched.append((st.nodes, st.arrival, st.expanded))
+        return st
+
+    ran = {"compiled": 0, "python": 0}
+    real_search, real_rows = stk.search, pr._PairChecks.free_rows
+
+    def counted_search(*args):
+        ran["compiled"] += 1
+        return real_search(*args)
+
+    def counted_rows(self, *args):
+        ran["python"] += 1
+        return real_rows(self, *args)
+
+    monkeypatch.setattr(pr, "space_time_search", logged)
+    monkeypatch.setattr(stk, "search", counted_search)
+    monkeypatch.setattr(pr._PairChecks, "free_rows", counted_rows)
+    runs = []
+    for compiled in (True, False):
+        monkeypatch.setattr(pr, "COMPILED", compiled)
+        searched.clear()
+        ran.update(compiled=0, python=0)
+        cell = prepare_cell(scn)
+        lines: list[str] = []
+        results = [plan(scn, algorithm, cell=cell, coordination="prioritised", log=lines.append)
+                   for algorithm in ("lpa", "astar")]
+        runs.append((results, list(searched), lines, dict(ran)))
+    (new, s_new, l_new, ran_new), (old, s_old, l_old, ran_old) = runs
+    assert ran_new["compiled"] > 0 and ran_new["python"] == 0
+    assert ran_old["compiled"] == 0 and ran_old["python"] > 0
+    assert s_new == s_old and len(s_new) >= 4 and l_new == l_old
+    for a, b in zip(new, old, strict=True):
+        assert a.status == b.status and a.failure == b.failure
+        assert a.dependencies == b.dependencies and a.makespan_ticks == b.makespan_ticks
+        for x, y in zip(a.arms, b.arms, strict=True):
+            assert np.array_equal(x.path.q, y.path.q) and x.metrics == y.metrics
+
+
+def test_the_compiled_space_time_search_reports_a_start_in_collision(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """An arm whose start meets a reserved pose fails as the Python search fails (the same
+    message); a pose clear of it does not (control)."""
+    import planner.coordination.prioritised as pr
+
+    scn = load_scenario(SCENARIOS / "cross_wait.toml")
+    cell = prepare_cell(scn)
+    c = scn.planner.clearance
+    a = cell.arms[0]
+    # a pose of arm 1 (one of its Cspace's) that meets arm 0 resting at its start
+    qb = np.asarray(cell.arms[1].cspace.q)
+    qa = np.repeat(a.start_q[None], len(qb), axis=0)
+    meets = ~pr.motions_free(a.bodies, qa, qa, cell.bodies[1], qb, qb, c)
+    assert meets.any() and not meets.all()
+    blocking = qb[np.flatnonzero(meets)[0]]
+    outcomes = []
+    for compiled in (True, False):
+        monkeypatch.setattr(pr, "COMPILED", compiled)
+        got = []
+        for q in (cell.arms[1].start_q, blocking):
+            try:
+                st = pr.space_time_search(cell, 0, [], [((1, "pose"), cell.bodies[1], q)], c)
+                got.append((st.nodes, st.arrival, st.expanded))
+            except pr.NoSpaceTimePath as exc:
+                got.append(str(exc))
+        outcomes.append(got)
+    assert outcomes[0] == outcomes[1]
+    assert not isinstance(outcomes[0][0], str)  # the control: arm 1 at its start is clear
+    assert "collides at its start" in outcomes[0][1]
 
 
 @pytest.mark.parametrize(("name", "cspace"), [("ur5_panda", "full"), ("cross_wait", "lazy"),

@@ -109,6 +109,11 @@ IMPROVING_ONLY = True
 #: states expanded and answers; a lazy Cspace then certifies every edge it generates).
 CERTIFY_ON_POP = True
 
+#: Search a full Cspace of capsule arms in the compiled loop of
+#: :mod:`planner.coordination.space_time_kernels` (the same states, order and path; tests
+#: set False to compare it with the Python search).
+COMPILED = True
+
 #: Moves certified together when one comes off the open list undecided: it and the
 #: undecided entries next in line (among the first :data:`POP_SCAN` of the heap).
 POP_BATCH = 8
@@ -371,6 +376,11 @@ def space_time_search(
     horizon = max((len(m.q) - 1 for m in movers), default=0)
     start, goal = ca.start_node, ca.goal_node
     memo = {} if memo is None else memo
+    if COMPILED and CERTIFY_ON_POP and not getattr(cs, "lazy", False):
+        found = _compiled_search(cell, arm, movers, resting, clearance, max_depth,
+                                 max_expansions, memo, horizon)
+        if found is not None:
+            return found
     checks = _PairChecks(cs, body, clearance, max_depth)
     lazy_cs = getattr(cs, "lazy", False)
     tables = [memo.setdefault((arm, *key), {}) for key, _, _ in resting]
@@ -583,6 +593,55 @@ def space_time_search(
         f"{ca.spec.name}: no space-time path clear of the arms planned before it (moving) "
         "and of the reserved poses (earlier arms at their goals, later arms at their starts); "
         f"{expanded} states expanded")
+
+
+def _compiled_search(cell: Cell, arm: int, movers: Sequence[_Mover],
+                     resting: Sequence[tuple[tuple, ArmBodies, np.ndarray]], clearance: float,
+                     max_depth: int, max_expansions: int, memo: dict,
+                     horizon: int) -> SpaceTimePath | None:
+    """:func:`space_time_search` in one compiled loop (:mod:`.space_time_kernels`), or None.
+
+    None where the loop does not apply: an arm without compiled capsule kernels, or
+    ``SSVPLAN_KERNELS=numpy``; the Python search runs instead.
+
+    Raises:
+        NoSpaceTimePath: As the Python search.
+    """
+    from planner.ssv.batch import kernel_backend
+
+    if kernel_backend() != "numba":
+        return None
+    from planner.coordination import space_time_kernels as stk
+
+    arrays: dict[int, tuple | None] = {}
+
+    def of(body: ArmBodies) -> tuple | None:
+        if id(body) not in arrays:
+            arrays[id(body)] = stk.arm_arrays(body)
+        return arrays[id(body)]
+
+    ca = cell.arms[arm]
+    cs, body = ca.cspace, ca.bodies
+    own = of(body)
+    others = [of(b) for _, b, _ in resting] + [of(m.body) for m in movers]
+    if own is None or any(o is None for o in others):
+        return None
+    goal_rest = timed_free_rest(cs.config(ca.goal_node), body, movers, horizon, clearance,
+                                max_depth)
+    rest = [(of(b)[0], q, memo.setdefault(("compiled", arm, *key), stk.new_table(cs)))
+            for key, b, q in resting]
+    status, rows, arrival, expanded = stk.search(
+        cs, cs.row(ca.start_node), cs.row(ca.goal_node), horizon, goal_rest, max_expansions,
+        clearance, max_depth, own, rest, [(of(m.body)[0], m.q) for m in movers])
+    if status == 1:
+        raise NoSpaceTimePath(f"{ca.spec.name} collides at its start with the arms planned before")
+    if status == 2:
+        raise NoSpaceTimePath(
+            f"{ca.spec.name}: no space-time path clear of the arms planned before it (moving) "
+            "and of the reserved poses (earlier arms at their goals, later arms at their "
+            f"starts); {expanded} states expanded")
+    names = cs._node_t
+    return SpaceTimePath(tuple(names[r] for r in rows.tolist()), arrival, expanded)
 
 
 def timed_free_rest(q: np.ndarray, body: ArmBodies, movers: Sequence[_Mover], horizon: int,
