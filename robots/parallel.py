@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
 __all__ = ["MAX_THREADS", "MIN_ROWS", "THREADS_ENV", "env_values", "for_each",
-           "for_row_chunks", "thread_count", "threads"]
+           "for_row_chunks", "splits", "thread_count", "threads"]
 
 #: The environment variable that sets the number of threads.
 THREADS_ENV = "SSVPLAN_THREADS"
@@ -157,6 +157,16 @@ def _executor(n: int) -> ThreadPoolExecutor:
             _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix=_PREFIX)
             _pool_key = key
         return _pool
+
+
+def splits() -> bool:
+    """Whether :func:`for_row_chunks` called here would share a large batch among threads.
+
+    False with one thread, and inside a chunk or a pool thread (a nested batch runs
+    in the thread that asks for it).
+    """
+    return not (thread_count() == 1 or getattr(_inside, "chunk", False)
+                or threading.current_thread().name.startswith(_PREFIX))
 
 
 def for_row_chunks(n: int, run: Callable[[int, int], object], *,

@@ -212,6 +212,61 @@ def _classify_ik(
     return res.q, status
 
 
+#: Nodes the compiled flood fill evaluates per call (then progress is reported).
+FILL_BATCH = 4096
+
+
+def _compiled_fill(robot: Robot, grid: Grid, rotation: np.ndarray | None,
+                   options: CspaceOptions) -> Callable | None:
+    """The flood fill's DLS layers in one compiled loop, or None where it does not apply.
+
+    :func:`planner.cspace.fill_kernels.fill_layers`: the same layers, configurations
+    and statuses as the loop of :func:`fill_nodes` with :func:`_classify_ik`'s damped
+    least squares. It applies with the compiled kernels, a chain the compiled IK takes,
+    no closed form in use, and where the IK's batches would not be shared among threads
+    anyway (one thread, or a build running in a thread of its own beside other arms'):
+    elsewhere each layer's batch goes to :func:`robots.compiled_ik.solve`, which cuts
+    it among the threads.
+
+    Returns:
+        ``f(layer, seeds, status, qs) -> (layer, seeds, evaluated, near_pi)``.
+    """
+    from robots.chain import Chain, _compiled_ik
+    from robots.parallel import splits
+
+    if kernel_backend() != "numba" or splits():
+        return None
+    if rotation is not None and options.ik == "analytic" and analytic(robot) is not None:
+        return None
+    fast = _compiled_ik()
+    if fast is None or not fast._compiled_chain(robot.chain):
+        return None
+    from planner.cspace.fill_kernels import fill_layers
+
+    chain = robot.chain
+    geo = fast._chain_arrays(chain, robot.ee_joint, robot.ee_placement)
+    defaults = Chain.ik.__kwdefaults__
+    full = rotation is not None
+    rot = np.ascontiguousarray(rotation if full else np.zeros((3, 3)), dtype=float)
+    fixed = (np.asarray(grid.shape, dtype=np.int64), np.asarray(grid.lower, dtype=float),
+             float(grid.resolution), _OFFSETS, _RANK,
+             np.array([NodeStatus.UNREACHED, NodeStatus.KEPT, NodeStatus.UNREACHABLE,
+                       NodeStatus.JOINT_LIMITS], dtype=np.int64), FILL_BATCH, rot, full,
+             *geo[:7], np.ascontiguousarray(chain.lower, dtype=float),
+             np.ascontiguousarray(chain.upper, dtype=float), *geo[7:],
+             float(options.ik_tolerance), int(options.ik_iterations),
+             float(defaults["damping"]), float(defaults["max_step"]),
+             int(defaults["stall_window"]))
+
+    def run(layer: np.ndarray, seeds: np.ndarray, status: np.ndarray,
+            qs: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, bool]:
+        out = fill_layers(np.ascontiguousarray(layer, dtype=np.int64),
+                          np.ascontiguousarray(seeds, dtype=float), status, qs, *fixed)
+        return out[0], out[1], int(out[2]), bool(out[3])
+
+    return run
+
+
 @dataclasses.dataclass(frozen=True)
 class NodeFill:
     """Steps 1 and 2 of a build: every grid node the flood fill reached, and what was decided.
@@ -271,7 +326,16 @@ def fill_nodes(
     rng = np.random.default_rng(order_seed) if order_seed is not None else None
     evaluated = 0
     t0 = time.perf_counter()
+    compiled = _compiled_fill(robot, grid, rot, opts) if rng is None else None
     while layer.size:
+        if compiled is not None:  # layers in one compiled loop, FILL_BATCH nodes at a time
+            layer, seeds, done, near_pi = compiled(layer, seeds, status, qs)
+            evaluated += done
+            if done and progress is not None:
+                progress(evaluated, size)
+            if not near_pi:
+                continue
+            # (a layer with a rotation error near pi: this one as below, with NumPy there)
         if rng is not None:
             perm = rng.permutation(layer.size)
             layer, seeds = layer[perm], seeds[perm]

@@ -13,7 +13,9 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["next_layer", "node_neighbors", "optimistic_rows"]
+from robots.compiled_ik import _dls
+
+__all__ = ["fill_layers", "next_layer", "node_neighbors", "optimistic_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -64,6 +66,93 @@ def next_layer(ok: Any, shape: Any, status: Any, offsets: Any, rank: Any,
             k += 1
             last = c
     return layer[:k], seed[:k]
+
+
+@_jit
+def fill_layers(layer: Any, seeds: Any, status: Any, qs: Any, shape: Any, lower: Any,
+                resolution: float, offsets: Any, rank: Any, codes: Any, budget: int,
+                rotation: Any, full: bool, parents: Any, idx_q: Any, aligned: Any,
+                place_r: Any, place_p: Any, base_r: Any, base_p: Any, q_lower: Any,
+                q_upper: Any, joint: int, chain_joints: Any, f_r: Any, f_p: Any,
+                tolerance: float, max_iterations: int, damping: float, max_step: float,
+                stall_window: int) -> tuple[Any, Any, int, bool]:
+    """Layers of the Cspace build's flood fill by damped least squares, in one loop.
+
+    The steps of :func:`planner.cspace.build.fill_nodes` per layer: the layer's
+    grid positions (``Grid.position``), the DLS of :func:`robots.compiled_ik.solve`
+    from the seeds (the same loop, ``_dls``), each node's status (kept, or joint
+    limits where the best configuration rests on a limit, else unreachable, as
+    ``_classify_ik``), then :func:`next_layer` and the children's seeds. ``status``
+    and ``qs`` (flat grid index) are written in place.
+
+    ``layer`` and ``seeds``: the layer's flat indices and seed configurations [rad];
+    ``shape``, ``lower`` [m] and ``resolution`` [m]: the grid's; ``offsets`` and
+    ``rank``: :func:`next_layer`'s; ``codes``: the status codes ``(unreached, kept,
+    unreachable, joint limits)``; ``budget``: stop after the layer that brings the
+    nodes evaluated to it; ``rotation``: the fixed end-effector rotation (3 x 3, any
+    where ``full`` is False: position only); then the arguments of ``_dls`` (the
+    chain's arrays, its joint limits ``q_lower``, ``q_upper`` [rad], and
+    ``Chain.ik``'s tolerance [m, rad], iterations, damping, step [rad] and stall
+    window).
+
+    Returns:
+        The next layer and its seeds, the nodes evaluated, and whether the loop
+        stopped at a layer with a rotation error near pi (``layer`` is that layer,
+        not evaluated: the caller solves it with NumPy, as ``Chain.ik`` does).
+    """
+    unreached, kept, unreachable, at_limits = codes[0], codes[1], codes[2], codes[3]
+    s1, s2 = shape[1], shape[2]
+    nq = qs.shape[1]
+    evaluated = 0
+    while layer.shape[0] and evaluated < budget:
+        n = layer.shape[0]
+        tp = np.empty((n, 3))
+        for i in range(n):
+            f = layer[i]
+            tp[i, 0] = lower[0] + resolution * float(f // (s1 * s2))
+            tp[i, 1] = lower[1] + resolution * float((f // s2) % s1)
+            tp[i, 2] = lower[2] + resolution * float(f % s2)
+        tr = np.zeros((n, 3, 3))
+        if full:
+            for i in range(n):
+                tr[i] = rotation
+        q = np.empty((n, nq))
+        flags = np.zeros((n, 2), dtype=np.bool_)
+        errs = np.zeros((n, 3))
+        _dls(q, flags, errs, tp, tr, seeds, full, parents, idx_q, aligned, place_r, place_p,
+             base_r, base_p, q_lower, q_upper, joint, chain_joints, f_r, f_p, tolerance,
+             max_iterations, damping, max_step, stall_window)
+        for i in range(n):
+            if flags[i, 1]:
+                return layer, seeds, evaluated, True
+        n_ok = 0
+        for i in range(n):
+            f = layer[i]
+            for k in range(nq):
+                qs[f, k] = q[i, k]
+            if flags[i, 0]:
+                status[f] = kept
+                n_ok += 1
+            else:
+                limit = False
+                for k in range(nq):
+                    limit = limit or q[i, k] <= q_lower[k] + 1e-9 or q[i, k] >= q_upper[k] - 1e-9
+                status[f] = at_limits if limit else unreachable
+        evaluated += n
+        if n_ok == 0:
+            return layer[:0], seeds[:0], evaluated, False
+        ok = np.empty(n_ok, dtype=np.int64)
+        k = 0
+        for i in range(n):
+            if status[layer[i]] == kept:
+                ok[k] = layer[i]
+                k += 1
+        layer, par = next_layer(ok, shape, status, offsets, rank, unreached)
+        seeds = np.empty((par.shape[0], nq))
+        for i in range(par.shape[0]):
+            for k in range(nq):
+                seeds[i, k] = qs[par[i], k]
+    return layer, seeds, evaluated, False
 
 
 @_jit
