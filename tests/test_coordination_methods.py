@@ -37,6 +37,25 @@ def toml_of(name: str) -> dict:
     return tomllib.loads((SCENARIOS / f"{name}.toml").read_text())
 
 
+def _logging_search(searched: list):
+    """``space_time_search`` that appends each search's path, arrival and states expanded
+    (or its failure's message) to ``searched``."""
+    import planner.coordination.prioritised as pr
+
+    search = pr.space_time_search
+
+    def logged(*args, **kwargs):
+        try:
+            st = search(*args, **kwargs)
+        except pr.NoSpaceTimePath as exc:
+            searched.append(str(exc))
+            raise
+        searched.append((st.nodes, st.arrival, st.expanded))
+        return st
+
+    return logged
+
+
 def dependencies_hold(doc: dict) -> bool:
     """Every dependency holds at every tick of the file's own nominal schedule."""
     rows = {r["name"]: r["path"]["tick_waypoint"] for r in doc["robots"]}
@@ -464,16 +483,7 @@ def test_the_space_time_search_certifying_on_pop_plans_the_same(
     scn = load_scenario(SCENARIOS / f"{name}.toml")
     scn = dataclasses.replace(scn, planner=dataclasses.replace(scn.planner, cspace=cspace))
     searched: list = []
-    search = pr.space_time_search
-
-    def logged(*args, **kwargs):
-        try:
-            st = search(*args, **kwargs)
-        except pr.NoSpaceTimePath as exc:
-            searched.append(str(exc))
-            raise
-        searched.append((st.nodes, st.arrival, st.expanded))
-        return st
+    logged = _logging_search(searched)
 
     motions = [0, 0]  # motions certified, calls
     certify_pair = ChainCapsules.certify_pair
@@ -582,16 +592,7 @@ def test_the_compiled_space_time_search_plans_as_the_python_one(
     path = SCENARIOS / f"{name}.toml" if not name.startswith("example") else name
     scn = load_scenario(path)
     searched: list = []
-    search = pr.space_time_search
-
-    def logged(*args, **kwargs):
-        try:
-            st = search(*args, **kwargs)
-        except pr.NoSpaceTimePath as exc:
-            searched.append(str(exc))
-            raise
-        searched.append((st.nodes, st.arrival, st.expanded))
-        return st
+    logged = _logging_search(searched)
 
     ran = {"compiled": 0, "python": 0}
     real_search, real_rows = stk.search, pr._PairChecks.free_rows

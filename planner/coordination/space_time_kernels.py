@@ -39,73 +39,16 @@ import numpy as np
 from numba import types
 from numba.typed import Dict
 
-from planner.ssv.compiled import (
-    _certify_chain,
-    _cross_distances,
-    _later_joints,
-    _nonzero_terms,
-    _place_axis,
-    _rates_row,
-)
+from planner.ssv.compiled import _certify_chain, _pair_terms
 
 __all__ = ["arm_arrays", "search"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
-#: ``_certify_chain`` for the types this loop passes (numba compiles it for them).
+#: ``_certify_chain`` and ``_pair_terms`` (the loops of ``ChainCapsules.certify_pair`` and
+#: ``ChainCapsules.pair_terms``) for the types this loop passes: numba compiles them for those.
 _certify = _jit(_certify_chain)
-
-
-@_jit
-def _terms_row(m0: Any, m1: Any, rate: Any, a0: Any, a1: Any, b0: Any, b1: Any,
-               clearance: float, ga: tuple, gb: tuple) -> None:
-    """One motion pair's margins at both ends and rates, as ``_pair_terms`` computes a row.
-
-    ``ga``, ``gb``: the arms' arrays (:func:`arm_arrays`: idx_q, the chain and
-    capsules, moves, lever, after, capsule_of).
-    """
-    idx_a, par_a, al_a, pr_a, pp_a, br_a, bp_a, jt_a, ca_a, cb_a, rad_a, mv_a, lv_a, af_a, co_a = ga
-    idx_b, par_b, al_b, pr_b, pp_b, br_b, bp_b, jt_b, ca_b, cb_b, rad_b, mv_b, lv_b, af_b, co_b = gb
-    nq_a, ka = lv_a.shape[0], jt_a.shape[0]
-    nq_b, kb = lv_b.shape[0], jt_b.shape[0]
-    nj_a, nj_b = par_a.shape[0], par_b.shape[0]
-    ba, bb = co_a.shape[0], co_b.shape[0]
-    cos_a, sin_a = np.zeros(nj_a), np.zeros(nj_a)
-    cos_b, sin_b = np.zeros(nj_b), np.zeros(nj_b)
-    rot_a, pos_a = np.empty((nj_a, 3, 3)), np.empty((nj_a, 3))
-    rot_b, pos_b = np.empty((nj_b, 3, 3)), np.empty((nj_b, 3))
-    seg_a0, seg_a1 = np.empty((ka, 2, 3)), np.empty((ka, 2, 3))
-    seg_b0, seg_b1 = np.empty((kb, 2, 3)), np.empty((kb, 2, 3))
-    rho_a0, rho_a1 = np.zeros((nq_a, ka)), np.zeros((nq_a, ka))
-    rho_b0, rho_b1 = np.zeros((nq_b, kb)), np.zeros((nq_b, kb))
-    la, lb = np.empty(ba), np.empty(bb)
-    no_pairs = np.zeros((0, 2), dtype=np.int64)
-    masks_a, masks_b = np.zeros((2, nq_a, 0)), np.zeros((2, nq_b, 0))
-    n_after_a, later_a = _later_joints(af_a)
-    n_after_b, later_b = _later_joints(af_b)
-    _place_axis(a0, idx_a, par_a, al_a, pr_a, pp_a, br_a, bp_a, jt_a, ca_a, cb_a, mv_a, cos_a,
-                sin_a, rot_a, pos_a, seg_a0, rho_a0)
-    _place_axis(a1, idx_a, par_a, al_a, pr_a, pp_a, br_a, bp_a, jt_a, ca_a, cb_a, mv_a, cos_a,
-                sin_a, rot_a, pos_a, seg_a1, rho_a1)
-    _place_axis(b0, idx_b, par_b, al_b, pr_b, pp_b, br_b, bp_b, jt_b, ca_b, cb_b, mv_b, cos_b,
-                sin_b, rot_b, pos_b, seg_b0, rho_b0)
-    _place_axis(b1, idx_b, par_b, al_b, pr_b, pp_b, br_b, bp_b, jt_b, ca_b, cb_b, mv_b, cos_b,
-                sin_b, rot_b, pos_b, seg_b1, rho_b1)
-    _rates_row(la, a0, a1, rho_a0, rho_a1, lv_a, n_after_a, later_a, co_a, np.zeros((nq_a, ba)),
-               no_pairs, masks_a, np.empty(nq_a), np.empty((nq_a, ka)), np.empty((nq_a, ba)),
-               _nonzero_terms(later_a, n_after_a, lv_a, masks_a))
-    _rates_row(lb, b0, b1, rho_b0, rho_b1, lv_b, n_after_b, later_b, co_b, np.zeros((nq_b, bb)),
-               no_pairs, masks_b, np.empty(nq_b), np.empty((nq_b, kb)), np.empty((nq_b, bb)),
-               _nonzero_terms(later_b, n_after_b, lv_b, masks_b))
-    for i in range(ba):
-        for k in range(bb):
-            rate[i * bb + k] = la[i] + lb[k]
-    skip = np.zeros(ka * kb, dtype=np.bool_)
-    _cross_distances(m0, skip, seg_a0, rad_a, seg_b0, rad_b)
-    _cross_distances(m1, skip, seg_a1, rad_a, seg_b1, rad_b)
-    for c in range(ka * kb):
-        m0[c] = m0[c] - clearance
-        m1[c] = m1[c] - clearance
+_terms = _jit(_pair_terms)
 
 
 @_jit
@@ -113,10 +56,11 @@ def _motion_free(a0: Any, a1: Any, b0: Any, b1: Any, clearance: float, max_depth
                  ga: tuple, cert_a: tuple, gb: tuple, settle: tuple) -> bool:
     """Whether arm a moving ``a0 -> a1`` while b moves ``b0 -> b1`` is certified clear.
 
-    The row of :meth:`~planner.ssv.compiled.ChainCapsules.certify_pair` for the
-    margins and rates of :func:`_terms_row`. ``cert_a``: arm a's obstacle arrays
-    and self pairs (the rest of its kernels' arrays); ``settle``: the scale and
-    tolerance of the settled channels and the bounded pairs' scale.
+    One row of :meth:`~planner.ssv.compiled.ChainCapsules.pair_terms` (its margins
+    and rates), then of :meth:`~planner.ssv.compiled.ChainCapsules.certify_pair`.
+    ``ga``, ``gb``: the arms' arrays (:func:`arm_arrays`); ``cert_a``: arm a's
+    obstacle arrays and self pairs (the rest of its kernels' arrays); ``settle``:
+    the scale and tolerance of the settled channels and the bounded pairs' scale.
     """
     c = ga[7].shape[0] * gb[7].shape[0]
     m0 = np.empty((1, c))
@@ -130,7 +74,7 @@ def _motion_free(a0: Any, a1: Any, b0: Any, b1: Any, clearance: float, max_depth
     q1[0] = a1
     p0[0] = b0
     p1[0] = b1
-    _terms_row(m0[0], m1[0], rate[0], q0[0], q1[0], p0[0], p1[0], clearance, ga, gb)
+    _terms(m0, m1, rate, q0, q1, p0, p1, clearance, *ga, *gb)
     free = np.ones(1, dtype=np.bool_)
     rows = np.zeros(1, dtype=np.int64)
     _certify(free, np.full(1, np.nan), np.zeros(2, dtype=np.int64), m0, m1, rate, q0, q1,
