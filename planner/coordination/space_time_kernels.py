@@ -17,10 +17,9 @@ for a full Cspace and capsule arms with compiled kernels:
 * the same certificates: against a reserved pose, the edge from its lesser
   end at rest; against an arm planned before, the move at its tick, both
   arms moving; each from the margins and rates of
-  :meth:`planner.ssv.compiled.ChainCapsules.pair_terms` (the same values,
-  computed by the same helpers row by row) and the bisection of
-  ``_certify_chain`` (the loop :meth:`~planner.ssv.compiled.ChainCapsules.certify_pair`
-  runs);
+  :meth:`planner.ssv.compiled.ChainCapsules.pair_terms` and the bisection of
+  :meth:`~planner.ssv.compiled.ChainCapsules.certify_pair` (their own loops,
+  ``_pair_terms`` and ``_certify_chain``, one row at a time: the same values);
 * the answers against reserved poses kept in tables that outlive one search
   (``memo``), as the Python search keeps its own.
 
@@ -41,7 +40,7 @@ from numba.typed import Dict
 
 from planner.ssv.compiled import _certify_chain, _pair_terms
 
-__all__ = ["arm_arrays", "search"]
+__all__ = ["arm_arrays", "new_table", "search"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
