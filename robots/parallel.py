@@ -192,8 +192,7 @@ def for_row_chunks(n: int, run: Callable[[int, int], object], *,
             on every call, whatever the batch size).
     """
     threads = thread_count()
-    if (threads == 1 or n < 2 * min_rows or getattr(_inside, "chunk", False)
-            or threading.current_thread().name.startswith(_PREFIX)):
+    if n < 2 * min_rows or not splits():
         run(0, n)
         return
     size = max(min_rows, -(-n // (threads * CHUNKS_PER_THREAD)))

@@ -245,12 +245,6 @@ def _search(nodes: Any, q: Any, adj_start: Any, adj_rows: Any, adj_cost: Any, st
     return 2, empty, 0, expanded
 
 
-def _ro(x: Any, dtype: type) -> np.ndarray:
-    arr = np.array(x, dtype=dtype, order="C", copy=True)
-    arr.setflags(write=False)
-    return arr
-
-
 def arm_arrays(body: Any) -> tuple | None:
     """An arm's arrays as :func:`search` takes them, or None (not capsules compiled).
 
@@ -261,20 +255,15 @@ def arm_arrays(body: Any) -> tuple | None:
         obstacle arrays and self pairs; ``settle`` the certificate's settled-channel
         scale and tolerance and its bounded-pair scale.
     """
-    from planner.world import CapsuleBodies, motion_bounds
+    from planner.world import CapsuleBodies
 
     if not isinstance(body, CapsuleBodies):
         return None
     kern = body.kernels()
     if kern is None or body.compiled_rates() is None:
         return None
-    mb = motion_bounds(body.robot)
-    geo = (_ro(kern._idx_q_ro, np.int64), *(_ro(x, x.dtype) for x in kern._args[:10]),
-           _ro(mb._moves, np.bool_), _ro(mb.lever_arms, np.float64), _ro(mb._after, np.bool_),
-           _ro(body.capsule_of, np.int64))
-    cert = tuple(_ro(x, x.dtype) for x in kern._args[10:14])
     settle = (float(kern._settle[0]), float(kern._settle[1]), float(kern._bound))
-    return geo, cert, settle
+    return kern.pair_arm(body.motion_terms()), tuple(kern._args[10:14]), settle
 
 
 def _padded(geos: list[tuple]) -> tuple:

@@ -2169,6 +2169,31 @@ class ChainCapsules:
         """
         return self.pair_terms_for(other, terms, other_terms)(a0, a1, b0, b1, clearance)
 
+    def pair_arm(self, terms: tuple) -> tuple:
+        """This arm's arrays as ``_pair_terms`` takes them (``_ARM_TERMS_SIG``), checked.
+
+        Args:
+            terms: The motion-bound arrays ``(moves, lever, after, capsule_of)`` of
+                :meth:`pair_terms`.
+
+        Returns:
+            idx_q, the chain and capsules, then read-only copies of ``terms``.
+
+        Raises:
+            GeometryError: Arrays that do not fit the arm, or an index out of range.
+        """
+        from planner.errors import GeometryError
+
+        moves, lever, after, capsule_of = (_ro(terms[0], np.bool_), _ro(terms[1], np.float64),
+                                           _ro(terms[2], np.bool_), _ro(terms[3], np.int64))
+        k, nq = self.n_capsules, self.nq
+        if (moves.shape != (nq, k) or lever.shape != (nq, k) or after.shape != (nq, nq)
+                or capsule_of.shape != (k,) or (k and (capsule_of.min() < 0
+                                                       or capsule_of.max() >= k))):
+            raise GeometryError("ChainCapsules.pair_terms: the motion-bound arrays do not "
+                                "fit the arm (one body per capsule)")
+        return (self._idx_q_ro, *self._args[:10], moves, lever, after, capsule_of)
+
     def pair_terms_for(self, other: ChainCapsules, terms: tuple,
                        other_terms: tuple) -> Callable[..., tuple]:
         """:meth:`pair_terms` for one arm pair, its arrays checked once.
@@ -2176,20 +2201,7 @@ class ChainCapsules:
         Returns:
             ``f(a0, a1, b0, b1, clearance) -> (margin0, margin1, rate)``.
         """
-        from planner.errors import GeometryError
-
-        arms: list = []
-        for kern, t in ((self, terms), (other, other_terms)):
-            moves, lever, after, capsule_of = (
-                _ro(t[0], np.bool_), _ro(t[1], np.float64), _ro(t[2], np.bool_),
-                _ro(t[3], np.int64))
-            k, nq = kern.n_capsules, kern.nq
-            if (moves.shape != (nq, k) or lever.shape != (nq, k) or after.shape != (nq, nq)
-                    or capsule_of.shape != (k,) or (k and (capsule_of.min() < 0
-                                                           or capsule_of.max() >= k))):
-                raise GeometryError("ChainCapsules.pair_terms: the motion-bound arrays do not "
-                                    "fit the arm (one body per capsule)")
-            arms += [kern._idx_q_ro, *kern._args[:10], moves, lever, after, capsule_of]
+        arms = (*self.pair_arm(terms), *other.pair_arm(other_terms))
         nq_a, nq_b = self.nq, other.nq
         c = self.n_capsules * other.n_capsules
         disp = _loop(_pair_terms, _TERMS_SIG)

@@ -363,6 +363,16 @@ class CapsuleBodies(ArmBodies):
         self._rates_for = (fast, rates)  # (for these kernels: asked for on every batch)
         return rates
 
+    def motion_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The motion-bound arrays of the compiled arm-pair terms (``ChainCapsules.pair_terms``).
+
+        Returns:
+            Which joints move which capsule (nq, K), the lever arms (nq, K) [m],
+            ``after`` (nq, nq) and each body's capsule (B,).
+        """
+        mb = motion_bounds(self.robot)
+        return mb._moves, mb.lever_arms, mb._after, self.capsule_of
+
     def pair_terms(self, other: ArmBodies) -> Callable | None:
         """:func:`pair_motion_terms` against ``other`` compiled, or None (kept per arm pair).
 
@@ -378,11 +388,7 @@ class CapsuleBodies(ArmBodies):
             kb = other.kernels()
             if (fast is not None and kb is not None and self.compiled_rates() is not None
                     and other.compiled_rates() is not None):
-                terms = []
-                for body in (self, other):
-                    mb = motion_bounds(body.robot)
-                    terms.append((mb._moves, mb.lever_arms, mb._after, body.capsule_of))
-                fn = fast.pair_terms_for(kb, terms[0], terms[1])
+                fn = fast.pair_terms_for(kb, self.motion_terms(), other.motion_terms())
         if len(self._pair_terms) > 8:  # (other arms come and go: sweeps)
             self._pair_terms.clear()
         self._pair_terms[id(other)] = (other, fast, fn)  # (the other kept alive: ids stay)
